@@ -1,0 +1,114 @@
+# nsmc-arm: firmware, plant simulation and tooling for the 2-DOF direct-drive arm.
+# `make help` lists the targets. Every build goes under build/ (git-ignored).
+
+SHELL := /bin/bash
+.DEFAULT_GOAL := help
+
+BUILD   ?= build
+VENV    ?= $(BUILD)/venv
+PY      := $(VENV)/bin/python
+UNITY_DIR ?= $(BUILD)/unity
+CC      ?= gcc
+ARM_CC  ?= arm-none-eabi-gcc
+
+# Debian packages the project needs (installed by `make setup` when missing).
+APT_PACKAGES := gcc make python3 python3-venv gcc-arm-none-eabi libnewlib-arm-none-eabi \
+                qemu-system-arm clang cppcheck clang-tidy gcovr
+
+CORE_DIR := firmware/core
+CORE_SRC := $(wildcard $(CORE_DIR)/*.c)
+CORE_HDR := $(wildcard $(CORE_DIR)/*.h)
+SUPPORT_SRC := $(wildcard tests/support/*.c)
+UNITY_TESTS := $(wildcard tests/unity/test_*.c)
+
+WARN := -std=c11 -Wall -Wextra -Werror -pedantic -Wdouble-promotion -Wconversion -Wshadow
+OPT  ?= -O2 -g
+HOST_CFLAGS := $(WARN) $(OPT) -I$(CORE_DIR) -Itests/support -Itests/vectors -I$(UNITY_DIR)/src \
+               -DUNITY_INCLUDE_DOUBLE $(EXTRA_CFLAGS)
+UNITY_CFLAGS := -std=c11 -O2 -g -DUNITY_INCLUDE_DOUBLE $(filter -fsanitize%,$(EXTRA_CFLAGS))
+VARIANTS := float fixed
+variant_flags = $(if $(filter fixed,$(1)),-DNSM_FIXED=1,)
+
+ARM_WARN := $(WARN)
+ARM_M4F := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
+ARM_M3  := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft -DNSM_FIXED=1
+
+STAMP_SETUP := $(BUILD)/.setup-done
+
+.PHONY: help setup venv unity test test-unity test-python core-host cross check-portable \
+        sil bench clean lint
+
+help: ## List the documented targets
+	@echo "nsmc-arm make targets:"
+	@grep -hE '^[a-zA-Z0-9_.-]+:.*## ' $(MAKEFILE_LIST) | sort | \
+	  awk 'BEGIN {FS = ":.*## "}; {printf "  \033[36m%-16s\033[0m %s\n", $$1, $$2}'
+	@echo "Variables: UNITY_DIR=<unity tree> (skip the fetch), BUILD=<dir>, EXTRA_CFLAGS=..."
+
+# ---------------------------------------------------------------- set-up
+setup: $(STAMP_SETUP) ## Install apt packages, the pinned Python venv and Unity (idempotent)
+
+$(STAMP_SETUP): requirements.txt scripts/setup.sh
+	@bash scripts/setup.sh "$(VENV)" "$(UNITY_DIR)" $(APT_PACKAGES)
+	@touch $@
+
+venv: $(STAMP_SETUP) ## Alias: the Python venv in build/venv
+
+unity: $(UNITY_DIR)/src/unity.c ## Fetch Unity into build/unity (or use UNITY_DIR=...)
+$(UNITY_DIR)/src/unity.c:
+	@bash scripts/fetch_unity.sh "$(UNITY_DIR)"
+
+# ---------------------------------------------------------------- host builds and Unity tests
+# Each tests/unity/test_X.c is linked with the whole portable core, the test
+# support code and Unity, once per variant (float, fixed).
+define unity_rules
+$(BUILD)/host-$(1)/unity.o: $(UNITY_DIR)/src/unity.c | $(STAMP_SETUP)
+	@mkdir -p $$(@D)
+	$(CC) $(UNITY_CFLAGS) -I$(UNITY_DIR)/src -c $$< -o $$@
+$(BUILD)/host-$(1)/obj/%.o: %.c $(CORE_HDR) $(wildcard tests/support/*.h) $(wildcard tests/vectors/*.h) | $(STAMP_SETUP)
+	@mkdir -p $$(@D)
+	$(CC) $(HOST_CFLAGS) $(call variant_flags,$(1)) -c $$< -o $$@
+$(BUILD)/host-$(1)/tests/%: $(BUILD)/host-$(1)/obj/tests/unity/%.o $(patsubst %.c,$(BUILD)/host-$(1)/obj/%.o,$(CORE_SRC) $(SUPPORT_SRC)) $(BUILD)/host-$(1)/unity.o
+	@mkdir -p $$(@D)
+	$(CC) $(EXTRA_CFLAGS) $$^ -lm -o $$@
+endef
+$(foreach v,$(VARIANTS),$(eval $(call unity_rules,$(v))))
+
+UNITY_BINS := $(foreach v,$(VARIANTS),$(patsubst tests/unity/%.c,$(BUILD)/host-$(v)/tests/%,$(UNITY_TESTS)))
+
+test-unity: $(UNITY_BINS) ## Build and run the Unity tests (float and fixed builds)
+	@mkdir -p $(BUILD)/results
+	@rm -f $(BUILD)/results/unity-*.txt
+	@rc=0; for t in $(UNITY_BINS); do \
+	  v=$$(basename $$(dirname $$(dirname $$t))); n=$$(basename $$t); \
+	  out=$(BUILD)/results/unity-$$v-$$n.txt; \
+	  if ! $$t > $$out 2>&1; then rc=1; echo "FAILED: $$v/$$n"; grep -E ':FAIL' $$out | head -20; fi; \
+	  tail -n 3 $$out | grep -E 'Tests' | sed "s|^|  $$v/$$n: |"; \
+	done; exit $$rc
+
+test-python: $(STAMP_SETUP) ## Run the pytest suite
+	@mkdir -p $(BUILD)/results
+	$(PY) -m pytest tests/python -q --junitxml=$(BUILD)/results/pytest.xml
+
+test: $(STAMP_SETUP) ## Set up if needed, run every test (Unity + pytest), print one summary line
+	@rc=0; $(MAKE) --no-print-directory test-unity || rc=1; \
+	$(MAKE) --no-print-directory test-python || rc=1; \
+	$(PY) scripts/test_summary.py $(BUILD)/results || rc=1; exit $$rc
+
+# ---------------------------------------------------------------- cross builds of the portable core
+cross: $(STAMP_SETUP) ## Compile the portable core for Cortex-M4F (float) and Cortex-M3 (fixed)
+	@mkdir -p $(BUILD)/cross-m4f $(BUILD)/cross-m3
+	@for f in $(CORE_SRC); do \
+	  $(ARM_CC) $(ARM_WARN) -Os $(ARM_M4F) -I$(CORE_DIR) -c $$f -o $(BUILD)/cross-m4f/$$(basename $${f%.c}).o || exit 1; \
+	  $(ARM_CC) $(ARM_WARN) -Os $(ARM_M3) -I$(CORE_DIR) -c $$f -o $(BUILD)/cross-m3/$$(basename $${f%.c}).o || exit 1; \
+	done; echo "cross: core compiles for cortex-m4f (float) and cortex-m3 (fixed)"
+
+check-portable: ## Check that the portable core includes only the C library and its own headers
+	@bad=$$(grep -hoE '#include *<[^>]+>' $(CORE_DIR)/*.[ch] | sort -u | \
+	  grep -vE '<(stdint|stddef|stdbool|string|math|limits|float)\.h>' || true); \
+	if [ -n "$$bad" ]; then echo "non-portable includes in $(CORE_DIR): $$bad"; exit 1; fi; \
+	echo "check-portable: ok"
+
+clean: ## Remove build outputs (keeps the venv and Unity)
+	rm -rf $(BUILD)/host-* $(BUILD)/cross-* $(BUILD)/results $(BUILD)/stm32-* $(BUILD)/sil
+
+-include firmware/ports/stm32f405/port.mk

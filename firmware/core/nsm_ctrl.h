@@ -1,0 +1,118 @@
+/**
+ * @file nsm_ctrl.h
+ * Cartesian tracking controllers for the 2-link arm, selectable at run time:
+ *  - NSM_LAW_NSMC: the paper's Theorem 2 (second-order sliding-mode nominal
+ *    reference + ADALINE with 4 weights per joint), eqs. 12-26;
+ *  - NSM_LAW_ADAPTIVE: Theorem 1, Cartesian adaptive control with the 2-link
+ *    regressor (Slotine-Li), using the estimated Jacobian it is given;
+ *  - NSM_LAW_PD: Cartesian PD through the estimated inverse Jacobian
+ *    (the nominal reference of Remark 7 with K_i = 0, S_d = 0, no learning);
+ *  - NSM_LAW_JT_PD: Jacobian-transpose Cartesian PD.
+ * nsm_ctrl_step is a pure function of (state, measurement, reference, dt):
+ * no clock, no I/O, no heap, bounded loops. See docs/design.md.
+ */
+#ifndef NSM_CTRL_H
+#define NSM_CTRL_H
+
+#include "nsm_kin.h"
+#include "nsm_traj.h"
+
+/** Control law selector (values go out on CAN in Board_Status.Ctrl_Law). */
+typedef enum {
+    NSM_LAW_NSMC = 0,
+    NSM_LAW_ADAPTIVE = 1,
+    NSM_LAW_PD = 2,
+    NSM_LAW_JT_PD = 3
+} nsm_law;
+
+/** Number of ADALINE weights per joint (inputs q, qd, qr_dot, qdd_cont). */
+#define NSM_ADALINE_INPUTS 4
+/** Number of parameters of the 2-link regressor (Theorem 1 baseline). */
+#define NSM_REGRESSOR_PARAMS 5
+
+/** Every parameter of the controllers. Units in the field names. */
+typedef struct {
+    nsm_law law;
+    nsm_real kd[2];          /**< K_d, joint damping on S_q, N*m*s/rad */
+    nsm_real alpha[2];       /**< alpha, Cartesian position gain in S_x, 1/s */
+    nsm_real ki[2];          /**< K_i, sliding-integral gain, m/s^2 */
+    nsm_real kappa;          /**< kappa, decay rate of S_d, 1/s */
+    nsm_real gamma;          /**< Gamma, ADALINE learning rate (same for all weights) */
+    nsm_real lambda;         /**< lambda, slope of tanh(lambda S_e), s/m */
+    int sigma_smooth;        /**< 0: sigma' = sgn(S_e) (paper); 1: sigma' = tanh(lambda S_e) */
+    nsm_geom geom_nominal;   /**< link lengths for X = f(q) and Xdot = J(q) qdot, m */
+    nsm_geom geom_est;       /**< estimated link lengths for the estimated Jacobian Jh, m */
+    nsm_real tau_max_Nm[2];  /**< torque limit per joint, N*m */
+    nsm_real det_min_m2;     /**< singularity guard on |det(Jh)|, m^2 */
+    nsm_real w_max;          /**< box bound on each ADALINE weight (projection) */
+    nsm_real sigma_max_s;    /**< bound on each component of sigma, s */
+    nsm_real gamma_theta;    /**< Theorem 1: regressor adaptation gain */
+    nsm_real theta_max;      /**< Theorem 1: box bound on each parameter estimate */
+    nsm_real kp_jt[2];       /**< JT-PD: Cartesian stiffness, N/m */
+    nsm_real kv_jt[2];       /**< JT-PD: Cartesian damping, N*s/m */
+} nsm_ctrl_config;
+
+/** Named gain presets. */
+typedef enum {
+    NSM_PRESET_PAPER_A = 0, /**< Table 2, first row (figures 3-4, 75% uncertainty) */
+    NSM_PRESET_PAPER_B = 1, /**< Table 2, second row (figures 5-7, 90% uncertainty) */
+    NSM_PRESET_TUNED = 2,   /**< this project's tuning for 90% uncertainty (docs/design.md) */
+    NSM_PRESET_COUNT = 3
+} nsm_preset;
+
+/** Controller state (caller-allocated). */
+typedef struct {
+    nsm_ctrl_config cfg;
+    int started;                          /**< 0 until the first step after reset (captures S_x(t0)) */
+    nsm_acc sd[2];                        /**< S_d, m/s */
+    nsm_real sd_decay;                    /**< exp(-kappa dt) for the last dt */
+    uint32_t sd_decay_dt_us;              /**< dt the decay factor was computed for */
+    nsm_acc sigma[2];                     /**< sliding integral sigma, s */
+    nsm_acc w[2][NSM_ADALINE_INPUTS];     /**< ADALINE weights, W(0) = 0 */
+    nsm_acc theta[NSM_REGRESSOR_PARAMS];  /**< Theorem 1 parameter estimates */
+} nsm_ctrl;
+
+/** Joint measurement. */
+typedef struct {
+    nsm_vec2 q_rad;    /**< joint angles, q2 relative to link 1 */
+    nsm_vec2 qd_rad_s; /**< joint velocities */
+} nsm_meas;
+
+/** Status flags of a step. */
+#define NSM_CTRL_SAT_J1 0x1u    /**< joint 1 torque saturated */
+#define NSM_CTRL_SAT_J2 0x2u    /**< joint 2 torque saturated */
+#define NSM_CTRL_SINGULAR 0x4u  /**< Jh too close to singular: torque is zero */
+
+/** Outputs and internals of one step (internals for telemetry and tests). */
+typedef struct {
+    nsm_vec2 tau_Nm;       /**< commanded torque, saturated */
+    nsm_vec2 x_m;          /**< X = f(q) */
+    nsm_vec2 dx_m;         /**< Delta X = X - X_d */
+    nsm_vec2 dxd_m_s;      /**< Delta Xdot */
+    nsm_vec2 sx_m_s;       /**< S_x */
+    nsm_vec2 se_m_s;       /**< S_e = S_x - S_d */
+    nsm_vec2 xr_dot_m_s;   /**< Xr_dot, eq. 12 */
+    nsm_vec2 qr_dot_rad_s; /**< qr_dot = Jh^-1 Xr_dot, eq. 18 */
+    nsm_vec2 sq_rad_s;     /**< S_q = qdot - qr_dot, eq. 19 */
+    nsm_vec2 qdd_cont_rad_s2; /**< qdd_cont, eqs. 14-15, 20 */
+    nsm_vec2 nn_Nm;        /**< ADALINE output x_i . w_i (or Y_r theta for Theorem 1) */
+    unsigned flags;        /**< NSM_CTRL_* */
+} nsm_ctrl_out;
+
+/** Fill cfg with a named preset (law NSMC, Table 1 geometry, no uncertainty). Returns NSM_ERR_ARG for an unknown preset. */
+int nsm_ctrl_preset(nsm_preset p, nsm_ctrl_config *cfg);
+/** Name of a preset ("paper-a", "paper-b", "tuned"), or NULL. */
+const char *nsm_ctrl_preset_name(nsm_preset p);
+/** Check a configuration (positive gains and lengths, finite values); NSM_OK or NSM_ERR_CONFIG. */
+int nsm_ctrl_config_check(const nsm_ctrl_config *cfg);
+/** Initialise the controller with a copy of cfg and reset it; NSM_ERR_CONFIG if cfg is rejected. */
+int nsm_ctrl_init(nsm_ctrl *c, const nsm_ctrl_config *cfg);
+/** Reset the integrators and learned weights (W(0) = 0, sigma = 0); the next step is t0. */
+void nsm_ctrl_reset(nsm_ctrl *c);
+/** Restart the sliding reference (sigma = 0, S_d re-captured at the next step) but keep learned weights. */
+void nsm_ctrl_restart(nsm_ctrl *c);
+/** One control step over dt_us (> 0): measurement m and reference r in, torques and internals out.
+ *  Returns NSM_OK, or NSM_ERR_SINGULAR (torque zero, flags has NSM_CTRL_SINGULAR). */
+int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint32_t dt_us, nsm_ctrl_out *out);
+
+#endif /* NSM_CTRL_H */

@@ -1,0 +1,50 @@
+/**
+ * @file nsm_kin.h
+ * Kinematics of the 2-link planar arm: forward kinematics, Jacobian, its
+ * inverse with a determinant guard, and the time derivatives used by the
+ * controller. q2 is the elbow angle relative to link 1 (rad); X in m.
+ * The same functions give the *estimated* Jacobian when called with the
+ * estimated link lengths.
+ */
+#ifndef NSM_KIN_H
+#define NSM_KIN_H
+
+#include "nsm_scalar.h"
+
+/** A 2-vector (joint or Cartesian; units given by the variable name). */
+typedef struct { nsm_real v[2]; } nsm_vec2;
+/** A 2x2 matrix, row-major: m[row][col]. */
+typedef struct { nsm_real m[2][2]; } nsm_mat2;
+
+/** Link lengths in m (true or estimated). */
+typedef struct {
+    nsm_real l1_m; /**< shoulder to elbow, m */
+    nsm_real l2_m; /**< elbow to end effector, m */
+} nsm_geom;
+
+/** sin/cos of q1 and q1+q2, computed once per tick and shared by FK and J. */
+typedef struct {
+    nsm_real s1, c1;   /**< sin(q1), cos(q1) */
+    nsm_real s12, c12; /**< sin(q1+q2), cos(q1+q2) */
+} nsm_trig;
+
+/** Compute the trigonometric terms for joint angles q (rad). */
+void nsm_kin_trig(const nsm_vec2 *q_rad, nsm_trig *t);
+/** Forward kinematics: end-effector position X (m). */
+void nsm_kin_fk(const nsm_geom *g, const nsm_trig *t, nsm_vec2 *x_m);
+/** Jacobian dX/dq (m/rad). */
+void nsm_kin_jacobian(const nsm_geom *g, const nsm_trig *t, nsm_mat2 *j);
+/** Time derivative of the Jacobian for joint velocities qd (rad/s), in m/(rad*s). */
+void nsm_kin_jacobian_dot(const nsm_geom *g, const nsm_trig *t, const nsm_vec2 *qd_rad_s, nsm_mat2 *jd);
+/** Determinant of a 2x2 matrix. */
+nsm_real nsm_mat2_det(const nsm_mat2 *a);
+/** Inverse of a; returns NSM_ERR_SINGULAR (and leaves *inv untouched) if |det| < det_min. */
+int nsm_mat2_inv(const nsm_mat2 *a, nsm_real det_min, nsm_mat2 *inv);
+/** y = a * x. */
+void nsm_mat2_mul_vec(const nsm_mat2 *a, const nsm_vec2 *x, nsm_vec2 *y);
+/** c = a * b. */
+void nsm_mat2_mul(const nsm_mat2 *a, const nsm_mat2 *b, nsm_mat2 *c);
+/** d/dt(J^-1) = -J^-1 * Jdot * J^-1. */
+void nsm_kin_inv_dot(const nsm_mat2 *jinv, const nsm_mat2 *jdot, nsm_mat2 *jinv_dot);
+
+#endif /* NSM_KIN_H */

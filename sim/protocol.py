@@ -1,0 +1,200 @@
+"""The arm's CAN protocol, loaded from the project's DBC file.
+
+The DBC (``firmware/protocol/nsmc_arm.dbc``) is the one source of truth. It
+describes ODrive's "CAN Simple" protocol: 11-bit ids ``node_id << 5 | cmd_id``,
+drive 1 is node 1 (joint 1), drive 2 is node 2 (joint 2), plus the controller
+board's own frames ``Board_Status`` (0x201) and ``Board_Telemetry`` (0x202).
+
+Everything here is derived from the DBC with cantools, except a small struct
+fast path for the frames a drive sends or receives every millisecond
+(:data:`FAST_CODECS`). That fast path is checked against the DBC's layout when
+this module is imported (:func:`check_fast_codecs`) and its bytes against
+cantools in ``tests/python/test_sim_protocol.py``.
+"""
+
+from __future__ import annotations
+
+import functools
+import struct
+from dataclasses import dataclass
+from pathlib import Path
+
+import cantools
+import cantools.database
+
+#: Path of the project's DBC file.
+DBC_PATH: Path = Path(__file__).resolve().parent.parent / "firmware" / "protocol" / "nsmc_arm.dbc"
+
+#: Node ids of the two drives (axis i is node i).
+AXES: tuple[int, int] = (1, 2)
+
+#: Bits of the cmd field in an 11-bit CAN Simple id.
+CMD_BITS: int = 5
+CMD_MASK: int = (1 << CMD_BITS) - 1
+
+# --- ODrive enums used by the emulated drives (values as in the DBC's VAL_ tables).
+#: Axis states.
+AXIS_STATE_UNDEFINED: int = 0
+AXIS_STATE_IDLE: int = 1
+AXIS_STATE_CLOSED_LOOP_CONTROL: int = 8
+IDLE: int = AXIS_STATE_IDLE
+CLOSED_LOOP_CONTROL: int = AXIS_STATE_CLOSED_LOOP_CONTROL
+
+#: Control modes.
+VOLTAGE_CONTROL: int = 0
+TORQUE_CONTROL: int = 1
+VELOCITY_CONTROL: int = 2
+POSITION_CONTROL: int = 3
+
+#: Input modes.
+INPUT_MODE_INACTIVE: int = 0
+INPUT_MODE_PASSTHROUGH: int = 1
+
+#: Axis error bits (a bit field; several may be set at once).
+AXIS_ERROR_NONE: int = 0
+INVALID_STATE: int = 0x1
+MOTOR_FAILED: int = 0x40
+ENCODER_FAILED: int = 0x100
+CONTROLLER_FAILED: int = 0x200
+WATCHDOG_TIMER_EXPIRED: int = 0x800
+ESTOP_REQUESTED: int = 0x4000
+
+#: Ids of the controller board's own frames.
+BOARD_STATUS_ID: int = 0x201
+BOARD_TELEMETRY_ID: int = 0x202
+
+
+@functools.lru_cache(maxsize=1)
+def load_db() -> cantools.database.can.Database:
+    """Load (once) and return the project's DBC as a cantools database."""
+    return cantools.database.load_file(str(DBC_PATH))
+
+
+def message_name(axis: int, name: str) -> str:
+    """DBC message name of command ``name`` for drive ``axis``, e.g. ``Axis1_Estop``."""
+    if axis not in AXES:
+        raise ValueError(f"axis must be one of {AXES}, got {axis}")
+    return f"Axis{axis}_{name}"
+
+
+def axis_message(axis: int, name: str) -> cantools.database.can.Message:
+    """cantools message object of command ``name`` (e.g. ``'Set_Input_Torque'``) for ``axis``."""
+    return load_db().get_message_by_name(message_name(axis, name))
+
+
+def msg_id(axis: int, name: str) -> int:
+    """11-bit CAN id of command ``name`` for drive ``axis``.
+
+    >>> hex(msg_id(1, 'Set_Input_Torque'))
+    '0x2e'
+    """
+    return int(axis_message(axis, name).frame_id)
+
+
+@functools.lru_cache(maxsize=1)
+def cmd_ids() -> dict[str, int]:
+    """CAN Simple command ids by name (``{'Heartbeat': 0x01, ...}``), from the DBC.
+
+    Also checks that both axes carry the same commands at ``node << 5 | cmd``.
+    """
+    per_axis: dict[int, dict[str, int]] = {a: {} for a in AXES}
+    for m in load_db().messages:
+        for a in AXES:
+            prefix = f"Axis{a}_"
+            if m.name.startswith(prefix):
+                cmd = m.frame_id & CMD_MASK
+                if m.frame_id >> CMD_BITS != a:
+                    raise ValueError(f"{m.name}: id 0x{m.frame_id:x} is not node {a}")
+                per_axis[a][m.name[len(prefix):]] = cmd
+    if per_axis[1] != per_axis[2]:
+        raise ValueError(f"axes differ in the DBC: {per_axis}")
+    return dict(sorted(per_axis[1].items(), key=lambda kv: kv[1]))
+
+
+def split_id(arbitration_id: int) -> tuple[int, int]:
+    """Split an 11-bit CAN Simple id into ``(node_id, cmd_id)``."""
+    return arbitration_id >> CMD_BITS, arbitration_id & CMD_MASK
+
+
+# --- struct fast path -----------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FastCodec:
+    """A struct layout for one DBC message whose signals are byte-aligned fields.
+
+    ``fields`` lists ``(signal_name, struct_code)`` in byte order; ``pad`` bytes
+    follow. Only the layouts in :data:`FAST_CODECS` exist, and
+    :func:`check_fast_codecs` verifies each against the DBC.
+    """
+
+    name: str
+    fields: tuple[tuple[str, str], ...]
+    length: int
+
+    @property
+    def fmt(self) -> str:
+        """struct format string (little-endian), including trailing pad bytes."""
+        body = "".join(code for _, code in self.fields)
+        pad = self.length - struct.calcsize("<" + body)
+        return "<" + body + ("x" * pad)
+
+
+#: struct layouts of the per-millisecond frames. Heartbeat's
+#: Trajectory_Done_Flag is bit 0 of byte 6 (the rest of that byte is unused),
+#: so a ``B`` carries it.
+FAST_CODECS: dict[str, FastCodec] = {
+    "Get_Encoder_Estimates": FastCodec(
+        "Get_Encoder_Estimates", (("Pos_Estimate", "f"), ("Vel_Estimate", "f")), 8
+    ),
+    "Set_Input_Torque": FastCodec("Set_Input_Torque", (("Input_Torque", "f"),), 4),
+    "Heartbeat": FastCodec(
+        "Heartbeat",
+        (("Axis_Error", "I"), ("Axis_State", "B"), ("Procedure_Result", "B"), ("Trajectory_Done_Flag", "B")),
+        8,
+    ),
+    "Set_Axis_State": FastCodec("Set_Axis_State", (("Axis_Requested_State", "I"),), 4),
+    "Set_Controller_Mode": FastCodec(
+        "Set_Controller_Mode", (("Control_Mode", "I"), ("Input_Mode", "I")), 8
+    ),
+    "Clear_Errors": FastCodec("Clear_Errors", (("Identify", "B"),), 1),
+}
+
+_CODE_BITS = {"f": (32, True, True), "I": (32, False, False), "B": (8, False, False)}
+
+
+@functools.lru_cache(maxsize=1)
+def check_fast_codecs() -> None:
+    """Raise ``ValueError`` if a :data:`FAST_CODECS` layout disagrees with the DBC.
+
+    Checks, for both axes: message length, and for each signal its start bit,
+    byte order (little-endian), float-ness, signedness, scale 1 / offset 0 and
+    a length that fits its struct field (the 1-bit flag in an 8-bit field).
+    """
+    for a in AXES:
+        for name, codec in FAST_CODECS.items():
+            m = axis_message(a, name)
+            if m.length != codec.length or struct.calcsize(codec.fmt) != codec.length:
+                raise ValueError(f"{m.name}: DBC length {m.length}, fast codec {codec.fmt}")
+            offset_bits = 0
+            dbc_signals = {s.name: s for s in m.signals}
+            if set(dbc_signals) != {f for f, _ in codec.fields}:
+                raise ValueError(f"{m.name}: signals {sorted(dbc_signals)} differ from fast codec")
+            for field, code in codec.fields:
+                s = dbc_signals[field]
+                bits, is_float, is_signed = _CODE_BITS[code]
+                ok = (
+                    s.start == offset_bits
+                    and s.byte_order == "little_endian"
+                    and bool(s.is_float) == is_float
+                    and (is_float or bool(s.is_signed) == is_signed)
+                    and s.scale == 1
+                    and s.offset == 0
+                    and (s.length == bits if is_float or code == "I" else 1 <= s.length <= bits)
+                )
+                if not ok:
+                    raise ValueError(f"{m.name}.{field}: DBC layout differs from fast codec '{code}'")
+                offset_bits += bits
+
+
+check_fast_codecs()
