@@ -24,8 +24,8 @@ UNITY_TESTS := $(wildcard tests/unity/test_*.c)
 WARN := -std=c11 -Wall -Wextra -Werror -pedantic -Wdouble-promotion -Wconversion -Wshadow
 OPT  ?= -O2 -g
 HOST_CFLAGS := $(WARN) $(OPT) -I$(CORE_DIR) -Itests/support -Itests/vectors -I$(UNITY_DIR)/src \
-               -DUNITY_INCLUDE_DOUBLE $(EXTRA_CFLAGS)
-UNITY_CFLAGS := -std=c11 -O2 -g -DUNITY_INCLUDE_DOUBLE $(filter -fsanitize%,$(EXTRA_CFLAGS))
+               $(EXTRA_CFLAGS)
+UNITY_CFLAGS := -std=c11 -O2 -g $(filter -fsanitize%,$(EXTRA_CFLAGS))
 VARIANTS := float fixed
 variant_flags = $(if $(filter fixed,$(1)),-DNSM_FIXED=1,)
 
@@ -35,6 +35,7 @@ ARM_M3  := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft -DNSM_FIXED=1
 
 STAMP_SETUP := $(BUILD)/.setup-done
 
+.SECONDARY:
 .PHONY: help setup venv unity test test-unity test-python core-host cross check-portable \
         sil bench clean lint
 

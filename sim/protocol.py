@@ -16,9 +16,11 @@ from __future__ import annotations
 
 import functools
 import struct
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
+import can
 import cantools
 import cantools.database
 
@@ -67,7 +69,9 @@ BOARD_TELEMETRY_ID: int = 0x202
 @functools.lru_cache(maxsize=1)
 def load_db() -> cantools.database.can.Database:
     """Load (once) and return the project's DBC as a cantools database."""
-    return cantools.database.load_file(str(DBC_PATH))
+    db = cantools.database.load_file(str(DBC_PATH))
+    assert isinstance(db, cantools.database.can.Database)
+    return db
 
 
 def message_name(axis: int, name: str) -> str:
@@ -105,7 +109,7 @@ def cmd_ids() -> dict[str, int]:
                 cmd = m.frame_id & CMD_MASK
                 if m.frame_id >> CMD_BITS != a:
                     raise ValueError(f"{m.name}: id 0x{m.frame_id:x} is not node {a}")
-                per_axis[a][m.name[len(prefix):]] = cmd
+                per_axis[a][m.name[len(prefix) :]] = cmd
     if per_axis[1] != per_axis[2]:
         raise ValueError(f"axes differ in the DBC: {per_axis}")
     return dict(sorted(per_axis[1].items(), key=lambda kv: kv[1]))
@@ -114,6 +118,25 @@ def cmd_ids() -> dict[str, int]:
 def split_id(arbitration_id: int) -> tuple[int, int]:
     """Split an 11-bit CAN Simple id into ``(node_id, cmd_id)``."""
     return arbitration_id >> CMD_BITS, arbitration_id & CMD_MASK
+
+
+def axis_frame(axis: int, name: str, timestamp: float = 0.0, **signals: float) -> can.Message:
+    """A python-can frame of command ``name`` for ``axis``, encoded by cantools.
+
+    >>> axis_frame(1, 'Set_Input_Torque', Input_Torque=0.5).arbitration_id
+    46
+    """
+    m = axis_message(axis, name)
+    data = m.encode(signals) if m.signals else b""
+    return can.Message(arbitration_id=m.frame_id, data=data, is_extended_id=False, timestamp=timestamp)
+
+
+def decode(msg: can.Message) -> tuple[str, dict[str, float]]:
+    """Decode a frame with cantools: ``(message_name, {signal: raw-choice-free value})``."""
+    m = load_db().get_message_by_frame_id(msg.arbitration_id)
+    values = m.decode(bytes(msg.data), decode_choices=False)
+    assert isinstance(values, dict)
+    return m.name, {k: float(v) for k, v in values.items()}  # type: ignore[arg-type]
 
 
 # --- struct fast path -----------------------------------------------------------
@@ -154,25 +177,22 @@ FAST_CODECS: dict[str, FastCodec] = {
         8,
     ),
     "Set_Axis_State": FastCodec("Set_Axis_State", (("Axis_Requested_State", "I"),), 4),
-    "Set_Controller_Mode": FastCodec(
-        "Set_Controller_Mode", (("Control_Mode", "I"), ("Input_Mode", "I")), 8
-    ),
+    "Set_Controller_Mode": FastCodec("Set_Controller_Mode", (("Control_Mode", "I"), ("Input_Mode", "I")), 8),
     "Clear_Errors": FastCodec("Clear_Errors", (("Identify", "B"),), 1),
 }
 
 _CODE_BITS = {"f": (32, True, True), "I": (32, False, False), "B": (8, False, False)}
 
 
-@functools.lru_cache(maxsize=1)
-def check_fast_codecs() -> None:
-    """Raise ``ValueError`` if a :data:`FAST_CODECS` layout disagrees with the DBC.
+def check_fast_codecs(codecs: Mapping[str, FastCodec] = FAST_CODECS) -> None:
+    """Raise ``ValueError`` if a fast-path layout (default :data:`FAST_CODECS`) disagrees with the DBC.
 
     Checks, for both axes: message length, and for each signal its start bit,
     byte order (little-endian), float-ness, signedness, scale 1 / offset 0 and
     a length that fits its struct field (the 1-bit flag in an 8-bit field).
     """
     for a in AXES:
-        for name, codec in FAST_CODECS.items():
+        for name, codec in codecs.items():
             m = axis_message(a, name)
             if m.length != codec.length or struct.calcsize(codec.fmt) != codec.length:
                 raise ValueError(f"{m.name}: DBC length {m.length}, fast codec {codec.fmt}")

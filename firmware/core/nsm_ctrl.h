@@ -43,7 +43,7 @@ typedef struct {
     nsm_geom geom_nominal;   /**< link lengths for X = f(q) and Xdot = J(q) qdot, m */
     nsm_geom geom_est;       /**< estimated link lengths for the estimated Jacobian Jh, m */
     nsm_real tau_max_Nm[2];  /**< torque limit per joint, N*m */
-    nsm_real det_min_m2;     /**< singularity guard on |det(Jh)|, m^2 */
+    nsm_real sin_q2_min;     /**< singularity guard: |det(Jh)| / (l1h * l2h) = |sin q2| below this is singular */
     nsm_real w_max;          /**< box bound on each ADALINE weight (projection) */
     nsm_real sigma_max_s;    /**< bound on each component of sigma, s */
     nsm_real gamma_theta;    /**< Theorem 1: regressor adaptation gain */
@@ -65,6 +65,7 @@ typedef struct {
     nsm_ctrl_config cfg;
     int started;                          /**< 0 until the first step after reset (captures S_x(t0)) */
     nsm_acc sd[2];                        /**< S_d, m/s */
+    nsm_real det_min_m2;                  /**< sin_q2_min * l1h * l2h, m^2 */
     nsm_real sd_decay;                    /**< exp(-kappa dt) for the last dt */
     uint32_t sd_decay_dt_us;              /**< dt the decay factor was computed for */
     nsm_acc sigma[2];                     /**< sliding integral sigma, s */
@@ -74,7 +75,7 @@ typedef struct {
 
 /** Joint measurement. */
 typedef struct {
-    nsm_vec2 q_rad;    /**< joint angles, q2 relative to link 1 */
+    nsm_wvec2 q_rad;   /**< joint angles, q2 relative to link 1 (accumulator format: finer than the encoder) */
     nsm_vec2 qd_rad_s; /**< joint velocities */
 } nsm_meas;
 

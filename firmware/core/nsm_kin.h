@@ -13,6 +13,9 @@
 
 /** A 2-vector (joint or Cartesian; units given by the variable name). */
 typedef struct { nsm_real v[2]; } nsm_vec2;
+/** A 2-vector in the accumulator format (fixed: Q31.32): angles and positions,
+ *  whose resolution must exceed the encoder's and the tracking error's. */
+typedef struct { nsm_acc v[2]; } nsm_wvec2;
 /** A 2x2 matrix, row-major: m[row][col]. */
 typedef struct { nsm_real m[2][2]; } nsm_mat2;
 
@@ -26,12 +29,13 @@ typedef struct {
 typedef struct {
     nsm_real s1, c1;   /**< sin(q1), cos(q1) */
     nsm_real s12, c12; /**< sin(q1+q2), cos(q1+q2) */
+    nsm_acc s1w, c1w, s12w, c12w; /**< the same in the accumulator format, for forward kinematics */
 } nsm_trig;
 
 /** Compute the trigonometric terms for joint angles q (rad). */
-void nsm_kin_trig(const nsm_vec2 *q_rad, nsm_trig *t);
-/** Forward kinematics: end-effector position X (m). */
-void nsm_kin_fk(const nsm_geom *g, const nsm_trig *t, nsm_vec2 *x_m);
+void nsm_kin_trig(const nsm_wvec2 *q_rad, nsm_trig *t);
+/** Forward kinematics: end-effector position X (m), in the accumulator format. */
+void nsm_kin_fk(const nsm_geom *g, const nsm_trig *t, nsm_wvec2 *x_m);
 /** Jacobian dX/dq (m/rad). */
 void nsm_kin_jacobian(const nsm_geom *g, const nsm_trig *t, nsm_mat2 *j);
 /** Time derivative of the Jacobian for joint velocities qd (rad/s), in m/(rad*s). */

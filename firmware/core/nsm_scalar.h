@@ -5,13 +5,23 @@
  *
  * Build switch: define NSM_FIXED (=1) for fixed point, leave undefined for float.
  *
- * Formats (see docs/design.md, "Fixed-point range analysis"):
- *  - nsm_real: float, or Q15.16 in int32_t (range +-32768, resolution 1.53e-5).
- *    Every signal of the controller (m, m/s, rad, rad/s, N*m, gains).
- *  - nsm_acc:  float, or Q31.32 in int64_t (range +-2.1e9, resolution 2.3e-10).
- *    Integrator states whose increments per tick are below the Q15.16
- *    resolution (ADALINE weights, sliding integral sigma, S_d decay).
- * All fixed-point operations saturate; none has undefined behaviour on overflow.
+ * Formats (see docs/fixed-point.md for the algorithms, error bounds and the
+ * range analysis of the controller's signals):
+ *  - nsm_real: float, or Q15.16 in int32_t (range +-32767.99998, resolution
+ *    2^-16 = 1.53e-5). Every signal of the controller (m, m/s, rad, rad/s,
+ *    N*m, gains).
+ *  - nsm_acc:  float, or Q31.32 in int64_t (range +-2.1e9, resolution
+ *    2^-32 = 2.3e-10). Integrator states whose increments per tick are below
+ *    the Q15.16 resolution (ADALINE weights, sliding integral sigma, S_d decay),
+ *    and time in seconds.
+ *
+ * Fixed-point rules: every operation saturates to the symmetric range
+ * [-NSM_REAL_MAX, NSM_REAL_MAX] (resp. [-NSM_ACC_MAX, NSM_ACC_MAX]); none has
+ * undefined behaviour on overflow. Products are rounded to nearest with ties
+ * towards +infinity (add half an LSB, then shift); quotients, conversions and
+ * nsm_to_scaled_int round ties away from zero. Right shifts of negative values
+ * are arithmetic (implementation-defined in C11, true for gcc and clang on
+ * every target we build; checked below by _Static_assert).
  */
 #ifndef NSM_SCALAR_H
 #define NSM_SCALAR_H
@@ -20,19 +30,34 @@
 
 #if defined(NSM_FIXED) && NSM_FIXED
 
+_Static_assert((-1 >> 1) == -1, "nsm_scalar needs arithmetic right shift of negative int");
+_Static_assert((INT64_C(-1) >> 1) == INT64_C(-1), "nsm_scalar needs arithmetic right shift of negative int64_t");
+
 typedef int32_t nsm_real; /**< Q15.16 */
 typedef int64_t nsm_acc;  /**< Q31.32 */
 
 #define NSM_Q 16 /**< fractional bits of nsm_real */
+#define NSM_ACC_Q 32 /**< fractional bits of nsm_acc */
 #define NSM_ONE ((nsm_real)65536)
 #define NSM_REAL_MAX ((nsm_real)INT32_MAX)
 #define NSM_REAL_MIN ((nsm_real)(-INT32_MAX)) /* symmetric so that negation never overflows */
 #define NSM_REAL_EPS ((nsm_real)1)
-/** Compile-time constant from a numeric literal (rounded to nearest); no runtime float. */
-#define NSM_R(x) ((nsm_real)((x) >= 0 ? (double)(x) * 65536.0 + 0.5 : (double)(x) * 65536.0 - 0.5))
+#define NSM_ACC_MAX ((nsm_acc)INT64_MAX)
+#define NSM_ACC_MIN ((nsm_acc)(-INT64_MAX)) /* symmetric, as NSM_REAL_MIN */
+/**
+ * Constant from a numeric literal: rounded to nearest (ties away from zero),
+ * saturated to [NSM_REAL_MIN, NSM_REAL_MAX]. An arithmetic constant expression
+ * (usable in static initializers, not in _Static_assert or case labels); with
+ * a literal argument it is folded at compile time, so no run-time float.
+ */
+#define NSM_R(x)                                                                                   \
+    ((nsm_real)((double)(x) * 65536.0 >= 2147483647.0    ? 2147483647.0                            \
+                : (double)(x) * 65536.0 <= -2147483647.0 ? -2147483647.0                           \
+                : (double)(x) >= 0.0                     ? (double)(x) * 65536.0 + 0.5             \
+                                                         : (double)(x) * 65536.0 - 0.5))
 #define NSM_VARIANT_NAME "fixed-q16"
 
-/** Saturate a 64-bit Q15.16 intermediate to nsm_real. */
+/** Saturate a 64-bit Q15.16 intermediate to [NSM_REAL_MIN, NSM_REAL_MAX]. */
 static inline nsm_real nsm_sat64(int64_t v)
 {
     return v > (int64_t)NSM_REAL_MAX ? NSM_REAL_MAX : (v < (int64_t)NSM_REAL_MIN ? NSM_REAL_MIN : (nsm_real)v);
@@ -41,56 +66,86 @@ static inline nsm_real nsm_sat64(int64_t v)
 static inline nsm_real nsm_add(nsm_real a, nsm_real b) { return nsm_sat64((int64_t)a + b); }
 /** a - b, saturating. */
 static inline nsm_real nsm_sub(nsm_real a, nsm_real b) { return nsm_sat64((int64_t)a - b); }
-/** -a (never overflows: the range is symmetric). */
+/** -a (never overflows: the range is symmetric; a raw INT32_MIN gives NSM_REAL_MAX). */
 static inline nsm_real nsm_neg(nsm_real a) { return a == INT32_MIN ? NSM_REAL_MAX : -a; }
-/** a * b, rounded to nearest, saturating. */
+/** a * b, rounded to nearest (ties towards +inf), saturating. */
 static inline nsm_real nsm_mul(nsm_real a, nsm_real b)
 {
-    int64_t p = (int64_t)a * (int64_t)b;
+    int64_t p = (int64_t)a * (int64_t)b; /* |p| <= 2^62 */
     return nsm_sat64((p + (INT64_C(1) << (NSM_Q - 1))) >> NSM_Q);
 }
-/** a / b, saturating; b == 0 gives the saturated value with the sign of a. */
+/**
+ * a / b, rounded to nearest (ties away from zero), saturating.
+ * b == 0 gives NSM_REAL_MAX for a >= 0 (also 0/0) and NSM_REAL_MIN for a < 0.
+ */
 nsm_real nsm_div(nsm_real a, nsm_real b);
 /** |a|, saturating. */
 static inline nsm_real nsm_abs(nsm_real a) { return a < 0 ? nsm_neg(a) : a; }
 /** Integer to nsm_real, saturating. */
 static inline nsm_real nsm_from_int(int32_t i) { return nsm_sat64((int64_t)i * NSM_ONE); }
-/** Scale by 2^k (k > 0 left, k < 0 right, -31..31), saturating. */
+/**
+ * a * 2^k, any k: left shifts saturate, right shifts round to nearest (ties
+ * towards +inf); k <= -32 gives 0.
+ */
 static inline nsm_real nsm_ldexp(nsm_real a, int k)
 {
-    return k >= 0 ? nsm_sat64((int64_t)a * ((int64_t)1 << k)) : (nsm_real)(a >> (-k));
+    if (k >= 0) {
+        if (k > 31) return a > 0 ? NSM_REAL_MAX : (a < 0 ? NSM_REAL_MIN : 0);
+        return nsm_sat64((int64_t)a * (INT64_C(1) << k));
+    }
+    if (k < -32) return 0; /* |a| / 2^33 < 0.25 LSB; also keeps -k from overflowing */
+    return nsm_sat64(((int64_t)a + (INT64_C(1) << (-k - 1))) >> (-k));
 }
 
-/** nsm_real to accumulator format (exact). */
+/** nsm_real (Q15.16) to accumulator format (Q31.32), exact. */
 static inline nsm_acc nsm_acc_from_real(nsm_real a) { return (nsm_acc)a * ((nsm_acc)1 << 16); }
-/** Accumulator to nsm_real (rounded, saturating). */
+/** Accumulator (Q31.32) to nsm_real (Q15.16): rounded to nearest (ties towards +inf), saturating. */
 static inline nsm_real nsm_acc_to_real(nsm_acc a)
 {
-    return a > ((nsm_acc)NSM_REAL_MAX << 16) ? NSM_REAL_MAX
-         : a < ((nsm_acc)NSM_REAL_MIN << 16) ? NSM_REAL_MIN
-         : (nsm_real)((a + (1 << 15)) >> 16);
+    /* multiplications, not shifts: a left shift of a negative value is UB */
+    return a > (nsm_acc)NSM_REAL_MAX * 65536 ? NSM_REAL_MAX
+         : a < (nsm_acc)NSM_REAL_MIN * 65536 ? NSM_REAL_MIN
+         : (nsm_real)((a + (INT64_C(1) << 15)) >> 16);
 }
-/** Time step in microseconds to accumulator seconds. */
-static inline nsm_acc nsm_acc_from_us(uint32_t us) { return (nsm_acc)((((uint64_t)us << 32) + 500000u) / 1000000u); }
-/** rate * dt with dt in the accumulator format (dt < 1 s); the product keeps full precision. */
-static inline nsm_acc nsm_acc_mul(nsm_real rate, nsm_acc dt_s) { return ((nsm_acc)rate * dt_s) >> 16; }
-/** a + b in the accumulator format, saturating. */
+/**
+ * Time step in microseconds to accumulator seconds (Q31.32), rounded to
+ * nearest; exact to 1.2e-10 s for every us (1 ms -> 4294967 = 0.99999993 ms).
+ */
+static inline nsm_acc nsm_acc_from_us(uint32_t us)
+{
+    /* us * 2^32 + 5e5 < 2^64: no wrap. Result <= 1.85e13 fits int64_t. */
+    return (nsm_acc)((((uint64_t)us << 32) + 500000u) / 1000000u);
+}
+/** a + b in the accumulator format, saturating to [NSM_ACC_MIN, NSM_ACC_MAX]. */
 static inline nsm_acc nsm_acc_add(nsm_acc a, nsm_acc b)
 {
-    if (b > 0 && a > INT64_MAX - b) return INT64_MAX;
-    if (b < 0 && a < -INT64_MAX - b) return -INT64_MAX;
+    if (b > 0 && a > INT64_MAX - b) return NSM_ACC_MAX;
+    if (b < 0 && a < -INT64_MAX - b) return NSM_ACC_MIN;
     return a + b;
 }
-/** acc * k with k an nsm_real factor in [-1, 1] (decays, leakage), rounded. */
+/**
+ * a * k (a in Q31.32, k an nsm_real factor of any value), Q31.32 result
+ * rounded to nearest (ties towards +inf), saturating.
+ */
 static inline nsm_acc nsm_acc_scale(nsm_acc a, nsm_real k)
 {
-    /* split to keep the 64x32 product in range */
-    int64_t hi = (a >> 16) * (int64_t)k;
-    int64_t lo = ((a & 0xFFFF) * (int64_t)k) >> 16;
-    return hi + lo;
+    /* a = hi * 2^32 + lo with 0 <= lo < 2^32, so a*k = (hi*k) * 2^32 + lo*k and
+     * both partial products fit in int64_t: |hi*k| <= 2^62, |lo*k| < 2^63. */
+    int64_t hi = a >> 32;
+    uint32_t lo = (uint32_t)a; /* modulo 2^32: well defined */
+    int64_t p_hi = hi * k;
+    int64_t q_lo = ((int64_t)lo * k + (INT64_C(1) << 15)) >> 16; /* |q_lo| <= 2^47 */
+    if (p_hi > (INT64_C(1) << 47)) return NSM_ACC_MAX;
+    if (p_hi < -(INT64_C(1) << 47)) return NSM_ACC_MIN;
+    int64_t half = p_hi * (INT64_C(1) << 15); /* (p_hi * 2^16) / 2, |half| <= 2^62 */
+    return nsm_acc_add(nsm_acc_add(half, half), q_lo);
 }
+/** rate * dt (rate in units/s as nsm_real, dt_s in Q31.32 seconds), Q31.32 result; rounded, saturating. */
+static inline nsm_acc nsm_acc_mul(nsm_real rate, nsm_acc dt_s) { return nsm_acc_scale(dt_s, rate); }
 
 #else /* float build */
+
+#include <math.h>
 
 typedef float nsm_real; /**< IEEE-754 single precision */
 typedef float nsm_acc;  /**< IEEE-754 single precision */
@@ -99,6 +154,8 @@ typedef float nsm_acc;  /**< IEEE-754 single precision */
 #define NSM_REAL_MAX 3.0e38f
 #define NSM_REAL_MIN (-3.0e38f)
 #define NSM_REAL_EPS 1.0e-30f
+#define NSM_ACC_MAX 3.0e38f
+#define NSM_ACC_MIN (-3.0e38f)
 /** Compile-time constant from a numeric literal. */
 #define NSM_R(x) ((nsm_real)(x))
 #define NSM_VARIANT_NAME "float"
@@ -111,21 +168,22 @@ static inline nsm_real nsm_sub(nsm_real a, nsm_real b) { return a - b; }
 static inline nsm_real nsm_neg(nsm_real a) { return -a; }
 /** a * b. */
 static inline nsm_real nsm_mul(nsm_real a, nsm_real b) { return a * b; }
-/** a / b; b == 0 gives +-NSM_REAL_MAX with the sign of a (never Inf or NaN from a finite a). */
+/**
+ * a / b, clamped to [NSM_REAL_MIN, NSM_REAL_MAX]; b == 0 gives NSM_REAL_MAX
+ * for a >= 0 (also 0/0) and NSM_REAL_MIN for a < 0. Never Inf or NaN from finite a, b.
+ */
 static inline nsm_real nsm_div(nsm_real a, nsm_real b)
 {
     if (b == 0.0f) return a >= 0.0f ? NSM_REAL_MAX : NSM_REAL_MIN;
-    return a / b;
+    nsm_real q = a / b; /* may overflow to +-Inf for tiny b */
+    return q > NSM_REAL_MAX ? NSM_REAL_MAX : (q < NSM_REAL_MIN ? NSM_REAL_MIN : q);
 }
 /** |a|. */
 static inline nsm_real nsm_abs(nsm_real a) { return a < 0.0f ? -a : a; }
-/** Integer to nsm_real. */
+/** Integer to nsm_real (rounded to nearest float above 2^24). */
 static inline nsm_real nsm_from_int(int32_t i) { return (nsm_real)i; }
-/** Scale by 2^k. */
-static inline nsm_real nsm_ldexp(nsm_real a, int k)
-{
-    return k >= 0 ? a * (float)(1ul << k) : a / (float)(1ul << (-k));
-}
+/** a * 2^k, any k (exact unless the result over- or underflows). */
+static inline nsm_real nsm_ldexp(nsm_real a, int k) { return ldexpf(a, k); }
 
 /** nsm_real to accumulator format. */
 static inline nsm_acc nsm_acc_from_real(nsm_real a) { return a; }
@@ -133,51 +191,84 @@ static inline nsm_acc nsm_acc_from_real(nsm_real a) { return a; }
 static inline nsm_real nsm_acc_to_real(nsm_acc a) { return a; }
 /** Time step in microseconds to accumulator seconds. */
 static inline nsm_acc nsm_acc_from_us(uint32_t us) { return (float)us * 1.0e-6f; }
-/** rate * dt. */
-static inline nsm_acc nsm_acc_mul(nsm_real rate, nsm_acc dt_s) { return rate * dt_s; }
 /** a + b. */
 static inline nsm_acc nsm_acc_add(nsm_acc a, nsm_acc b) { return a + b; }
+/** a - b. */
+static inline nsm_acc nsm_acc_sub(nsm_acc a, nsm_acc b) { return a - b; }
 /** acc * k. */
 static inline nsm_acc nsm_acc_scale(nsm_acc a, nsm_real k) { return a * k; }
+/** rate * dt (rate in units/s, dt_s in s). */
+static inline nsm_acc nsm_acc_mul(nsm_real rate, nsm_acc dt_s) { return rate * dt_s; }
 
 #endif
 
 /* ---- Operations common to both builds (implemented in nsm_scalar.c) ---- */
 
-/** sin(x), x in rad (any value; reduced internally). Fixed: |error| <= 4e-5. */
+/** Exact product a * b in the accumulator format (fixed: Q15.16 x Q15.16 = Q31.32, no rounding). */
+nsm_acc nsm_mul_wide(nsm_real a, nsm_real b);
+/** a * k (accumulator times nsm_real), in the accumulator format, saturating. */
+nsm_acc nsm_acc_mul_real(nsm_acc a, nsm_real k);
+/** sin(x) of a wide angle (accumulator format, rad); |error| <= 1e-6, result in the accumulator format. */
+nsm_acc nsm_sin_acc(nsm_acc x_rad);
+/** cos(x) of a wide angle (accumulator format, rad); |error| <= 1e-6. */
+nsm_acc nsm_cos_acc(nsm_acc x_rad);
+/** IEEE-754 binary32 bit pattern to the accumulator format; *ok = 0 for NaN/Inf (result 0). */
+nsm_acc nsm_acc_from_f32_bits(uint32_t bits, int *ok);
+/** Host/test helper: double to the accumulator format. */
+nsm_acc nsm_acc_from_double(double d);
+/** Host/test helper: accumulator format to double. */
+double nsm_acc_to_double(nsm_acc a);
+
+/** sin(x), x in rad (any value; reduced exactly modulo 2*pi). Fixed: |error| <= 4e-5 (measured 7.9e-6). */
 nsm_real nsm_sin(nsm_real x_rad);
-/** cos(x), x in rad. Fixed: |error| <= 4e-5. */
+/** cos(x), x in rad (any value). Fixed: |error| <= 4e-5 (measured 7.7e-6). */
 nsm_real nsm_cos(nsm_real x_rad);
-/** tanh(x). Fixed: |error| <= 1e-4. */
+/** tanh(x), x dimensionless. Fixed: |error| <= 1e-4 (measured 7.7e-6). */
 nsm_real nsm_tanh(nsm_real x);
-/** exp(x) for x <= 0 (decays). Fixed: |error| <= 4e-5. */
+/** exp(x) for x <= 0 (decays); x > 0 is treated as 0 (returns 1). Fixed: |error| <= 4e-5. */
 nsm_real nsm_exp_neg(nsm_real x);
-/** sqrt(x) for x >= 0 (returns 0 for x < 0). */
+/** sqrt(x) for x >= 0 (returns 0 for x < 0). Fixed: correctly rounded (<= 0.5 LSB). */
 nsm_real nsm_sqrt(nsm_real x);
-/** Wrap an angle to [-pi, pi) rad. */
+/** Wrap an angle to [-pi, pi) rad. Fixed: within 0.5 LSB of the exact x - 2*pi*k; in-range x unchanged. */
 nsm_real nsm_wrap_pi(nsm_real x_rad);
-/** sign(x): -1, 0 or +1. */
+/** sign(x): -1, 0 or +1 (0 for NaN in the float build). */
 static inline nsm_real nsm_sgn(nsm_real x) { return x > 0 ? NSM_ONE : (x < 0 ? nsm_neg(NSM_ONE) : 0); }
 /** min(a, b). */
 static inline nsm_real nsm_min(nsm_real a, nsm_real b) { return a < b ? a : b; }
 /** max(a, b). */
 static inline nsm_real nsm_max(nsm_real a, nsm_real b) { return a > b ? a : b; }
-/** Clamp x to [lo, hi]. */
+/** Clamp x to [lo, hi] (lo <= hi). */
 static inline nsm_real nsm_clamp(nsm_real x, nsm_real lo, nsm_real hi) { return x < lo ? lo : (x > hi ? hi : x); }
-/** a * b + c. */
+/** a * b + c (fixed: the product is rounded and saturated first, then a saturating add). */
 static inline nsm_real nsm_mac(nsm_real a, nsm_real b, nsm_real c) { return nsm_add(nsm_mul(a, b), c); }
 
-/** IEEE-754 binary32 bit pattern (as on the wire) to nsm_real; sets *ok = 0 for NaN/Inf (result 0). */
+/**
+ * IEEE-754 binary32 bit pattern (as on the wire) to nsm_real. NaN/Inf: sets
+ * *ok = 0 and returns 0; *ok is never set to 1, so one flag can collect
+ * several conversions (ok may be NULL). Fixed: rounded to nearest (ties away
+ * from zero), denormals and |f| < 2^-17 give 0, finite |f| >= 32768 saturate.
+ * Float: the value itself (denormals kept).
+ */
 nsm_real nsm_from_f32_bits(uint32_t bits, int *ok);
-/** nsm_real to an IEEE-754 binary32 bit pattern (integer-only in the fixed build). */
+/**
+ * nsm_real to an IEEE-754 binary32 bit pattern (integer-only in the fixed
+ * build: nearest float, ties to even; exact when |x| has <= 24 significant bits).
+ */
 uint32_t nsm_to_f32_bits(nsm_real x);
-/** round(x * inv_lsb) to int32, saturating to [lo, hi] (CAN signal scaling). */
+/**
+ * round(x * inv_lsb) (ties away from zero) as int32, saturating to [lo, hi]
+ * (lo <= hi; CAN signal scaling). Float: NaN gives the clamp of 0.
+ * Fixed: inv_lsb must itself fit Q15.16 (<= 32767), i.e. lsb >= 3.1e-5.
+ */
 int32_t nsm_to_scaled_int(nsm_real x, nsm_real inv_lsb, int32_t lo, int32_t hi);
-/** 1 if x is a finite number (always 1 in the fixed build). */
+/** 1 if x is a finite number, 0 for NaN/Inf (always 1 in the fixed build). */
 int nsm_is_finite(nsm_real x);
-/** Host/test helper: float to nsm_real (rounded, saturating). Not for fixed-point target code. */
+/**
+ * Host/test helper: float to nsm_real. Fixed: rounded (ties away from zero),
+ * saturating, +-Inf saturate, NaN gives 0 (integer-only, via the bit pattern).
+ */
 nsm_real nsm_from_float(float f);
-/** Host/test helper: nsm_real to float. */
+/** Host/test helper: nsm_real to float (fixed: nearest float, ties to even; integer-only). */
 float nsm_to_float(nsm_real x);
 
 #endif /* NSM_SCALAR_H */

@@ -30,7 +30,7 @@ typedef struct {
 
 /** Desired position, velocity and acceleration at one instant. */
 typedef struct {
-    nsm_vec2 x_m;
+    nsm_wvec2 x_m;        /**< position, accumulator format (resolution below the tracking error) */
     nsm_vec2 xd_m_s;
     nsm_vec2 xdd_m_s2;
 } nsm_traj_sample;

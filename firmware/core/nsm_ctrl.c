@@ -1,0 +1,331 @@
+/* Cartesian tracking controllers (see nsm_ctrl.h and docs/design.md). */
+#include "nsm_ctrl.h"
+#include "nsm_err.h"
+
+#include <stddef.h>
+
+static const char *const preset_names[NSM_PRESET_COUNT] = {"paper-a", "paper-b", "tuned"};
+
+/* Table 1 of the paper: l1 = 0.5 m, l2 = 0.35 m */
+#define L1_M NSM_R(0.5)
+#define L2_M NSM_R(0.35)
+
+static void preset_common(nsm_ctrl_config *c)
+{
+    c->law = NSM_LAW_NSMC;
+    c->geom_nominal.l1_m = L1_M;
+    c->geom_nominal.l2_m = L2_M;
+    c->geom_est = c->geom_nominal;
+    c->tau_max_Nm[0] = NSM_R(50.0);
+    c->tau_max_Nm[1] = NSM_R(20.0);
+    c->sin_q2_min = NSM_R(0.05);
+    c->w_max = NSM_R(200.0);
+    c->sigma_max_s = NSM_R(100.0);
+    c->gamma_theta = NSM_R(2.0);
+    c->theta_max = NSM_R(100.0);
+    c->kp_jt[0] = c->kp_jt[1] = NSM_R(2000.0);
+    c->kv_jt[0] = c->kv_jt[1] = NSM_R(100.0);
+    c->lambda = NSM_R(100.0);
+    c->sigma_smooth = 0;
+}
+
+int nsm_ctrl_preset(nsm_preset p, nsm_ctrl_config *cfg)
+{
+    if (cfg == NULL) return NSM_ERR_ARG;
+    preset_common(cfg);
+    switch (p) {
+    case NSM_PRESET_PAPER_A: /* Table 2, row 1 */
+        cfg->kd[0] = NSM_R(11.0);   cfg->kd[1] = NSM_R(2.2);
+        cfg->alpha[0] = NSM_R(6.5); cfg->alpha[1] = NSM_R(2.0);
+        cfg->ki[0] = NSM_R(0.01);   cfg->ki[1] = NSM_R(0.01);
+        cfg->kappa = NSM_R(10.0);
+        cfg->gamma = NSM_R(75.0);
+        return NSM_OK;
+    case NSM_PRESET_PAPER_B: /* Table 2, row 2 */
+        cfg->kd[0] = NSM_R(15.0);   cfg->kd[1] = NSM_R(1.5);
+        cfg->alpha[0] = NSM_R(5.0); cfg->alpha[1] = NSM_R(5.0);
+        cfg->ki[0] = NSM_R(0.01);   cfg->ki[1] = NSM_R(0.01);
+        cfg->kappa = NSM_R(20.0);
+        cfg->gamma = NSM_R(100.0);
+        return NSM_OK;
+    case NSM_PRESET_TUNED: /* docs/design.md, "Tuning for 90% uncertainty" */
+        cfg->kd[0] = NSM_R(120.0);   cfg->kd[1] = NSM_R(20.0);
+        cfg->alpha[0] = NSM_R(20.0); cfg->alpha[1] = NSM_R(20.0);
+        cfg->ki[0] = NSM_R(2.0);     cfg->ki[1] = NSM_R(2.0);
+        cfg->kappa = NSM_R(20.0);
+        cfg->gamma = NSM_R(100.0);
+        cfg->lambda = NSM_R(100.0);
+        cfg->sigma_smooth = 1;
+        return NSM_OK;
+    case NSM_PRESET_COUNT:
+    default:
+        return NSM_ERR_ARG;
+    }
+}
+
+const char *nsm_ctrl_preset_name(nsm_preset p)
+{
+    return ((unsigned)p < (unsigned)NSM_PRESET_COUNT) ? preset_names[p] : NULL;
+}
+
+static int pos(nsm_real x) { return nsm_is_finite(x) && x > 0; }
+static int nonneg(nsm_real x) { return nsm_is_finite(x) && x >= 0; }
+
+int nsm_ctrl_config_check(const nsm_ctrl_config *c)
+{
+    if (c == NULL) return NSM_ERR_ARG;
+    if ((unsigned)c->law > (unsigned)NSM_LAW_JT_PD) return NSM_ERR_CONFIG;
+    for (int i = 0; i < 2; i++) {
+        if (!nonneg(c->kd[i]) || !nonneg(c->alpha[i]) || !nonneg(c->ki[i]) || !pos(c->tau_max_Nm[i]) ||
+            !nonneg(c->kp_jt[i]) || !nonneg(c->kv_jt[i])) {
+            return NSM_ERR_CONFIG;
+        }
+    }
+    if (!pos(c->geom_nominal.l1_m) || !pos(c->geom_nominal.l2_m) || !pos(c->geom_est.l1_m) ||
+        !pos(c->geom_est.l2_m)) {
+        return NSM_ERR_CONFIG;
+    }
+    if (!nonneg(c->kappa) || !nonneg(c->gamma) || !pos(c->lambda) || !pos(c->sin_q2_min) ||
+        !pos(c->w_max) || !pos(c->sigma_max_s) || !nonneg(c->gamma_theta) || !pos(c->theta_max)) {
+        return NSM_ERR_CONFIG;
+    }
+    if (c->sin_q2_min >= NSM_ONE) return NSM_ERR_CONFIG;
+    return NSM_OK;
+}
+
+void nsm_ctrl_restart(nsm_ctrl *c)
+{
+    c->started = 0;
+    for (int i = 0; i < 2; i++) {
+        c->sd[i] = 0;
+        c->sigma[i] = 0;
+    }
+}
+
+void nsm_ctrl_reset(nsm_ctrl *c)
+{
+    nsm_ctrl_restart(c);
+    for (int i = 0; i < 2; i++) {
+        for (int k = 0; k < NSM_ADALINE_INPUTS; k++) c->w[i][k] = 0;
+    }
+    for (int k = 0; k < NSM_REGRESSOR_PARAMS; k++) c->theta[k] = 0;
+}
+
+int nsm_ctrl_init(nsm_ctrl *c, const nsm_ctrl_config *cfg)
+{
+    if (c == NULL || cfg == NULL) return NSM_ERR_ARG;
+    if (nsm_ctrl_config_check(cfg) != NSM_OK) return NSM_ERR_CONFIG;
+    c->cfg = *cfg;
+    c->det_min_m2 = nsm_mul(nsm_mul(cfg->sin_q2_min, cfg->geom_est.l1_m), cfg->geom_est.l2_m);
+    c->sd_decay = NSM_ONE;
+    c->sd_decay_dt_us = 0;
+    nsm_ctrl_reset(c);
+    return NSM_OK;
+}
+
+static nsm_acc acc_clamp(nsm_acc a, nsm_real lim)
+{
+    nsm_acc hi = nsm_acc_from_real(lim);
+    return a > hi ? hi : (a < -hi ? -hi : a);
+}
+
+static void zero_out(nsm_ctrl_out *o)
+{
+    nsm_vec2 z = {{0, 0}};
+    o->tau_Nm = o->x_m = o->dx_m = o->dxd_m_s = o->sx_m_s = o->se_m_s = z;
+    o->xr_dot_m_s = o->qr_dot_rad_s = o->sq_rad_s = o->qdd_cont_rad_s2 = o->nn_Nm = z;
+    o->flags = 0;
+}
+
+/* y = a * x with x in the accumulator format: keeps the resolution of x
+ * (Xr_dot) through the inverse Jacobian, whose entries reach 1e2..1e4. */
+static void mat_mul_wide(const nsm_mat2 *a, const nsm_wvec2 *x, nsm_vec2 *y)
+{
+    for (int i = 0; i < 2; i++) {
+        y->v[i] = nsm_acc_to_real(nsm_acc_add(nsm_acc_mul_real(x->v[0], a->m[i][0]), nsm_acc_mul_real(x->v[1], a->m[i][1])));
+    }
+}
+
+/* Saturate the torque; returns the NSM_CTRL_SAT_* flags. */
+static unsigned saturate(const nsm_ctrl_config *cfg, nsm_vec2 *tau)
+{
+    unsigned f = 0;
+    for (int i = 0; i < 2; i++) {
+        nsm_real lim = cfg->tau_max_Nm[i];
+        if (tau->v[i] > lim || tau->v[i] < nsm_neg(lim)) {
+            tau->v[i] = nsm_clamp(tau->v[i], nsm_neg(lim), lim);
+            f |= (i == 0) ? NSM_CTRL_SAT_J1 : NSM_CTRL_SAT_J2;
+        }
+    }
+    return f;
+}
+
+/* Theorem 1: 2-link regressor Y(q, qd, qr_dot, qr_ddot), 2 x 5, parameters
+ * [I1+m1 lc1^2+I2+m2(l1^2+lc2^2), m2 l1 lc2, I2+m2 lc2^2, (m1 lc1+m2 l1) g, m2 lc2 g]. */
+static void regressor(const nsm_trig *t, const nsm_meas *m, const nsm_vec2 *v, const nsm_vec2 *a,
+                      nsm_real y[2][NSM_REGRESSOR_PARAMS])
+{
+    nsm_real c2 = nsm_add(nsm_mul(t->c12, t->c1), nsm_mul(t->s12, t->s1)); /* cos(q12 - q1) */
+    nsm_real s2 = nsm_sub(nsm_mul(t->s12, t->c1), nsm_mul(t->c12, t->s1)); /* sin(q12 - q1) */
+    nsm_real qd1 = m->qd_rad_s.v[0], qd2 = m->qd_rad_s.v[1];
+    nsm_real cor1 = nsm_add(nsm_mul(qd2, v->v[0]), nsm_mul(nsm_add(qd1, qd2), v->v[1]));
+    y[0][0] = a->v[0];
+    y[0][1] = nsm_sub(nsm_mul(c2, nsm_add(nsm_ldexp(a->v[0], 1), a->v[1])), nsm_mul(s2, cor1));
+    y[0][2] = a->v[1];
+    y[0][3] = t->c1;
+    y[0][4] = t->c12;
+    y[1][0] = 0;
+    y[1][1] = nsm_add(nsm_mul(c2, a->v[0]), nsm_mul(nsm_mul(s2, qd1), v->v[0]));
+    y[1][2] = nsm_add(a->v[0], a->v[1]);
+    y[1][3] = 0;
+    y[1][4] = t->c12;
+}
+
+int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint32_t dt_us, nsm_ctrl_out *o)
+{
+    const nsm_ctrl_config *cfg = &c->cfg;
+    nsm_trig tr;
+    nsm_mat2 j, jh, jh_inv, jh_dot, jh_inv_dot;
+    nsm_vec2 xd, tmp;
+    nsm_wvec2 xw, dxw, adxw, xrw; /* X, Delta X, alpha Delta X, Xr_dot in the accumulator format */
+    nsm_acc dt = nsm_acc_from_us(dt_us);
+
+    zero_out(o);
+    /* Cartesian state from the nominal kinematics: X = f(q), Xdot = J(q) qdot */
+    nsm_kin_trig(&m->q_rad, &tr);
+    nsm_kin_fk(&cfg->geom_nominal, &tr, &xw);
+    nsm_kin_jacobian(&cfg->geom_nominal, &tr, &j);
+    nsm_mat2_mul_vec(&j, &m->qd_rad_s, &xd);
+    for (int i = 0; i < 2; i++) {
+        dxw.v[i] = nsm_acc_sub(xw.v[i], r->x_m.v[i]);
+        adxw.v[i] = nsm_acc_mul_real(dxw.v[i], cfg->alpha[i]);
+        o->x_m.v[i] = nsm_acc_to_real(xw.v[i]);
+        o->dx_m.v[i] = nsm_acc_to_real(dxw.v[i]);
+        o->dxd_m_s.v[i] = nsm_sub(xd.v[i], r->xd_m_s.v[i]);
+        o->sx_m_s.v[i] = nsm_add(o->dxd_m_s.v[i], nsm_acc_to_real(adxw.v[i]));
+    }
+
+    /* The estimated Jacobian (eq. 18) and its inverse, with the singularity guard */
+    nsm_kin_jacobian(&cfg->geom_est, &tr, &jh);
+    if (nsm_mat2_inv(&jh, c->det_min_m2, &jh_inv) != NSM_OK) {
+        o->flags = NSM_CTRL_SINGULAR;
+        return NSM_ERR_SINGULAR;
+    }
+
+    if (cfg->law == NSM_LAW_JT_PD) {
+        for (int i = 0; i < 2; i++) {
+            tmp.v[i] = nsm_neg(nsm_add(nsm_mul(cfg->kp_jt[i], o->dx_m.v[i]), nsm_mul(cfg->kv_jt[i], o->dxd_m_s.v[i])));
+        }
+        /* tau = Jh^T F */
+        o->tau_Nm.v[0] = nsm_add(nsm_mul(jh.m[0][0], tmp.v[0]), nsm_mul(jh.m[1][0], tmp.v[1]));
+        o->tau_Nm.v[1] = nsm_add(nsm_mul(jh.m[0][1], tmp.v[0]), nsm_mul(jh.m[1][1], tmp.v[1]));
+        o->flags = saturate(cfg, &o->tau_Nm);
+        return NSM_OK;
+    }
+
+    nsm_kin_jacobian_dot(&cfg->geom_est, &tr, &m->qd_rad_s, &jh_dot);
+    nsm_kin_inv_dot(&jh_inv, &jh_dot, &jh_inv_dot);
+
+    if (cfg->law == NSM_LAW_PD || cfg->law == NSM_LAW_ADAPTIVE) {
+        /* Xr1_dot = Xd_dot - alpha dX (eq. 10) */
+        nsm_vec2 xr_ddot;
+        for (int i = 0; i < 2; i++) {
+            xrw.v[i] = nsm_acc_sub(nsm_acc_from_real(r->xd_m_s.v[i]), adxw.v[i]);
+            o->xr_dot_m_s.v[i] = nsm_acc_to_real(xrw.v[i]);
+            xr_ddot.v[i] = nsm_sub(r->xdd_m_s2.v[i], nsm_mul(cfg->alpha[i], o->dxd_m_s.v[i]));
+        }
+        mat_mul_wide(&jh_inv, &xrw, &o->qr_dot_rad_s);
+        for (int i = 0; i < 2; i++) o->sq_rad_s.v[i] = nsm_sub(m->qd_rad_s.v[i], o->qr_dot_rad_s.v[i]);
+        if (cfg->law == NSM_LAW_ADAPTIVE) {
+            nsm_real y[2][NSM_REGRESSOR_PARAMS];
+            nsm_mat2_mul_vec(&jh_inv, &xr_ddot, &o->qdd_cont_rad_s2);
+            nsm_mat2_mul_vec(&jh_inv_dot, &o->xr_dot_m_s, &tmp);
+            for (int i = 0; i < 2; i++) o->qdd_cont_rad_s2.v[i] = nsm_add(o->qdd_cont_rad_s2.v[i], tmp.v[i]);
+            regressor(&tr, m, &o->qr_dot_rad_s, &o->qdd_cont_rad_s2, y);
+            for (int i = 0; i < 2; i++) {
+                nsm_real s = 0;
+                for (int k = 0; k < NSM_REGRESSOR_PARAMS; k++) s = nsm_mac(y[i][k], nsm_acc_to_real(c->theta[k]), s);
+                o->nn_Nm.v[i] = s;
+                o->tau_Nm.v[i] = nsm_sub(s, nsm_mul(cfg->kd[i], o->sq_rad_s.v[i]));
+            }
+            o->flags = saturate(cfg, &o->tau_Nm);
+            if ((o->flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2)) == 0u) {
+                /* theta' = -Gamma Y^T S_q */
+                for (int k = 0; k < NSM_REGRESSOR_PARAMS; k++) {
+                    nsm_real g = nsm_add(nsm_mul(y[0][k], o->sq_rad_s.v[0]), nsm_mul(y[1][k], o->sq_rad_s.v[1]));
+                    nsm_acc inc = nsm_acc_mul(nsm_neg(nsm_mul(cfg->gamma_theta, g)), dt);
+                    c->theta[k] = acc_clamp(nsm_acc_add(c->theta[k], inc), cfg->theta_max);
+                }
+            }
+        } else {
+            for (int i = 0; i < 2; i++) o->tau_Nm.v[i] = nsm_neg(nsm_mul(cfg->kd[i], o->sq_rad_s.v[i]));
+            o->flags = saturate(cfg, &o->tau_Nm);
+        }
+        return NSM_OK;
+    }
+
+    /* ---- Theorem 2 (NSM_LAW_NSMC) ---- */
+    /* S_d = S_x(t0) exp(-kappa (t - t0)), S_x(t0) from the first sample: S_e(t0) = 0 */
+    if (!c->started) {
+        for (int i = 0; i < 2; i++) c->sd[i] = nsm_acc_from_real(o->sx_m_s.v[i]);
+        c->started = 1;
+    } else {
+        if (dt_us != c->sd_decay_dt_us) {
+            c->sd_decay = nsm_exp_neg(nsm_neg(nsm_mul(cfg->kappa, nsm_acc_to_real(dt))));
+            c->sd_decay_dt_us = dt_us;
+        }
+        for (int i = 0; i < 2; i++) c->sd[i] = nsm_acc_scale(c->sd[i], c->sd_decay);
+    }
+    nsm_vec2 sd, th, xdd_cont;
+    for (int i = 0; i < 2; i++) {
+        sd.v[i] = nsm_acc_to_real(c->sd[i]);
+        o->se_m_s.v[i] = nsm_sub(o->sx_m_s.v[i], sd.v[i]);
+        th.v[i] = nsm_tanh(nsm_mul(cfg->lambda, o->se_m_s.v[i]));
+        /* eq. 12: Xr_dot = Xd_dot - alpha dX + S_d - K_i sigma */
+        nsm_acc ki_sigma = nsm_acc_mul_real(c->sigma[i], cfg->ki[i]);
+        xrw.v[i] = nsm_acc_sub(nsm_acc_add(nsm_acc_sub(nsm_acc_from_real(r->xd_m_s.v[i]), adxw.v[i]), c->sd[i]), ki_sigma);
+        o->xr_dot_m_s.v[i] = nsm_acc_to_real(xrw.v[i]);
+        /* smooth part of d/dt Xr_dot: Xdd_d - alpha dXd - kappa S_d - K_i tanh(lambda S_e) */
+        xdd_cont.v[i] = nsm_sub(nsm_sub(nsm_sub(r->xdd_m_s2.v[i], nsm_mul(cfg->alpha[i], o->dxd_m_s.v[i])),
+                                        nsm_mul(cfg->kappa, sd.v[i])),
+                                nsm_mul(cfg->ki[i], th.v[i]));
+    }
+    /* eqs. 18-19: qr_dot = Jh^-1 Xr_dot, S_q = qdot - qr_dot */
+    mat_mul_wide(&jh_inv, &xrw, &o->qr_dot_rad_s);
+    /* eqs. 14-15, 20: qdd_cont = Jh^-1 Xdd_cont + d/dt(Jh^-1) Xr_dot */
+    nsm_mat2_mul_vec(&jh_inv, &xdd_cont, &o->qdd_cont_rad_s2);
+    nsm_mat2_mul_vec(&jh_inv_dot, &o->xr_dot_m_s, &tmp);
+    nsm_real x[2][NSM_ADALINE_INPUTS];
+    for (int i = 0; i < 2; i++) {
+        o->qdd_cont_rad_s2.v[i] = nsm_add(o->qdd_cont_rad_s2.v[i], tmp.v[i]);
+        o->sq_rad_s.v[i] = nsm_sub(m->qd_rad_s.v[i], o->qr_dot_rad_s.v[i]);
+        /* eq. 23: ADALINE inputs of joint i */
+        x[i][0] = nsm_acc_to_real(m->q_rad.v[i]);
+        x[i][1] = m->qd_rad_s.v[i];
+        x[i][2] = o->qr_dot_rad_s.v[i];
+        x[i][3] = o->qdd_cont_rad_s2.v[i];
+        nsm_real y = 0;
+        for (int k = 0; k < NSM_ADALINE_INPUTS; k++) y = nsm_mac(x[i][k], nsm_acc_to_real(c->w[i][k]), y);
+        o->nn_Nm.v[i] = y;
+        /* eq. 25: tau = -K_d S_q + X^T W */
+        o->tau_Nm.v[i] = nsm_sub(y, nsm_mul(cfg->kd[i], o->sq_rad_s.v[i]));
+    }
+    o->flags = saturate(cfg, &o->tau_Nm);
+
+    /* Integrators. While a torque saturates, learning and sigma are frozen
+     * (conditional integration): a long saturation cannot wind them up. */
+    if ((o->flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2)) == 0u) {
+        for (int i = 0; i < 2; i++) {
+            /* eq. 26: W' = -Gamma X S_q, projected onto |w| <= w_max */
+            nsm_real g = nsm_neg(nsm_mul(cfg->gamma, o->sq_rad_s.v[i]));
+            for (int k = 0; k < NSM_ADALINE_INPUTS; k++) {
+                nsm_acc inc = nsm_acc_mul(nsm_mul(g, x[i][k]), dt);
+                c->w[i][k] = acc_clamp(nsm_acc_add(c->w[i][k], inc), cfg->w_max);
+            }
+            /* eq. 12: sigma' = sgn(S_e) (or its smooth version) */
+            nsm_real rate = cfg->sigma_smooth ? th.v[i] : nsm_sgn(o->se_m_s.v[i]);
+            c->sigma[i] = acc_clamp(nsm_acc_add(c->sigma[i], nsm_acc_mul(rate, dt)), cfg->sigma_max_s);
+        }
+    }
+    return NSM_OK;
+}

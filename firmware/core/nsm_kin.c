@@ -1,0 +1,113 @@
+/* Kinematics of the 2-link planar arm (see nsm_kin.h). */
+#include "nsm_kin.h"
+#include "nsm_err.h"
+
+void nsm_kin_trig(const nsm_wvec2 *q_rad, nsm_trig *t)
+{
+    nsm_acc q12 = nsm_acc_add(q_rad->v[0], q_rad->v[1]);
+    t->s1w = nsm_sin_acc(q_rad->v[0]);
+    t->c1w = nsm_cos_acc(q_rad->v[0]);
+    t->s12w = nsm_sin_acc(q12);
+    t->c12w = nsm_cos_acc(q12);
+    t->s1 = nsm_acc_to_real(t->s1w);
+    t->c1 = nsm_acc_to_real(t->c1w);
+    t->s12 = nsm_acc_to_real(t->s12w);
+    t->c12 = nsm_acc_to_real(t->c12w);
+}
+
+void nsm_kin_fk(const nsm_geom *g, const nsm_trig *t, nsm_wvec2 *x_m)
+{
+    x_m->v[0] = nsm_acc_add(nsm_acc_mul_real(t->c1w, g->l1_m), nsm_acc_mul_real(t->c12w, g->l2_m));
+    x_m->v[1] = nsm_acc_add(nsm_acc_mul_real(t->s1w, g->l1_m), nsm_acc_mul_real(t->s12w, g->l2_m));
+}
+
+void nsm_kin_jacobian(const nsm_geom *g, const nsm_trig *t, nsm_mat2 *j)
+{
+    nsm_real a = nsm_mul(g->l1_m, t->s1), b = nsm_mul(g->l2_m, t->s12);
+    nsm_real c = nsm_mul(g->l1_m, t->c1), d = nsm_mul(g->l2_m, t->c12);
+    j->m[0][0] = nsm_neg(nsm_add(a, b));
+    j->m[0][1] = nsm_neg(b);
+    j->m[1][0] = nsm_add(c, d);
+    j->m[1][1] = d;
+}
+
+void nsm_kin_jacobian_dot(const nsm_geom *g, const nsm_trig *t, const nsm_vec2 *qd_rad_s, nsm_mat2 *jd)
+{
+    nsm_real w1 = qd_rad_s->v[0];
+    nsm_real w12 = nsm_add(qd_rad_s->v[0], qd_rad_s->v[1]);
+    /* d/dt of each entry of J: sin -> cos * angle rate, cos -> -sin * angle rate */
+    nsm_real l1c1w = nsm_mul(nsm_mul(g->l1_m, t->c1), w1);
+    nsm_real l2c12w = nsm_mul(nsm_mul(g->l2_m, t->c12), w12);
+    nsm_real l1s1w = nsm_mul(nsm_mul(g->l1_m, t->s1), w1);
+    nsm_real l2s12w = nsm_mul(nsm_mul(g->l2_m, t->s12), w12);
+    jd->m[0][0] = nsm_neg(nsm_add(l1c1w, l2c12w));
+    jd->m[0][1] = nsm_neg(l2c12w);
+    jd->m[1][0] = nsm_neg(nsm_add(l1s1w, l2s12w));
+    jd->m[1][1] = nsm_neg(l2s12w);
+}
+
+nsm_real nsm_mat2_det(const nsm_mat2 *a)
+{
+    return nsm_sub(nsm_mul(a->m[0][0], a->m[1][1]), nsm_mul(a->m[0][1], a->m[1][0]));
+}
+
+int nsm_mat2_inv(const nsm_mat2 *a, nsm_real det_min, nsm_mat2 *inv)
+{
+    nsm_real r; /* 1 / det */
+#if defined(NSM_FIXED) && NSM_FIXED
+    /* The estimated Jacobian of a 0.1x arm has det ~ 1e-3 m^2: a Q15.16
+     * determinant would keep only ~7 significant bits. Form it exactly in
+     * Q31.32 and take the reciprocal from there (one 64-bit division). */
+    int64_t det_q32 = (int64_t)a->m[0][0] * a->m[1][1] - (int64_t)a->m[0][1] * a->m[1][0];
+    int64_t mag_q32 = det_q32 < 0 ? -det_q32 : det_q32;
+    if (mag_q32 == 0 || mag_q32 < (int64_t)det_min * 65536) {
+        return NSM_ERR_SINGULAR;
+    }
+    /* 2^48 / det_q32 is 1/det in Q15.16; |det| >= 2^-16 keeps it in range */
+    int64_t rq = ((INT64_C(1) << 48) + mag_q32 / 2) / mag_q32;
+    r = nsm_sat64(det_q32 < 0 ? -rq : rq);
+#else
+    nsm_real det = nsm_mat2_det(a);
+    if (!(nsm_abs(det) >= det_min) || det == 0) {
+        return NSM_ERR_SINGULAR;
+    }
+    r = nsm_div(NSM_ONE, det);
+#endif
+    /* one reciprocal, four products: cheaper than four divisions on Cortex-M */
+    inv->m[0][0] = nsm_mul(a->m[1][1], r);
+    inv->m[0][1] = nsm_neg(nsm_mul(a->m[0][1], r));
+    inv->m[1][0] = nsm_neg(nsm_mul(a->m[1][0], r));
+    inv->m[1][1] = nsm_mul(a->m[0][0], r);
+    return NSM_OK;
+}
+
+void nsm_mat2_mul_vec(const nsm_mat2 *a, const nsm_vec2 *x, nsm_vec2 *y)
+{
+    nsm_vec2 r;
+    r.v[0] = nsm_add(nsm_mul(a->m[0][0], x->v[0]), nsm_mul(a->m[0][1], x->v[1]));
+    r.v[1] = nsm_add(nsm_mul(a->m[1][0], x->v[0]), nsm_mul(a->m[1][1], x->v[1]));
+    *y = r;
+}
+
+void nsm_mat2_mul(const nsm_mat2 *a, const nsm_mat2 *b, nsm_mat2 *c)
+{
+    nsm_mat2 r;
+    for (int i = 0; i < 2; i++) {
+        for (int k = 0; k < 2; k++) {
+            r.m[i][k] = nsm_add(nsm_mul(a->m[i][0], b->m[0][k]), nsm_mul(a->m[i][1], b->m[1][k]));
+        }
+    }
+    *c = r;
+}
+
+void nsm_kin_inv_dot(const nsm_mat2 *jinv, const nsm_mat2 *jdot, nsm_mat2 *jinv_dot)
+{
+    nsm_mat2 t;
+    nsm_mat2_mul(jdot, jinv, &t);
+    nsm_mat2_mul(jinv, &t, jinv_dot);
+    for (int i = 0; i < 2; i++) {
+        for (int k = 0; k < 2; k++) {
+            jinv_dot->m[i][k] = nsm_neg(jinv_dot->m[i][k]);
+        }
+    }
+}

@@ -1,0 +1,328 @@
+/**
+ * @file nsm_scalar.c
+ * Non-inline scalar operations for both builds. Algorithms, error bounds and
+ * their measurements: docs/fixed-point.md.
+ */
+#include "nsm_scalar.h"
+
+#include <string.h>
+
+#if defined(NSM_FIXED) && NSM_FIXED
+
+/* ------------------------------------------------------------------------
+ * Fixed-point build: integer only, no float or double at run time.
+ * ------------------------------------------------------------------------ */
+
+/* 2^16 / (2*pi) = RAD2TURN_HI + RAD2TURN_LO / 2^32 turns per Q15.16 LSB.
+ * The split keeps the 2^-32-turn phase exact to < 1 unit for every input:
+ * the low part's rounding (<= 2^-33) times |x| <= 2^31 is below 0.25 unit. */
+#define RAD2TURN_HI 10430
+#define RAD2TURN_LO INT64_C(1625002897)
+/* 2*pi * 2^29 (Q29), for the phase back to radians. */
+#define TWO_PI_Q29 INT64_C(3373259426)
+/* log2(e) * 2^31 (unsigned Q1.31). */
+#define LOG2E_Q31 UINT64_C(3098164009)
+
+/* Polynomial coefficients in Q30 (value * 2^30). Fitted minimax (Lawson
+ * iteration) on the stated interval with t, f in units given below; the fit
+ * error is listed beside each, before quantisation of the coefficients. */
+/* sin(pi/2 * t) ~ t * (S1 + S3 t^2 + S5 t^4), |t| <= 1/2: 5.6e-7 */
+#define S1 INT32_C(1686621276)
+#define S3 INT32_C(-693327970)
+#define S5 INT32_C(83394729)
+/* cos(pi/2 * t) ~ C0 + C2 t^2 + C4 t^4 + C6 t^6, |t| <= 1/2: 2.8e-8 */
+#define C0 INT32_C(1073741794)
+#define C2 INT32_C(-1324672083)
+#define C4 INT32_C(272299476)
+#define C6 INT32_C(-21913314)
+/* 2^-f ~ E0 + E1 f + ... + E5 f^5, 0 <= f < 1: 5.4e-8 */
+#define E0 INT32_C(1073741767)
+#define E1 INT32_C(-744256916)
+#define E2 INT32_C(257891330)
+#define E3 INT32_C(-59379090)
+#define E4 INT32_C(9891919)
+#define E5 INT32_C(-1018155)
+
+/* Q30 product, rounded. Callers keep |a * b| < 2^61 (values below 2). */
+static int32_t mul_q30(int32_t a, int32_t b)
+{
+    return (int32_t)(((int64_t)a * b + (INT64_C(1) << 29)) >> 30);
+}
+
+/* Angle in Q15.16 rad -> phase in units of 2^-32 turn, modulo one turn.
+ * Unsigned arithmetic does the modulo for free (well-defined wrap). */
+static uint32_t phase_of(nsm_real x)
+{
+    int64_t hi = (int64_t)x * RAD2TURN_HI;
+    int64_t lo = ((int64_t)x * RAD2TURN_LO + (INT64_C(1) << 31)) >> 32;
+    return (uint32_t)(uint64_t)(hi + lo);
+}
+
+/* sin(2*pi * phase / 2^32) in Q15.16. */
+static nsm_real sin_of_phase(uint32_t phase)
+{
+    /* quadrant nearest to the phase, t in [-1/2, 1/2) quadrant in Q30 */
+    uint32_t p = phase + (UINT32_C(1) << 29);
+    uint32_t quad = p >> 30;
+    int32_t t = (int32_t)(p & UINT32_C(0x3FFFFFFF)) - (INT32_C(1) << 29);
+    int32_t u = mul_q30(t, t);
+    int32_t v;
+    if (quad & 1u) {
+        v = mul_q30(mul_q30(mul_q30(C6, u) + C4, u) + C2, u) + C0;
+    } else {
+        v = mul_q30(mul_q30(mul_q30(S5, u) + S3, u) + S1, t);
+    }
+    if (quad & 2u) v = -v;
+    /* |v| <= 2^30: Q30 -> Q16 with rounding */
+    return (nsm_real)((v + (INT32_C(1) << 13)) >> 14);
+}
+
+nsm_real nsm_sin(nsm_real x_rad) { return sin_of_phase(phase_of(x_rad)); }
+
+nsm_real nsm_cos(nsm_real x_rad) { return sin_of_phase(phase_of(x_rad) + (UINT32_C(1) << 30)); }
+
+nsm_real nsm_wrap_pi(nsm_real x_rad)
+{
+    uint32_t ph = phase_of(x_rad);
+    /* signed phase in [-2^31, 2^31) turn units, without an implementation-
+     * defined unsigned-to-signed conversion */
+    int64_t s = ph >= (UINT32_C(1) << 31) ? (int64_t)ph - (INT64_C(1) << 32) : (int64_t)ph;
+    /* s * 2*pi / 2^16 in Q16; |s * TWO_PI_Q29| < 2^62.7 */
+    return (nsm_real)((s * TWO_PI_Q29 + (INT64_C(1) << 44)) >> 45);
+}
+
+/* exp(-y) for y >= 0 in Q15.16, result in Q30 (rounded). */
+static uint32_t exp_neg_q30(uint32_t y)
+{
+    /* exp(-y) = 2^-(n + f) with n + f = y * log2(e), computed in Q47 */
+    uint64_t z = (uint64_t)y * LOG2E_Q31; /* < 2^63 */
+    uint64_t n = z >> 47;
+    if (n >= 32u) return 0; /* 2^-32 < 2^-31 = half an LSB of Q30 */
+    int32_t f = (int32_t)((z >> 17) & UINT64_C(0x3FFFFFFF));
+    int32_t p = mul_q30(mul_q30(mul_q30(mul_q30(mul_q30(E5, f) + E4, f) + E3, f) + E2, f) + E1, f) + E0;
+    /* p in (2^29, 2^30] */
+    if (n == 0u) return (uint32_t)p;
+    return ((uint32_t)p + (UINT32_C(1) << (n - 1u))) >> n;
+}
+
+nsm_real nsm_exp_neg(nsm_real x)
+{
+    if (x >= 0) return NSM_ONE;
+    uint32_t y = 0u - (uint32_t)x; /* -x without overflow, also for INT32_MIN */
+    return (nsm_real)((exp_neg_q30(y) + (UINT32_C(1) << 13)) >> 14);
+}
+
+nsm_real nsm_tanh(nsm_real x)
+{
+    uint32_t ax = x < 0 ? 0u - (uint32_t)x : (uint32_t)x;
+    uint32_t mag;
+    if (ax >= (UINT32_C(16) << 16)) {
+        mag = UINT32_C(1) << 16; /* 1 - tanh(16) = 2.5e-14 */
+    } else {
+        /* tanh|x| = (1 - e) / (1 + e), e = exp(-2|x|). The quotient is taken
+         * with two 32-bit divisions (Cortex-M3 UDIV) on Q23 operands. */
+        uint32_t e = exp_neg_q30(2u * ax);
+        uint32_t num = ((UINT32_C(1) << 30) - e) >> 7; /* < 2^23 */
+        uint32_t den = ((UINT32_C(1) << 30) + e) >> 7; /* in [2^23, 2^24] */
+        uint32_t t1 = num << 8;                        /* < 2^31 */
+        uint32_t q1 = t1 / den;
+        uint32_t t2 = (t1 % den) << 8; /* < 2^32 */
+        uint32_t q2 = t2 / den;
+        uint32_t r2 = t2 % den;
+        mag = (q1 << 8) + q2 + (2u * r2 >= den ? 1u : 0u);
+    }
+    return x < 0 ? -(nsm_real)mag : (nsm_real)mag;
+}
+
+nsm_real nsm_sqrt(nsm_real x)
+{
+    if (x <= 0) return 0;
+    /* sqrt(x / 2^16) * 2^16 = sqrt(x * 2^16): integer square root of n < 2^47 */
+    uint64_t n = (uint64_t)x << 16;
+    uint64_t root = 0;
+    uint64_t bit = UINT64_C(1) << 46;
+    while (bit > n) bit >>= 2; /* at most 23 steps */
+    while (bit != 0u) {        /* at most 24 steps */
+        if (n >= root + bit) {
+            n -= root + bit;
+            root = (root >> 1) + bit;
+        } else {
+            root >>= 1;
+        }
+        bit >>= 2;
+    }
+    /* n is now the remainder x*2^16 - root^2; round to nearest */
+    if (n > root) root++;
+    return (nsm_real)root; /* <= sqrt(2^47) < 2^24 */
+}
+
+nsm_real nsm_div(nsm_real a, nsm_real b)
+{
+    if (b == 0) return a >= 0 ? NSM_REAL_MAX : NSM_REAL_MIN;
+    uint64_t ua = a < 0 ? 0u - (uint64_t)(int64_t)a : (uint64_t)a;
+    uint64_t ub = b < 0 ? 0u - (uint64_t)(int64_t)b : (uint64_t)b;
+    /* adding floor(ub/2) rounds ties away from zero; for odd ub there are no ties */
+    uint64_t q = ((ua << 16) + (ub >> 1)) / ub;
+    if (q > (uint64_t)NSM_REAL_MAX) q = (uint64_t)NSM_REAL_MAX;
+    return (a < 0) != (b < 0) ? -(nsm_real)q : (nsm_real)q;
+}
+
+nsm_real nsm_from_f32_bits(uint32_t bits, int *ok)
+{
+    uint32_t exp = (bits >> 23) & 0xFFu;
+    uint32_t man = bits & UINT32_C(0x7FFFFF);
+    int neg = (bits >> 31) != 0u;
+    uint32_t mag;
+    if (exp == 0xFFu) { /* Inf or NaN */
+        if (ok != NULL) *ok = 0;
+        return 0;
+    }
+    if (exp == 0u) return 0; /* zero or denormal: below 2^-126 */
+    man |= UINT32_C(1) << 23;
+    /* value = man * 2^(exp - 150), in LSB units man * 2^(exp - 134) */
+    if (exp >= 142u) {
+        mag = (uint32_t)NSM_REAL_MAX; /* >= 2^15 */
+    } else if (exp >= 134u) {
+        mag = man << (exp - 134u); /* < 2^24 * 2^7 = 2^31 */
+    } else {
+        uint32_t sh = 134u - exp; /* >= 1 */
+        if (sh > 25u) return 0;   /* < 2^24 / 2^26 = 1/4 LSB */
+        mag = (man + (UINT32_C(1) << (sh - 1u))) >> sh;
+    }
+    return neg ? -(nsm_real)mag : (nsm_real)mag;
+}
+
+uint32_t nsm_to_f32_bits(nsm_real x)
+{
+    uint32_t sign = x < 0 ? UINT32_C(0x80000000) : 0u;
+    uint32_t mag = x < 0 ? 0u - (uint32_t)x : (uint32_t)x; /* <= 2^31 */
+    if (mag == 0u) return 0u;
+    /* msb position by binary search (5 fixed steps) */
+    uint32_t msb = 0;
+    uint32_t v = mag;
+    if (v >= (UINT32_C(1) << 16)) { v >>= 16; msb += 16u; }
+    if (v >= (UINT32_C(1) << 8)) { v >>= 8; msb += 8u; }
+    if (v >= (UINT32_C(1) << 4)) { v >>= 4; msb += 4u; }
+    if (v >= (UINT32_C(1) << 2)) { v >>= 2; msb += 2u; }
+    if (v >= (UINT32_C(1) << 1)) { msb += 1u; }
+    uint32_t man;
+    if (msb <= 23u) {
+        man = mag << (23u - msb);
+    } else {
+        uint32_t sh = msb - 23u; /* 1..8 */
+        uint32_t rem = mag & ((UINT32_C(1) << sh) - 1u);
+        uint32_t half = UINT32_C(1) << (sh - 1u);
+        man = mag >> sh;
+        if (rem > half || (rem == half && (man & 1u) != 0u)) man++; /* ties to even */
+        if (man == (UINT32_C(1) << 24)) { man >>= 1; msb++; }
+    }
+    /* value = mag * 2^-16: biased exponent msb - 16 + 127 */
+    return sign | ((msb + 111u) << 23) | (man & UINT32_C(0x7FFFFF));
+}
+
+int32_t nsm_to_scaled_int(nsm_real x, nsm_real inv_lsb, int32_t lo, int32_t hi)
+{
+    int64_t p = (int64_t)x * inv_lsb; /* Q32, |p| <= 2^62 */
+    uint64_t m = p < 0 ? 0u - (uint64_t)p : (uint64_t)p;
+    int64_t r = (int64_t)((m + (UINT64_C(1) << 31)) >> 32); /* <= 2^30 */
+    if (p < 0) r = -r;
+    return r < lo ? lo : (r > hi ? hi : (int32_t)r);
+}
+
+int nsm_is_finite(nsm_real x)
+{
+    (void)x;
+    return 1;
+}
+
+nsm_real nsm_from_float(float f)
+{
+    uint32_t bits;
+    memcpy(&bits, &f, sizeof bits);
+    if ((bits & UINT32_C(0x7FFFFFFF)) == UINT32_C(0x7F800000)) {
+        return (bits >> 31) != 0u ? NSM_REAL_MIN : NSM_REAL_MAX; /* +-Inf */
+    }
+    return nsm_from_f32_bits(bits, NULL); /* NaN gives 0 */
+}
+
+float nsm_to_float(nsm_real x)
+{
+    uint32_t bits = nsm_to_f32_bits(x);
+    float f;
+    memcpy(&f, &bits, sizeof f);
+    return f;
+}
+
+#else /* float build */
+
+/* ------------------------------------------------------------------------
+ * Float build: single-precision <math.h>.
+ * ------------------------------------------------------------------------ */
+
+/* 2*pi in three parts (Cody-Waite): P1 has 8 and P2 12 significant bits, so
+ * k * P1 and k * P2 are exact for |k| < 2^12 (|x| < 25700 rad). */
+#define TWO_PI_P1 6.28125f
+#define TWO_PI_P2 1.935482025146484375e-3f /* 4059 / 2^21 */
+#define TWO_PI_P3 (-1.7484556000744971e-7f)
+#define INV_TWO_PI 0.15915494309189535f
+#define PI_F 3.14159265358979f
+
+static uint32_t f32_bits(float f)
+{
+    uint32_t b;
+    memcpy(&b, &f, sizeof b);
+    return b;
+}
+
+nsm_real nsm_sin(nsm_real x_rad) { return sinf(x_rad); }
+
+nsm_real nsm_cos(nsm_real x_rad) { return cosf(x_rad); }
+
+nsm_real nsm_tanh(nsm_real x) { return tanhf(x); }
+
+nsm_real nsm_exp_neg(nsm_real x) { return x >= 0.0f ? 1.0f : expf(x); }
+
+nsm_real nsm_sqrt(nsm_real x) { return x > 0.0f ? sqrtf(x) : 0.0f; }
+
+nsm_real nsm_wrap_pi(nsm_real x_rad)
+{
+    if (x_rad >= -PI_F && x_rad < PI_F) return x_rad;
+    float k = rintf(x_rad * INV_TWO_PI);
+    float r = ((x_rad - k * TWO_PI_P1) - k * TWO_PI_P2) - k * TWO_PI_P3;
+    /* k may be off by one near the boundaries */
+    if (r >= PI_F) r -= 2.0f * PI_F;
+    else if (r < -PI_F) r += 2.0f * PI_F;
+    return r;
+}
+
+nsm_real nsm_from_f32_bits(uint32_t bits, int *ok)
+{
+    float f;
+    if ((bits & UINT32_C(0x7F800000)) == UINT32_C(0x7F800000)) { /* Inf or NaN */
+        if (ok != NULL) *ok = 0;
+        return 0.0f;
+    }
+    memcpy(&f, &bits, sizeof f);
+    return f;
+}
+
+uint32_t nsm_to_f32_bits(nsm_real x) { return f32_bits(x); }
+
+int32_t nsm_to_scaled_int(nsm_real x, nsm_real inv_lsb, int32_t lo, int32_t hi)
+{
+    float r = roundf(x * inv_lsb);
+    int32_t i;
+    if (!(r == r)) i = 0; /* NaN */
+    else if (r >= 2147483648.0f) i = INT32_MAX;
+    else if (r < -2147483648.0f) i = INT32_MIN;
+    else i = (int32_t)r; /* in [-2^31, 2^31): exact, defined conversion */
+    return i < lo ? lo : (i > hi ? hi : i);
+}
+
+int nsm_is_finite(nsm_real x) { return (f32_bits(x) & UINT32_C(0x7F800000)) != UINT32_C(0x7F800000); }
+
+nsm_real nsm_from_float(float f) { return f; }
+
+float nsm_to_float(nsm_real x) { return x; }
+
+#endif

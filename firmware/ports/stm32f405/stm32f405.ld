@@ -1,0 +1,83 @@
+/*
+ * Linker script of the STM32F405xG controller board.
+ *   FLASH 1 MiB at 0x08000000 (vector table first; aliased at 0 on boot)
+ *   SRAM  128 KiB at 0x20000000 (SRAM1 112 KiB + SRAM2 16 KiB, contiguous): .data, .bss
+ *   CCM   64 KiB at 0x10000000 (core-coupled, no DMA): the main stack (bottom), .ccm_bss
+ * No heap: nothing in firmware/ allocates, and _sbrk is not provided, so a
+ * stray malloc fails to link.
+ */
+ENTRY(Reset_Handler)
+
+MEMORY
+{
+    FLASH (rx)  : ORIGIN = 0x08000000, LENGTH = 1024K
+    SRAM  (rwx) : ORIGIN = 0x20000000, LENGTH = 128K
+    CCM   (rw)  : ORIGIN = 0x10000000, LENGTH = 64K
+}
+
+/* Main stack (MSP) size; every interrupt nests on it. The `stack` target of
+ * port.mk checks the computed worst case against it. */
+__stack_size = DEFINED(__stack_size) ? __stack_size : 8K;
+
+SECTIONS
+{
+    .isr_vector : ALIGN(512)
+    {
+        KEEP(*(.isr_vector))
+    } > FLASH
+
+    .text :
+    {
+        *(.text .text.*)
+        *(.rodata .rodata.*)
+        . = ALIGN(4);
+    } > FLASH
+
+    .ARM.extab : { *(.ARM.extab* .gnu.linkonce.armextab.*) } > FLASH
+    .ARM.exidx :
+    {
+        __exidx_start = .;
+        *(.ARM.exidx* .gnu.linkonce.armexidx.*)
+        __exidx_end = .;
+    } > FLASH
+
+    .data : ALIGN(4)
+    {
+        _sdata = .;
+        *(.data .data.*)
+        . = ALIGN(4);
+        _edata = .;
+    } > SRAM AT > FLASH
+    _sidata = LOADADDR(.data);
+
+    .bss (NOLOAD) : ALIGN(4)
+    {
+        _sbss = .;
+        *(.bss .bss.*)
+        *(COMMON)
+        . = ALIGN(4);
+        _ebss = .;
+    } > SRAM
+
+    /* The stack takes the bottom of CCM: an overflow runs into the reserved
+     * space below 0x10000000 and bus-faults (then locks up, and the IWDG
+     * resets the board) instead of silently overwriting state. */
+    .stack (NOLOAD) : ALIGN(8)
+    {
+        _sstack = .;
+        . += __stack_size;
+        _estack = .;
+    } > CCM
+
+    .ccm_bss (NOLOAD) : ALIGN(8)
+    {
+        _sccm_bss = .;
+        *(.ccm_bss .ccm_bss.*)
+        . = ALIGN(8);
+        _eccm_bss = .;
+    } > CCM
+
+    ASSERT(_sstack == ORIGIN(CCM), "the stack must start at the bottom of CCM")
+
+    /DISCARD/ : { *(.note.GNU-stack) *(.gnu_debuglink) }
+}

@@ -1,0 +1,509 @@
+"""Emulated ODrive-like motor drives as CAN nodes on any python-can bus.
+
+Each :class:`Drive` speaks the "CAN Simple" subset in the project's DBC
+(:mod:`sim.protocol`): it receives ``Set_Axis_State``, ``Set_Controller_Mode``,
+``Set_Input_Torque``, ``Estop`` and ``Clear_Errors`` and sends ``Heartbeat``
+(every ``heartbeat_ms``) and ``Get_Encoder_Estimates`` (every ``encoder_ms``;
+also on a remote-frame request, like ODrive).
+
+Time is always passed in (``now_s``); nothing here reads a clock, so the same
+code runs in simulated time (deterministic, the caller advances 1 ms at a time)
+and in real time (:func:`sim.plant.run_realtime`). Sent frames carry
+``timestamp = now_s + timestamp_offset_s``; a python-can ``virtual`` bus keeps
+that timestamp only if the *sending* bus was opened with
+``preserve_timestamps=True`` (otherwise it stamps wall-clock time).
+
+State machine (see ``docs/plant.md`` for the full table):
+
+- boot: ``IDLE``, no error, control mode ``default_control_mode``.
+- ``Set_Axis_State(CLOSED_LOOP_CONTROL)``: enters closed loop only if there is
+  no error and the control mode is ``TORQUE_CONTROL``; a wrong control mode
+  sets ``INVALID_STATE`` (as ODrive does for a state it cannot enter).
+  Any other requested state except ``IDLE`` sets ``INVALID_STATE`` and goes
+  ``IDLE`` (calibration and the other procedures are not emulated).
+- ``Set_Input_Torque``: stored; applied, clamped to ``torque_limit_Nm``, only
+  in closed loop. It feeds the command watchdog.
+- watchdog: in closed loop, more than ``watchdog_ms`` without a
+  ``Set_Input_Torque`` sets ``WATCHDOG_TIMER_EXPIRED`` and goes ``IDLE``.
+- ``Estop``: sets ``ESTOP_REQUESTED`` and goes ``IDLE``; ``Clear_Errors``
+  clears all error bits (the state stays ``IDLE``).
+- Every state change zeroes the stored input torque, so a drive never resumes
+  on a torque commanded before it was last disarmed.
+
+Bad frames never raise: each is counted in :attr:`Drive.counters` (or
+:attr:`DrivePair.counters` for frames no drive owns) and dropped.
+
+Encoder and velocity estimate: the joint angle is converted to turns and
+quantised to ``cpr`` counts per turn (``floor``, as an incremental count).
+The drive's position and velocity estimates come from ODrive's encoder PLL
+(``encoder.cpp``), run at ``pll_rate_hz`` (ODrive: 8 kHz) on encoder samples
+interpolated linearly between the 1 ms plant samples::
+
+    pos += dt * vel                       # predict
+    delta = count - floor(pos)            # discrete phase detector [counts]
+    pos += dt * kp * delta                # kp = 2 * bandwidth
+    vel += dt * ki * delta                # ki = kp**2 / 4 (critically damped)
+    if |vel| < 0.5 * dt * ki: vel = 0     # ODrive's zero-velocity snap
+
+``cpr=None`` gives an ideal encoder (no quantisation, continuous phase
+detector, no snap); ``pll_bandwidth_rad_s=None`` reports the (quantised)
+position and the plant's true velocity, bypassing the PLL.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections import Counter
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import can
+
+from sim import protocol as P
+
+TWO_PI = 2.0 * math.pi
+_EPS_S = 1e-9  # tolerance on time comparisons (sums of 1 ms steps)
+
+_ENC = struct.Struct(P.FAST_CODECS["Get_Encoder_Estimates"].fmt)
+_HB = struct.Struct(P.FAST_CODECS["Heartbeat"].fmt)
+_TORQUE = struct.Struct(P.FAST_CODECS["Set_Input_Torque"].fmt)
+_STATE = struct.Struct(P.FAST_CODECS["Set_Axis_State"].fmt)
+_MODE = struct.Struct(P.FAST_CODECS["Set_Controller_Mode"].fmt)
+
+_VALID_CONTROL_MODES = (P.VOLTAGE_CONTROL, P.TORQUE_CONTROL, P.VELOCITY_CONTROL, P.POSITION_CONTROL)
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    """Configuration of one emulated drive.
+
+    :param torque_limit_Nm: output clamp; not from the paper (a guess that
+        holds the arm in the vertical plane with margin).
+    :param watchdog_ms: command watchdog; ``None`` disables it.
+    :param heartbeat_ms: Heartbeat period.
+    :param encoder_ms: Get_Encoder_Estimates period.
+    :param cpr: encoder counts per turn; ``None`` is an ideal encoder.
+    :param pll_bandwidth_rad_s: encoder PLL bandwidth (ODrive default 1000);
+        ``None`` bypasses the PLL (position = measurement, velocity = true).
+    :param pll_rate_hz: rate of the PLL inside the drive (ODrive: 8 kHz).
+    :param default_control_mode: control mode at boot. ODrive boots in
+        ``POSITION_CONTROL``, so the controller must send
+        ``Set_Controller_Mode(TORQUE_CONTROL)`` before closed loop; pass
+        ``TORQUE_CONTROL`` to model a drive configured that way.
+    """
+
+    torque_limit_Nm: float = 60.0
+    watchdog_ms: float | None = 10.0
+    heartbeat_ms: float = 10.0
+    encoder_ms: float = 1.0
+    cpr: int | None = 2**16
+    pll_bandwidth_rad_s: float | None = 1000.0
+    pll_rate_hz: float = 8000.0
+    default_control_mode: int = P.POSITION_CONTROL
+
+    def __post_init__(self) -> None:
+        if self.torque_limit_Nm < 0.0:
+            raise ValueError("torque_limit_Nm must be >= 0")
+        if self.cpr is not None and self.cpr < 1:
+            raise ValueError("cpr must be >= 1 or None")
+        if self.heartbeat_ms <= 0.0 or self.encoder_ms <= 0.0:
+            raise ValueError("periods must be > 0")
+        if self.pll_bandwidth_rad_s is not None:
+            kp_dt = 2.0 * self.pll_bandwidth_rad_s / self.pll_rate_hz
+            # Discrete PLL poles: z^2 - (2 - kp dt - ki dt^2) z + (1 - kp dt) = 0
+            # (continuous detector). Require both inside the unit circle.
+            ki_dt2 = 0.25 * kp_dt * kp_dt
+            if not (0.0 < kp_dt < 2.0 and 0.0 < ki_dt2 < 4.0 - 2.0 * kp_dt):
+                raise ValueError("PLL unstable: lower pll_bandwidth_rad_s or raise pll_rate_hz")
+
+
+class Drive:
+    """One emulated ODrive axis (CAN node ``axis_id``).
+
+    Use it alone with its own ``bus`` (:meth:`step` drains the bus), or through
+    :class:`DrivePair`, which drains one bus and calls :meth:`handle_frame`,
+    :meth:`update` and :meth:`emit` of both drives.
+    """
+
+    def __init__(self, axis_id: int, bus: can.BusABC | None, config: DriveConfig = DriveConfig()) -> None:
+        if axis_id not in P.AXES:
+            raise ValueError(f"axis_id must be one of {P.AXES}")
+        self.axis_id = axis_id
+        self.bus = bus
+        self.config = config
+        #: Added to now_s in the timestamps of sent frames.
+        self.timestamp_offset_s = 0.0
+        #: Per-reason counters of dropped frames and of events (see docs/plant.md).
+        self.counters: Counter[str] = Counter()
+
+        cmds = P.cmd_ids()
+        base = axis_id << P.CMD_BITS
+        self.id_heartbeat = base | cmds["Heartbeat"]
+        self.id_encoder = base | cmds["Get_Encoder_Estimates"]
+        self._lengths = {cmd: P.axis_message(axis_id, name).length for name, cmd in cmds.items()}
+        self._handlers: dict[int, Callable[[bytes, float], None]] = {
+            cmds["Set_Axis_State"]: self._on_set_axis_state,
+            cmds["Set_Controller_Mode"]: self._on_set_controller_mode,
+            cmds["Set_Input_Torque"]: self._on_set_input_torque,
+            cmds["Estop"]: self._on_estop,
+            cmds["Clear_Errors"]: self._on_clear_errors,
+        }
+        self._rtr = {cmds["Heartbeat"]: self._heartbeat_msg, cmds["Get_Encoder_Estimates"]: self._encoder_msg}
+
+        self._wd_s = None if config.watchdog_ms is None else config.watchdog_ms * 1e-3
+        self._hb_period_s = config.heartbeat_ms * 1e-3
+        self._enc_period_s = config.encoder_ms * 1e-3
+        self._cpr = config.cpr
+        if config.pll_bandwidth_rad_s is not None:
+            self._kp = 2.0 * config.pll_bandwidth_rad_s
+            self._ki = 0.25 * self._kp * self._kp
+        self.reset()
+
+    # --- lifecycle --------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Power-on state: IDLE, no error, default control mode, encoder unknown."""
+        self.axis_state = P.IDLE
+        self.axis_error = P.AXIS_ERROR_NONE
+        self.control_mode = self.config.default_control_mode
+        self.input_mode = P.INPUT_MODE_PASSTHROUGH
+        self.input_torque_Nm = 0.0
+        self.last_torque_cmd_s = -math.inf
+        #: True when the last applied command exceeded the torque limit.
+        self.torque_saturated = False
+        #: Raw encoder count (None before the first update).
+        self.count: int | None = None
+        self.pos_estimate_turns = 0.0
+        self.vel_estimate_turns_s = 0.0
+        self._pll_pos = 0.0  # [counts] (or turns when cpr is None)
+        self._pll_vel = 0.0
+        self._last_turns: float | None = None
+        self._last_update_s: float | None = None
+        self._next_hb_s: float | None = None
+        self._next_enc_s: float | None = None
+        self.counters.clear()
+
+    # --- outputs ----------------------------------------------------------------
+
+    @property
+    def closed_loop(self) -> bool:
+        """True in CLOSED_LOOP_CONTROL."""
+        return self.axis_state == P.CLOSED_LOOP_CONTROL
+
+    @property
+    def torque_Nm(self) -> float:
+        """Torque the motor applies to the plant: 0 unless in closed loop."""
+        if self.axis_state != P.CLOSED_LOOP_CONTROL:
+            return 0.0
+        lim = self.config.torque_limit_Nm
+        t = self.input_torque_Nm
+        return lim if t > lim else (max(t, -lim))
+
+    # --- state machine ----------------------------------------------------------
+
+    def _set_state(self, state: int) -> None:
+        if state != self.axis_state:
+            self.input_torque_Nm = 0.0
+            self.torque_saturated = False
+            self.axis_state = state
+
+    def _fault(self, error_bits: int) -> None:
+        self.axis_error |= error_bits
+        self._set_state(P.IDLE)
+
+    def _on_set_axis_state(self, data: bytes, now_s: float) -> None:
+        (requested,) = _STATE.unpack(data)
+        if requested == P.IDLE:
+            self._set_state(P.IDLE)
+        elif requested == P.CLOSED_LOOP_CONTROL:
+            if self.axis_state == P.CLOSED_LOOP_CONTROL:
+                return
+            if self.axis_error:
+                self.counters["closed_loop_refused_error"] += 1
+            elif self.control_mode != P.TORQUE_CONTROL:
+                self.counters["closed_loop_refused_mode"] += 1
+                self._fault(P.INVALID_STATE)
+            else:
+                self._set_state(P.CLOSED_LOOP_CONTROL)
+                self.last_torque_cmd_s = now_s  # entering closed loop feeds the watchdog
+        else:
+            self.counters["unsupported_state"] += 1
+            self._fault(P.INVALID_STATE)
+
+    def _on_set_controller_mode(self, data: bytes, now_s: float) -> None:
+        control_mode, input_mode = _MODE.unpack(data)
+        if control_mode not in _VALID_CONTROL_MODES:
+            self.counters["bad_control_mode"] += 1
+            return
+        self.control_mode = control_mode
+        self.input_mode = input_mode
+        if self.axis_state == P.CLOSED_LOOP_CONTROL and control_mode != P.TORQUE_CONTROL:
+            # Only torque control is emulated: leave closed loop visibly.
+            self._fault(P.INVALID_STATE)
+
+    def _on_set_input_torque(self, data: bytes, now_s: float) -> None:
+        (t,) = _TORQUE.unpack(data)
+        if not math.isfinite(t):
+            self.counters["nonfinite_torque"] += 1
+            return
+        self.input_torque_Nm = t
+        self.last_torque_cmd_s = now_s
+        self.torque_saturated = abs(t) > self.config.torque_limit_Nm
+
+    def _on_estop(self, data: bytes, now_s: float) -> None:
+        self._fault(P.ESTOP_REQUESTED)
+
+    def _on_clear_errors(self, data: bytes, now_s: float) -> None:
+        self.axis_error = P.AXIS_ERROR_NONE
+
+    def handle_frame(self, msg: can.Message, now_s: float) -> None:
+        """Process one frame addressed to this node (id ``axis_id << 5 | cmd``)."""
+        cmd = msg.arbitration_id & P.CMD_MASK
+        if msg.is_remote_frame:
+            make = self._rtr.get(cmd)
+            if make is None:
+                self.counters["unsupported_rtr"] += 1
+            else:
+                self._send(make(now_s))
+            return
+        handler = self._handlers.get(cmd)
+        if handler is None:
+            self.counters["unknown_cmd" if cmd not in self._lengths else "not_a_command"] += 1
+            return
+        data = bytes(msg.data)
+        if len(data) != self._lengths[cmd] or msg.dlc != self._lengths[cmd]:
+            self.counters["wrong_dlc"] += 1
+            return
+        self.counters["rx_ok"] += 1
+        handler(data, now_s)
+
+    # --- periodic update ----------------------------------------------------------
+
+    def update(self, q_rad: float, qd_rad_s: float, now_s: float) -> None:
+        """Run the watchdog and the encoder/PLL for the joint state at ``now_s``."""
+        if (
+            self._wd_s is not None
+            and self.axis_state == P.CLOSED_LOOP_CONTROL
+            and now_s - self.last_torque_cmd_s > self._wd_s + _EPS_S
+        ):
+            self.counters["watchdog_expired"] += 1
+            self._fault(P.WATCHDOG_TIMER_EXPIRED)
+        self._update_encoder(q_rad / TWO_PI, qd_rad_s / TWO_PI, now_s)
+
+    def _update_encoder(self, turns: float, vel_turns_s: float, now_s: float) -> None:
+        cpr = self._cpr
+        count = 0
+        if cpr is not None:
+            count = math.floor(turns * cpr)
+            self.count = count
+            meas = count / cpr
+        else:
+            meas = turns
+        last_turns, last_s = self._last_turns, self._last_update_s
+        self._last_turns, self._last_update_s = turns, now_s
+        if self.config.pll_bandwidth_rad_s is None:
+            self.pos_estimate_turns = meas
+            self.vel_estimate_turns_s = vel_turns_s
+            return
+        if last_turns is None or last_s is None:
+            # First sample: lock the PLL onto it at rest.
+            self._pll_pos = float(count) if cpr is not None else meas
+            self._pll_vel = 0.0
+        else:
+            self._run_pll(last_turns, turns, now_s - last_s)
+        scale = 1.0 / cpr if cpr is not None else 1.0
+        self.pos_estimate_turns = self._pll_pos * scale
+        self.vel_estimate_turns_s = self._pll_vel * scale
+
+    def _run_pll(self, t0_turns: float, t1_turns: float, span_s: float) -> None:
+        """Advance the PLL over ``span_s`` on samples interpolated from t0 to t1."""
+        n = max(1, round(span_s * self.config.pll_rate_hz))
+        dt = span_s / n
+        kp_dt, ki_dt = self._kp * dt, self._ki * dt
+        pos, vel = self._pll_pos, self._pll_vel
+        cpr = self._cpr
+        if cpr is not None:  # ODrive: in counts, floor phase detector, zero snap
+            floor = math.floor
+            snap = 0.5 * ki_dt
+            c0, dc = t0_turns * cpr, (t1_turns - t0_turns) * cpr / n
+            for i in range(1, n + 1):
+                pos += dt * vel
+                delta = float(floor(c0 + i * dc) - floor(pos))
+                pos += kp_dt * delta
+                vel += ki_dt * delta
+                if -snap < vel < snap:
+                    vel = 0.0
+        else:  # ideal encoder: continuous phase detector, in turns
+            d = (t1_turns - t0_turns) / n
+            for i in range(1, n + 1):
+                pos += dt * vel
+                delta = t0_turns + i * d - pos
+                pos += kp_dt * delta
+                vel += ki_dt * delta
+        self._pll_pos, self._pll_vel = pos, vel
+
+    # --- transmit ---------------------------------------------------------------
+
+    def _encoder_msg(self, now_s: float) -> can.Message:
+        return can.Message(
+            arbitration_id=self.id_encoder,
+            data=_ENC.pack(self.pos_estimate_turns, self.vel_estimate_turns_s),
+            is_extended_id=False,
+            timestamp=now_s + self.timestamp_offset_s,
+        )
+
+    def _heartbeat_msg(self, now_s: float) -> can.Message:
+        return can.Message(
+            arbitration_id=self.id_heartbeat,
+            data=_HB.pack(self.axis_error & 0xFFFFFFFF, self.axis_state, 0, 0),
+            is_extended_id=False,
+            timestamp=now_s + self.timestamp_offset_s,
+        )
+
+    def _send(self, msg: can.Message) -> None:
+        if self.bus is None:
+            return
+        try:
+            self.bus.send(msg)
+            self.counters["tx"] += 1
+        except (can.CanError, OSError, ValueError):
+            self.counters["tx_error"] += 1
+
+    def emit(self, now_s: float) -> None:
+        """Send the periodic frames due at ``now_s`` (heartbeat first)."""
+        if self._next_hb_s is None or self._next_enc_s is None:
+            self._next_hb_s = self._next_enc_s = now_s
+        if now_s + _EPS_S >= self._next_hb_s:
+            self._send(self._heartbeat_msg(now_s))
+            self._next_hb_s = _advance(self._next_hb_s, self._hb_period_s, now_s)
+        if now_s + _EPS_S >= self._next_enc_s:
+            self._send(self._encoder_msg(now_s))
+            self._next_enc_s = _advance(self._next_enc_s, self._enc_period_s, now_s)
+
+    def step(self, q_rad: float, qd_rad_s: float, now_s: float, max_rx: int = 256) -> float:
+        """Standalone use: drain own bus, update, emit; returns :attr:`torque_Nm`."""
+        if self.bus is not None:
+            for _ in range(max_rx):
+                msg = self.bus.recv(0.0)
+                if msg is None:
+                    break
+                if (
+                    _is_plain_std_frame(msg, self.counters)
+                    and msg.arbitration_id >> P.CMD_BITS == self.axis_id
+                ):
+                    self.handle_frame(msg, now_s)
+                elif not msg.is_error_frame:
+                    self.counters["foreign_id"] += 1
+        self.update(q_rad, qd_rad_s, now_s)
+        self.emit(now_s)
+        return self.torque_Nm
+
+
+def _advance(due_s: float, period_s: float, now_s: float) -> float:
+    """Next due time: keep the grid, but re-anchor after a gap longer than a period."""
+    nxt = due_s + period_s
+    if nxt + _EPS_S <= now_s:
+        nxt = now_s + period_s
+    return nxt
+
+
+def _is_plain_std_frame(msg: can.Message, counters: Counter[str]) -> bool:
+    """True for a classic 11-bit frame; counts (and rejects) the other kinds."""
+    if msg.is_error_frame:
+        counters["error_frame"] += 1
+        return False
+    if msg.is_extended_id:
+        counters["extended_id"] += 1
+        return False
+    if msg.is_fd:
+        counters["fd_frame"] += 1
+        return False
+    return True
+
+
+class DrivePair:
+    """Both drives (nodes 1 and 2) on one python-can bus object.
+
+    Cheaper than two :class:`Drive` objects with a bus each: every received
+    frame is read once and dispatched by node id.
+
+    :param bus: any python-can bus (tests: ``virtual``).
+    :param configs: per-axis :class:`DriveConfig`; default torque limits
+        (60, 20) N m.
+    """
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        configs: Sequence[DriveConfig] | None = None,
+    ) -> None:
+        if configs is None:
+            configs = (DriveConfig(torque_limit_Nm=60.0), DriveConfig(torque_limit_Nm=20.0))
+        if len(configs) != 2:
+            raise ValueError("need two DriveConfig")
+        self.bus = bus
+        self.drives = (Drive(1, bus, configs[0]), Drive(2, bus, configs[1]))
+        #: Frames no drive owns, by reason (foreign_id, extended_id, error_frame, fd_frame).
+        self.counters: Counter[str] = Counter()
+        self.max_rx_per_step = 256
+
+    def __getitem__(self, axis_id: int) -> Drive:
+        """Drive by axis id (1 or 2)."""
+        return self.drives[axis_id - 1]
+
+    @property
+    def timestamp_offset_s(self) -> float:
+        """Offset added to now_s in sent frames' timestamps."""
+        return self.drives[0].timestamp_offset_s
+
+    @timestamp_offset_s.setter
+    def timestamp_offset_s(self, v: float) -> None:
+        for d in self.drives:
+            d.timestamp_offset_s = v
+
+    @property
+    def torque_Nm(self) -> tuple[float, float]:
+        """Torques both motors apply now."""
+        return self.drives[0].torque_Nm, self.drives[1].torque_Nm
+
+    def reset(self) -> None:
+        """Power-cycle both drives."""
+        for d in self.drives:
+            d.reset()
+        self.counters.clear()
+
+    def poll(self, now_s: float) -> int:
+        """Drain the bus and dispatch frames; returns the number of frames read."""
+        d1, d2 = self.drives
+        recv = self.bus.recv
+        counters = self.counters
+        n = 0
+        for n in range(1, self.max_rx_per_step + 1):
+            msg = recv(0.0)
+            if msg is None:
+                return n - 1
+            if not _is_plain_std_frame(msg, counters):
+                continue
+            node = msg.arbitration_id >> P.CMD_BITS
+            if node == 1:
+                d1.handle_frame(msg, now_s)
+            elif node == 2:
+                d2.handle_frame(msg, now_s)
+            else:
+                counters["foreign_id"] += 1
+        counters["rx_backlog"] += 1
+        return n
+
+    def step(self, q_rad: Sequence[float], qd_rad_s: Sequence[float], now_s: float) -> tuple[float, float]:
+        """Process received frames, run watchdogs and encoders, emit due frames.
+
+        :returns: the motor torques ``(tau1_Nm, tau2_Nm)`` to apply from now_s.
+        """
+        self.poll(now_s)
+        d1, d2 = self.drives
+        d1.update(q_rad[0], qd_rad_s[0], now_s)
+        d2.update(q_rad[1], qd_rad_s[1], now_s)
+        d1.emit(now_s)
+        d2.emit(now_s)
+        return d1.torque_Nm, d2.torque_Nm

@@ -1,0 +1,156 @@
+"""The plant: the pymunk arm coupled to the two emulated drives on a CAN bus.
+
+One :meth:`Plant.step_1ms` at simulated time ``t``:
+
+1. the drives process every frame received since the last step (commands
+   take effect at ``t``), run their watchdogs, sample the encoders at the
+   arm's state ``q(t)`` and send the frames due at ``t``;
+2. the arm advances from ``t`` to ``t + 1 ms`` with the drives' torques held.
+
+So a controller that answers the encoder frame of ``t`` before the next step
+has its torque applied over ``[t + 1 ms, t + 2 ms)``: one sample of transport
+delay, as on the real bus with a 1 kHz controller.
+
+Simulated time: call :meth:`Plant.step_1ms` in a loop (lockstep with the
+controller; deterministic). Real time: :func:`run_realtime`.
+"""
+
+from __future__ import annotations
+
+import math
+import statistics
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import can
+
+from sim.arm import Arm
+from sim.drive import DriveConfig, DrivePair
+from sim.model import TABLE1, ArmParams
+
+
+class Plant:
+    """Arm + :class:`~sim.drive.DrivePair` on ``bus``.
+
+    :param bus: python-can bus the drives use (for simulated timestamps on a
+        ``virtual`` bus, open it with ``preserve_timestamps=True``).
+    :param params: arm parameters (Table 1 defaults).
+    :param q0_rad: initial joint angles (at rest).
+    :param drive_configs: per-axis drive configuration.
+    :param arm: an existing :class:`~sim.arm.Arm` to use instead of a new one.
+    :param dt_s: plant step (1 ms).
+    """
+
+    def __init__(
+        self,
+        bus: can.BusABC,
+        params: ArmParams = TABLE1,
+        q0_rad: Sequence[float] = (0.0, 0.0),
+        drive_configs: Sequence[DriveConfig] | None = None,
+        arm: Arm | None = None,
+        dt_s: float = 1e-3,
+    ) -> None:
+        self.arm = arm if arm is not None else Arm(params, q0_rad=q0_rad)
+        self.drives = DrivePair(bus, drive_configs)
+        self.dt_s = dt_s
+        self.steps = 0
+        self.tau_Nm: tuple[float, float] = (0.0, 0.0)
+
+    @property
+    def t_s(self) -> float:
+        """Simulated time [s] (step count times dt, no accumulated rounding)."""
+        return self.steps * self.dt_s
+
+    def step_1ms(self) -> None:
+        """Drives at t (commands in, encoders out), then the arm from t to t + dt."""
+        q1, q2, w1, w2 = self.arm.state()
+        self.tau_Nm = self.drives.step((q1, q2), (w1, w2), self.t_s)
+        self.arm.step(self.tau_Nm, self.dt_s)
+        self.steps += 1
+
+    def run(self, duration_s: float, on_step: Callable[[Plant], None] | None = None) -> None:
+        """Simulated time: ``duration_s / dt_s`` steps, ``on_step(plant)`` after each."""
+        for _ in range(round(duration_s / self.dt_s)):
+            self.step_1ms()
+            if on_step is not None:
+                on_step(self)
+
+
+@dataclass
+class RealtimeStats:
+    """Timing of a :func:`run_realtime` run. Lateness = wall time past a tick's deadline."""
+
+    ticks: int = 0
+    late_ticks: int = 0  # ticks started more than late_threshold_s after their deadline
+    resyncs: int = 0  # times the loop fell more than max_lag_s behind and skipped ahead
+    skipped_ticks: int = 0
+    max_lateness_s: float = 0.0
+    mean_lateness_s: float = 0.0
+    p99_lateness_s: float = 0.0
+    max_step_cost_s: float = 0.0
+    mean_step_cost_s: float = 0.0
+    lateness_s: list[float] = field(default_factory=list, repr=False)
+
+
+def run_realtime(
+    plant: Plant,
+    duration_s: float,
+    on_tick: Callable[[Plant], None] | None = None,
+    late_threshold_s: float = 0.5e-3,
+    max_lag_s: float = 20e-3,
+    stamp_wall_clock: bool = True,
+) -> RealtimeStats:
+    """Step ``plant`` at 1/dt_s wall clock (``time.monotonic``, sleeping between ticks).
+
+    Tick ``k`` is due at ``start + k dt``. When the loop is late it runs the
+    missed ticks back to back (simulated time keeps up with wall time); when it
+    is more than ``max_lag_s`` behind it skips ahead (a *resync*; simulated time
+    then lags wall time by the skipped ticks, counted in ``skipped_ticks``).
+    With ``stamp_wall_clock`` the drives' frames carry ``time.time()``-based
+    timestamps (epoch at simulated t = 0 plus simulated time).
+
+    ``on_tick(plant)`` runs after every step (e.g. to record).
+    """
+    dt = plant.dt_s
+    n = round(duration_s / dt)
+    if stamp_wall_clock:
+        plant.drives.timestamp_offset_s = time.time() - plant.t_s
+    stats = RealtimeStats()
+    lat: list[float] = []
+    costs: list[float] = []
+    start = time.monotonic()
+    k = 0
+    while k < n:
+        deadline = start + k * dt
+        now = time.monotonic()
+        if now < deadline:
+            time.sleep(deadline - now)
+            now = time.monotonic()
+        late = now - deadline
+        if late > max_lag_s:
+            skip = int(late / dt)
+            start += skip * dt  # shift the schedule: simulated time slips
+            stats.resyncs += 1
+            stats.skipped_ticks += skip
+            if stamp_wall_clock:
+                plant.drives.timestamp_offset_s += skip * dt
+            late -= skip * dt
+        lat.append(late)
+        if late > late_threshold_s:
+            stats.late_ticks += 1
+        plant.step_1ms()
+        if on_tick is not None:
+            on_tick(plant)
+        costs.append(time.monotonic() - now)
+        k += 1
+    stats.ticks = n
+    if lat:
+        stats.lateness_s = lat
+        stats.max_lateness_s = max(lat)
+        stats.mean_lateness_s = statistics.fmean(lat)
+        srt = sorted(lat)
+        stats.p99_lateness_s = srt[min(len(srt) - 1, math.ceil(0.99 * len(srt)) - 1)]
+        stats.max_step_cost_s = max(costs)
+        stats.mean_step_cost_s = statistics.fmean(costs)
+    return stats

@@ -1,0 +1,88 @@
+/* Closed-loop experiment runner for tests and tuning (see closed_loop.h). */
+#include "closed_loop.h"
+#include "nsm_err.h"
+#include "test_util.h"
+
+#include <math.h>
+
+void cl_default(cl_scenario *s, nsm_preset preset)
+{
+    nsm_ctrl_preset(preset, &s->cfg);
+    arm_model_table1(&s->arm);
+    s->offset_m[0] = 0.05;
+    s->offset_m[1] = 0.0;
+    s->duration_s = 5.0;
+    s->metric_from_s = 1.0;
+    s->cpr = 0;
+}
+
+void cl_set_uncertainty(cl_scenario *s, double k)
+{
+    s->cfg.geom_est.l1_m = tu_r(k * 0.5);
+    s->cfg.geom_est.l2_m = tu_r(k * 0.35);
+}
+
+static double quantise(double q_rad, unsigned long cpr)
+{
+    if (cpr == 0) return q_rad;
+    double step = 2.0 * 3.14159265358979323846 / (double)cpr;
+    return floor(q_rad / step + 0.5) * step;
+}
+
+int cl_run(const cl_scenario *s, cl_result *r)
+{
+    static nsm_ctrl c; /* static: keeps the test's stack small; not re-entrant */
+    nsm_traj circle;
+    nsm_traj_paper_circle(&circle);
+    if (nsm_ctrl_init(&c, &s->cfg) != NSM_OK) return -1;
+
+    nsm_traj_sample ref;
+    nsm_traj_eval(&circle, 0, &ref);
+    double x0[2] = {nsm_acc_to_double(ref.x_m.v[0]) + s->offset_m[0], nsm_acc_to_double(ref.x_m.v[1]) + s->offset_m[1]};
+    arm_state st = {{0, 0}, {0, 0}};
+    if (!arm_model_ik(&s->arm, x0, st.q)) return -1;
+
+    long n = (long)(s->duration_s * 1000.0 + 0.5);
+    long n_from = (long)(s->metric_from_s * 1000.0 + 0.5);
+    double se_all = 0, se_after = 0, max_after = 0, prev_tau[2] = {0, 0};
+    double q_prev[2] = {quantise(st.q[0], s->cpr), quantise(st.q[1], s->cpr)};
+    *r = (cl_result){0};
+    for (long k = 0; k < n; k++) {
+        uint64_t t_us = (uint64_t)k * 1000u;
+        nsm_traj_eval(&circle, t_us, &ref);
+        /* tracking error of the true arm against the desired path */
+        double x[2];
+        arm_model_fk(&s->arm, st.q, x);
+        double ex = x[0] - nsm_acc_to_double(ref.x_m.v[0]), ey = x[1] - nsm_acc_to_double(ref.x_m.v[1]);
+        double e2 = ex * ex + ey * ey;
+        se_all += e2;
+        if (k >= n_from) {
+            se_after += e2;
+            if (sqrt(e2) > max_after) max_after = sqrt(e2);
+        }
+        /* measurement: ideal, or quantised angle with a backward-difference velocity */
+        nsm_meas m;
+        for (int i = 0; i < 2; i++) {
+            double qm = quantise(st.q[i], s->cpr);
+            double qdm = s->cpr ? (qm - q_prev[i]) / 1e-3 : st.qd[i];
+            q_prev[i] = qm;
+            m.q_rad.v[i] = nsm_acc_from_double(qm);
+            m.qd_rad_s.v[i] = tu_r(qdm);
+        }
+        nsm_ctrl_out out;
+        if (nsm_ctrl_step(&c, &m, &ref, 1000u, &out) != NSM_OK) r->ctrl_errors++;
+        if (out.flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2)) r->saturated_steps++;
+        double tau[2] = {tu_d(out.tau_Nm.v[0]), tu_d(out.tau_Nm.v[1])};
+        for (int i = 0; i < 2; i++) {
+            if (k > 0 && k >= n_from) r->tv_Nm_s[i] += fabs(tau[i] - prev_tau[i]);
+            prev_tau[i] = tau[i];
+            if (fabs(tau[i]) > r->peak_tau_Nm[i]) r->peak_tau_Nm[i] = fabs(tau[i]);
+        }
+        arm_model_step(&s->arm, &st, tau, 1e-3, 4);
+    }
+    r->rms_all_m = sqrt(se_all / (double)n);
+    r->rms_after_m = n > n_from ? sqrt(se_after / (double)(n - n_from)) : 0.0;
+    r->max_after_m = max_after;
+    for (int i = 0; i < 2; i++) r->tv_Nm_s[i] /= (s->duration_s - s->metric_from_s);
+    return 0;
+}

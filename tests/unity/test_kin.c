@@ -1,0 +1,194 @@
+/* Unity tests of the 2-link kinematics against independent computations. */
+#include <math.h>
+
+#include "nsm_err.h"
+#include "nsm_kin.h"
+#include "test_util.h"
+#include "unity.h"
+
+void setUp(void) {}
+void tearDown(void) {}
+
+static const double L1 = 0.5, L2 = 0.35;
+static nsm_geom geom(double k)
+{
+    nsm_geom g = {tu_r(k * L1), tu_r(k * L2)};
+    return g;
+}
+
+static void jac_at(double k, double q1, double q2, nsm_mat2 *j)
+{
+    nsm_geom g = geom(k);
+    nsm_wvec2 q = {{nsm_acc_from_double(q1), nsm_acc_from_double(q2)}};
+    nsm_trig t;
+    nsm_kin_trig(&q, &t);
+    nsm_kin_jacobian(&g, &t, j);
+}
+
+static void test_kin_fk_matches_direct_formula_over_workspace(void)
+{
+    nsm_geom g = geom(1.0);
+    double worst = 0;
+    for (int a = -20; a <= 20; a++) {
+        for (int b = -20; b <= 20; b++) {
+            double q1 = a * 0.157, q2 = b * 0.157;
+            nsm_wvec2 q = {{nsm_acc_from_double(q1), nsm_acc_from_double(q2)}}, x;
+            nsm_trig t;
+            nsm_kin_trig(&q, &t);
+            nsm_kin_fk(&g, &t, &x);
+            double ex = L1 * cos(q1) + L2 * cos(q1 + q2), ey = L1 * sin(q1) + L2 * sin(q1 + q2);
+            worst = fmax(worst, fmax(fabs(nsm_acc_to_double(x.v[0]) - ex), fabs(nsm_acc_to_double(x.v[1]) - ey)));
+        }
+    }
+    TU_ASSERT_BELOW(worst, TU_TOL(1e-6, 2e-6)); /* wide FK: sub-micrometre in both builds */
+}
+
+static void test_kin_jacobian_matches_finite_differences_of_fk(void)
+{
+    const double h = 1e-6;
+    double worst = 0;
+    for (int a = 0; a < 12; a++) {
+        for (int b = 1; b < 12; b++) {
+            double q[2] = {-3.0 + a * 0.5, -2.9 + b * 0.5};
+            nsm_mat2 j;
+            jac_at(1.0, q[0], q[1], &j);
+            for (int col = 0; col < 2; col++) {
+                double qp[2] = {q[0], q[1]}, qm[2] = {q[0], q[1]};
+                qp[col] += h;
+                qm[col] -= h;
+                double dx = (L1 * cos(qp[0]) + L2 * cos(qp[0] + qp[1]) - L1 * cos(qm[0]) - L2 * cos(qm[0] + qm[1])) / (2 * h);
+                double dy = (L1 * sin(qp[0]) + L2 * sin(qp[0] + qp[1]) - L1 * sin(qm[0]) - L2 * sin(qm[0] + qm[1])) / (2 * h);
+                worst = fmax(worst, fmax(fabs(tu_d(j.m[0][col]) - dx), fabs(tu_d(j.m[1][col]) - dy)));
+            }
+        }
+    }
+    TU_ASSERT_BELOW(worst, TU_TOL(1e-5, 1e-4));
+}
+
+static void test_kin_inverse_times_jacobian_is_identity(void)
+{
+    const double ks[3] = {0.1, 1.0, 1.9};
+    double worst = 0;
+    for (int kk = 0; kk < 3; kk++) {
+        nsm_geom g = geom(ks[kk]);
+        nsm_real det_min = tu_r(0.05 * ks[kk] * ks[kk] * L1 * L2);
+        for (int a = 0; a < 16; a++) {
+            for (int b = 0; b < 16; b++) {
+                double q2 = 0.2 + b * 0.17; /* stays away from the singularity */
+                nsm_wvec2 q = {{nsm_acc_from_double(-3.0 + a * 0.4), nsm_acc_from_double(q2)}};
+                nsm_trig t;
+                nsm_mat2 j, ji, p;
+                nsm_kin_trig(&q, &t);
+                nsm_kin_jacobian(&g, &t, &j);
+                TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_mat2_inv(&j, det_min, &ji));
+                nsm_mat2_mul(&j, &ji, &p);
+                for (int r = 0; r < 2; r++) {
+                    for (int c = 0; c < 2; c++) worst = fmax(worst, fabs(tu_d(p.m[r][c]) - (r == c ? 1.0 : 0.0)));
+                }
+            }
+        }
+    }
+    TU_ASSERT_BELOW(worst, TU_TOL(1e-5, 5e-3));
+}
+
+static void test_kin_inverse_guard_rejects_singular_and_keeps_output(void)
+{
+    nsm_mat2 j, ji = {{{tu_r(7), tu_r(7)}, {tu_r(7), tu_r(7)}}};
+    jac_at(1.0, 0.3, 0.01, &j); /* |sin q2| = 0.01 < 0.05 */
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_SINGULAR, nsm_mat2_inv(&j, tu_r(0.05 * L1 * L2), &ji));
+    TEST_ASSERT_EQUAL_DOUBLE(7.0, tu_d(ji.m[0][0]));
+    jac_at(1.0, 0.3, 0.0, &j); /* exactly singular */
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_SINGULAR, nsm_mat2_inv(&j, tu_r(1e-4), &ji));
+    jac_at(1.0, 0.3, 0.2, &j); /* sin q2 = 0.199 passes */
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_mat2_inv(&j, tu_r(0.05 * L1 * L2), &ji));
+}
+
+static void test_kin_jacobian_dot_matches_finite_differences(void)
+{
+    const double h = 1e-5;
+    double worst = 0;
+    nsm_geom g = geom(1.0);
+    for (int a = 0; a < 10; a++) {
+        double q[2] = {-2.0 + a * 0.45, 0.4 + a * 0.2}, qd[2] = {1.5 - a * 0.3, -0.8 + a * 0.25};
+        nsm_wvec2 qv = {{nsm_acc_from_double(q[0]), nsm_acc_from_double(q[1])}}, qdv = {{tu_r(qd[0]), tu_r(qd[1])}};
+        nsm_trig t;
+        nsm_mat2 jd, jp, jm;
+        nsm_kin_trig(&qv, &t);
+        nsm_kin_jacobian_dot(&g, &t, &qdv, &jd);
+        /* J along q(t) = q + qd t, in double from the closed form */
+        double s1p = sin(q[0] + qd[0] * h), s12p = sin(q[0] + q[1] + (qd[0] + qd[1]) * h);
+        double c1p = cos(q[0] + qd[0] * h), c12p = cos(q[0] + q[1] + (qd[0] + qd[1]) * h);
+        double s1m = sin(q[0] - qd[0] * h), s12m = sin(q[0] + q[1] - (qd[0] + qd[1]) * h);
+        double c1m = cos(q[0] - qd[0] * h), c12m = cos(q[0] + q[1] - (qd[0] + qd[1]) * h);
+        double e00 = (-(L1 * s1p + L2 * s12p) + (L1 * s1m + L2 * s12m)) / (2 * h);
+        double e01 = (-L2 * s12p + L2 * s12m) / (2 * h);
+        double e10 = ((L1 * c1p + L2 * c12p) - (L1 * c1m + L2 * c12m)) / (2 * h);
+        double e11 = (L2 * c12p - L2 * c12m) / (2 * h);
+        (void)jp;
+        (void)jm;
+        worst = fmax(worst, fmax(fmax(fabs(tu_d(jd.m[0][0]) - e00), fabs(tu_d(jd.m[0][1]) - e01)),
+                                 fmax(fabs(tu_d(jd.m[1][0]) - e10), fabs(tu_d(jd.m[1][1]) - e11))));
+    }
+    TU_ASSERT_BELOW(worst, TU_TOL(1e-4, 5e-4));
+}
+
+static void test_kin_inverse_dot_matches_finite_differences_of_inverse(void)
+{
+    const double h = 1e-4;
+    double worst = 0, scale = 0;
+    nsm_geom g = geom(1.0);
+    nsm_real det_min = tu_r(0.01 * L1 * L2);
+    for (int a = 0; a < 10; a++) {
+        double q[2] = {-1.5 + a * 0.3, 0.6 + a * 0.15}, qd[2] = {0.9 - a * 0.2, -0.5 + a * 0.12};
+        nsm_wvec2 qv = {{nsm_acc_from_double(q[0]), nsm_acc_from_double(q[1])}}, qdv = {{tu_r(qd[0]), tu_r(qd[1])}};
+        nsm_trig t;
+        nsm_mat2 j, ji, jd, jid;
+        nsm_kin_trig(&qv, &t);
+        nsm_kin_jacobian(&g, &t, &j);
+        nsm_kin_jacobian_dot(&g, &t, &qdv, &jd);
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_mat2_inv(&j, det_min, &ji));
+        nsm_kin_inv_dot(&ji, &jd, &jid);
+        /* closed-form inverse in double at q -+ qd h */
+        double inv[2][2][2];
+        for (int sgn = 0; sgn < 2; sgn++) {
+            double d = sgn ? -h : h, a1 = q[0] + qd[0] * d, a2 = q[1] + qd[1] * d;
+            double det = L1 * L2 * sin(a2);
+            inv[sgn][0][0] = L2 * cos(a1 + a2) / det;
+            inv[sgn][0][1] = L2 * sin(a1 + a2) / det;
+            inv[sgn][1][0] = -(L1 * cos(a1) + L2 * cos(a1 + a2)) / det;
+            inv[sgn][1][1] = -(L1 * sin(a1) + L2 * sin(a1 + a2)) / det;
+        }
+        for (int r = 0; r < 2; r++) {
+            for (int c = 0; c < 2; c++) {
+                double fd = (inv[0][r][c] - inv[1][r][c]) / (2 * h);
+                worst = fmax(worst, fabs(tu_d(jid.m[r][c]) - fd));
+                scale = fmax(scale, fabs(fd));
+            }
+        }
+    }
+    TU_ASSERT_ABOVE(scale, 1.0); /* the check is not vacuous */
+    TU_ASSERT_BELOW(worst, TU_TOL(1e-3, 2e-2) * scale);
+}
+
+static void test_kin_estimated_jacobian_scales_with_link_lengths(void)
+{
+    nsm_mat2 j, jh;
+    jac_at(1.0, 0.7, 1.1, &j);
+    jac_at(0.1, 0.7, 1.1, &jh);
+    for (int r = 0; r < 2; r++) {
+        for (int c = 0; c < 2; c++) TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-6, 1e-4), 0.1 * tu_d(j.m[r][c]), tu_d(jh.m[r][c]));
+    }
+}
+
+int main(void)
+{
+    UNITY_BEGIN();
+    RUN_TEST(test_kin_fk_matches_direct_formula_over_workspace);
+    RUN_TEST(test_kin_jacobian_matches_finite_differences_of_fk);
+    RUN_TEST(test_kin_inverse_times_jacobian_is_identity);
+    RUN_TEST(test_kin_inverse_guard_rejects_singular_and_keeps_output);
+    RUN_TEST(test_kin_jacobian_dot_matches_finite_differences);
+    RUN_TEST(test_kin_inverse_dot_matches_finite_differences_of_inverse);
+    RUN_TEST(test_kin_estimated_jacobian_scales_with_link_lengths);
+    return UNITY_END();
+}
