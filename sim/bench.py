@@ -7,9 +7,10 @@ Prints:
    samples of ``|q_pymunk - q_rk4|`` [rad], for the default substeps (and, with
    ``--sweep``, for several substep counts);
 2. energy drift of the free arm over 5 s (no torque, no friction);
-3. wall-clock cost per simulated millisecond: the arm alone, and the plant
-   (arm + both drives) on a python-can ``virtual`` bus with a minimal fake
-   controller on the other end (cost shown for the plant side and in total);
+3. wall-clock cost per simulated millisecond (best of 5 chunks): the arm
+   alone, and the plant (arm + both drives) on a python-can ``virtual`` bus
+   with a minimal fake controller on the other end (cost shown for the plant
+   side and in total), plus the machine's load average;
 4. with ``--realtime SECONDS``: tick lateness of :func:`sim.plant.run_realtime`.
 """
 
@@ -17,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import platform
 import struct
 import time
@@ -140,17 +142,31 @@ def energy_drift(
     return rk4, worst / scale
 
 
-def arm_cost_us_per_ms(substeps: int = DEFAULT_SUBSTEPS, n_ms: int = 5000, friction: bool = False) -> float:
-    """Wall-clock cost of :meth:`Arm.step` per simulated ms [us]."""
-    p = ArmParams(viscous_Nm_s_rad=(0.1, 0.1), coulomb_Nm=(0.2, 0.1)) if friction else ArmParams()
+def arm_cost_us_per_ms(
+    substeps: int = DEFAULT_SUBSTEPS, n_ms: int = 5000, friction: bool = False, chunks: int = 5
+) -> float:
+    """Wall-clock cost of :meth:`Arm.step` per simulated ms [us], best chunk of ``chunks``.
+
+    The best (least disturbed) chunk is reported, as ``timeit`` does: other
+    load on the machine only ever adds time.
+    """
+    p = (
+        ArmParams(gravity=False, viscous_Nm_s_rad=(0.1, 0.1), coulomb_Nm=(0.2, 0.1))
+        if friction
+        else HORIZONTAL
+    )
     arm = Arm(p, substeps=substeps, q0_rad=CHIRP_Q0_RAD)
     law = chirp_torque()
     rest = np.zeros(2)
-    taus = [law(i * 1e-3, rest, rest) for i in range(n_ms)]
-    t0 = time.perf_counter()
-    for tau in taus:
-        arm.step(tau)
-    return (time.perf_counter() - t0) / n_ms * 1e6
+    per = max(1, n_ms // chunks)
+    best = math.inf
+    for c in range(chunks):
+        taus = [law((c * per + i) * 1e-3, rest, rest) for i in range(per)]
+        t0 = time.perf_counter()
+        for tau in taus:
+            arm.step(tau)
+        best = min(best, (time.perf_counter() - t0) / per)
+    return best * 1e6
 
 
 class FakeController:
@@ -199,8 +215,8 @@ class FakeController:
             self.bus.send(m)
 
 
-def plant_cost_us_per_ms(n_ms: int = 5000) -> tuple[float, float, dict[str, int]]:
-    """Cost of :meth:`Plant.step_1ms` with drives on a virtual bus [us per ms].
+def plant_cost_us_per_ms(n_ms: int = 5000, chunks: int = 5) -> tuple[float, float, dict[str, int]]:
+    """Cost of :meth:`Plant.step_1ms` with drives on a virtual bus [us per ms], best chunk.
 
     Returns ``(plant_side_us, total_with_fake_controller_us, drive1_counters)``.
     """
@@ -208,18 +224,23 @@ def plant_cost_us_per_ms(n_ms: int = 5000) -> tuple[float, float, dict[str, int]
     pbus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False, preserve_timestamps=True)
     cbus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     try:
-        plant = Plant(pbus, ArmParams(gravity=False), q0_rad=CHIRP_Q0_RAD)
+        plant = Plant(pbus, HORIZONTAL, q0_rad=CHIRP_Q0_RAD)
         ctl = FakeController(cbus)
         ctl.enable()
-        plant_s = 0.0
-        t0 = time.perf_counter()
-        for _ in range(n_ms):
-            a = time.perf_counter()
-            plant.step_1ms()
-            plant_s += time.perf_counter() - a
-            ctl.tick()
-        total = time.perf_counter() - t0
-        return plant_s / n_ms * 1e6, total / n_ms * 1e6, dict(plant.drives[1].counters)
+        per = max(1, n_ms // chunks)
+        best_plant = best_total = math.inf
+        perf = time.perf_counter
+        for _ in range(chunks):
+            plant_s = 0.0
+            t0 = perf()
+            for _ in range(per):
+                a = perf()
+                plant.step_1ms()
+                plant_s += perf() - a
+                ctl.tick()
+            best_total = min(best_total, (perf() - t0) / per)
+            best_plant = min(best_plant, plant_s / per)
+        return best_plant * 1e6, best_total * 1e6, dict(plant.drives[1].counters)
     finally:
         pbus.shutdown()
         cbus.shutdown()
@@ -295,7 +316,10 @@ def main(argv: list[str] | None = None) -> None:
         rk4, pm = energy_drift(p, q0, qd0, substeps=args.substeps)
         print(f"  {name:48s} rk4 {rk4:.1e}   pymunk {pm:.2e}")
     print()
-    print("cost per simulated ms (wall clock)")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(
+        f"cost per simulated ms (wall clock, best of 5 chunks; load average {load:.2f} on {os.cpu_count()} cpus)"
+    )
     print(f"  arm only                          {arm_cost_us_per_ms(args.substeps):6.1f} us")
     print(f"  arm only, with friction           {arm_cost_us_per_ms(args.substeps, friction=True):6.1f} us")
     plant_us, total_us, counters = plant_cost_us_per_ms()

@@ -55,7 +55,8 @@ enum {
 
 static uint32_t sat_inc(uint32_t v) { return v == AGE_MAX ? v : v + 1u; }
 
-static uint32_t div_ceil_u32(uint32_t a, uint32_t b) { return a / b + (a % b != 0u ? 1u : 0u); }
+/* Only at init: 64-bit division is a library call on Cortex-M. */
+static uint64_t div_ceil_u64(uint64_t a, uint64_t b) { return a / b + (a % b != 0u ? 1u : 0u); }
 
 void nsm_app_default_config(nsm_app_config *cfg)
 {
@@ -129,6 +130,11 @@ int nsm_app_init(nsm_app *app, const nsm_app_config *cfg)
     app->status_phase = 0u;
     app->telemetry_phase = cfg->telemetry_period_ticks > 1u ? 1u : 0u;
     app->config_ok = ok;
+    if (cfg->tick_us > 0u) {
+        app->approach_ticks = div_ceil_u64(cfg->approach_us, cfg->tick_us);
+        app->hold_ticks = div_ceil_u64(cfg->hold_us, cfg->tick_us);
+        app->track_ticks = div_ceil_u64((uint64_t)cfg->laps * cfg->path.duration_us, cfg->tick_us);
+    }
     if (!ok) {
         /* Latched until re-init; the first ticks send zero torque and IDLE like any fault. */
         app->state = NSM_APP_FAULT;
@@ -280,11 +286,6 @@ static void drain(nsm_app *app)
 
 /* ---- segments ---- */
 
-static uint64_t ticks_of_us(const nsm_app *app, uint64_t us)
-{
-    return us / app->cfg.tick_us + (us % app->cfg.tick_us != 0u ? 1u : 0u);
-}
-
 static void start_segment(nsm_app *app, uint64_t end_ticks)
 {
     app->seg_ticks = 0u;
@@ -293,21 +294,24 @@ static void start_segment(nsm_app *app, uint64_t end_ticks)
 
 static void enter_approach(nsm_app *app)
 {
-    nsm_vec2 q;
+    nsm_wvec2 q;
+    nsm_wvec2 xw;
     nsm_vec2 x0;
     nsm_vec2 start;
     nsm_trig t;
     q.v[0] = app->drive[0].enc.pos_rad;
     q.v[1] = app->drive[1].enc.pos_rad;
     nsm_kin_trig(&q, &t);
-    nsm_kin_fk(&app->cfg.ctrl.geom_nominal, &t, &x0);
+    nsm_kin_fk(&app->cfg.ctrl.geom_nominal, &t, &xw);
+    x0.v[0] = nsm_acc_to_real(xw.v[0]);
+    x0.v[1] = nsm_acc_to_real(xw.v[1]);
     nsm_traj_start(&app->cfg.path, &start);
     app->target_m.v[0] = nsm_add(start.v[0], app->cfg.start_offset_m.v[0]);
     app->target_m.v[1] = nsm_add(start.v[1], app->cfg.start_offset_m.v[1]);
     nsm_traj_move(&app->seg, &x0, &app->target_m, app->cfg.approach_us);
     nsm_ctrl_reset(&app->ctrl);
     app->ticks_since_step = 1u;
-    start_segment(app, div_ceil_u32(app->cfg.approach_us, app->cfg.tick_us));
+    start_segment(app, app->approach_ticks);
     set_state(app, NSM_APP_APPROACH);
 }
 
@@ -316,9 +320,7 @@ static void enter_tracking(nsm_app *app)
     app->seg = app->cfg.path;
     if (app->cfg.reset_weights_at_tracking) nsm_ctrl_reset(&app->ctrl);
     else nsm_ctrl_restart(&app->ctrl);
-    start_segment(app, app->cfg.laps > 0u
-                           ? ticks_of_us(app, (uint64_t)app->cfg.laps * (uint64_t)app->cfg.path.duration_us)
-                           : 0u);
+    start_segment(app, app->track_ticks);
     set_state(app, NSM_APP_TRACKING);
 }
 
@@ -329,15 +331,18 @@ static void enter_hold_or_tracking(nsm_app *app)
         return;
     }
     nsm_traj_hold(&app->seg, &app->target_m);
-    start_segment(app, div_ceil_u32(app->cfg.hold_us, app->cfg.tick_us));
+    start_segment(app, app->hold_ticks);
     set_state(app, NSM_APP_HOLD);
 }
 
 static void enter_stopped(nsm_app *app)
 {
     nsm_traj_sample end;
+    nsm_vec2 p;
     nsm_traj_eval(&app->cfg.path, (uint64_t)app->cfg.laps * (uint64_t)app->cfg.path.duration_us, &end);
-    nsm_traj_hold(&app->seg, &end.x_m);
+    p.v[0] = nsm_acc_to_real(end.x_m.v[0]);
+    p.v[1] = nsm_acc_to_real(end.x_m.v[1]);
+    nsm_traj_hold(&app->seg, &p);
     nsm_ctrl_restart(&app->ctrl);
     start_segment(app, 0u);
     set_state(app, NSM_APP_STOPPED);
@@ -414,7 +419,8 @@ static void controlled_tick(nsm_app *app)
         d1->enc_fresh = 0u;
         d2->enc_fresh = 0u;
         for (i = 0; i < 2u; i++) {
-            if (m.q_rad.v[i] < app->cfg.q_min_rad[i] || m.q_rad.v[i] > app->cfg.q_max_rad[i]) {
+            nsm_real q = nsm_acc_to_real(m.q_rad.v[i]);
+            if (q < app->cfg.q_min_rad[i] || q > app->cfg.q_max_rad[i]) {
                 fault_axis(app, NSM_FAULT_JOINT_LIMIT, i);
                 return;
             }

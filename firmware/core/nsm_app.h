@@ -105,12 +105,15 @@ typedef struct {
     nsm_ctrl ctrl;
     nsm_app_state state;
     nsm_fault fault;
+    uint8_t fault_axis;        /**< drive (1, 2) the latched fault came from, 0 if none/both */
+    uint32_t fault_zero_left;  /**< zero-torque ticks still to send in FAULT */
     nsm_app_drive drive[2];
     nsm_app_counters cnt;
     nsm_can_health health;
     nsm_traj seg;              /**< current trajectory segment */
     uint64_t seg_ticks;        /**< ticks since the segment started */
     uint64_t seg_end_ticks;    /**< segment length in ticks (0 = endless) */
+    uint64_t approach_ticks, hold_ticks, track_ticks; /**< segment lengths (track: 0 = endless) */
     nsm_vec2 target_m;         /**< approach target */
     uint32_t state_ticks;      /**< ticks in the current state */
     uint32_t ticks_since_step; /**< ticks since the last controller step */
@@ -145,6 +148,8 @@ void nsm_app_clear_faults(nsm_app *app);
 nsm_app_state nsm_app_get_state(const nsm_app *app);
 /** Latched fault code (NSM_FAULT_NONE unless in FAULT). */
 nsm_fault nsm_app_get_fault(const nsm_app *app);
+/** Drive (1 or 2) whose frames caused the latched fault, 0 if the fault is not a drive's. */
+uint8_t nsm_app_get_fault_axis(const nsm_app *app);
 /** Output of the last controller step (zeroed before the first). */
 const nsm_ctrl_out *nsm_app_last_output(const nsm_app *app);
 /** Reference sample of the last controller step. */

@@ -187,9 +187,8 @@ int nsm_proto_decode_encoder(const nsm_can_frame *f, uint8_t *axis, nsm_proto_en
     uint8_t ax;
     uint32_t pb;
     uint32_t vb;
-    int ok_p = 0;
-    int ok_v = 0;
-    nsm_real pos_turns;
+    int ok = 1; /* the converters only ever clear it */
+    nsm_acc pos_turns;
     nsm_real vel_turns_s;
     int rc;
     if (axis == NULL || enc == NULL) return NSM_ERR_ARG;
@@ -198,10 +197,11 @@ int nsm_proto_decode_encoder(const nsm_can_frame *f, uint8_t *axis, nsm_proto_en
     pb = get_u32(&f->data[0]);
     vb = get_u32(&f->data[4]);
     if (!f32_within(pb, POS_MAX_BITS) || !f32_within(vb, VEL_MAX_BITS)) return NSM_ERR_VALUE;
-    pos_turns = nsm_from_f32_bits(pb, &ok_p);
-    vel_turns_s = nsm_from_f32_bits(vb, &ok_v);
-    if (!ok_p || !ok_v) return NSM_ERR_VALUE;
-    enc->pos_rad = nsm_mul(pos_turns, TWO_PI);
+    pos_turns = nsm_acc_from_f32_bits(pb, &ok);
+    vel_turns_s = nsm_from_f32_bits(vb, &ok);
+    if (!ok) return NSM_ERR_VALUE;
+    /* Fixed: 2*pi in Q15.16 is 4.1e-7 relative off (2.6e-6 rad per turn), far below any encoder LSB. */
+    enc->pos_rad = nsm_acc_mul_real(pos_turns, TWO_PI);
     enc->vel_rad_s = nsm_mul(vel_turns_s, TWO_PI);
     *axis = ax;
     return NSM_OK;
@@ -212,8 +212,8 @@ int nsm_proto_encode_encoder(uint8_t axis, const nsm_proto_encoder *enc, nsm_can
     uint32_t pb;
     uint32_t vb;
     if (!valid_axis(axis) || enc == NULL || f == NULL) return NSM_ERR_ARG;
-    if (!nsm_is_finite(enc->pos_rad) || !nsm_is_finite(enc->vel_rad_s)) return NSM_ERR_VALUE;
-    pb = nsm_to_f32_bits(nsm_div(enc->pos_rad, TWO_PI));
+    if (!nsm_is_finite(nsm_acc_to_real(enc->pos_rad)) || !nsm_is_finite(enc->vel_rad_s)) return NSM_ERR_VALUE;
+    pb = nsm_to_f32_bits(nsm_div(nsm_acc_to_real(enc->pos_rad), TWO_PI));
     vb = nsm_to_f32_bits(nsm_div(enc->vel_rad_s, TWO_PI));
     if (!f32_within(pb, POS_MAX_BITS) || !f32_within(vb, VEL_MAX_BITS)) return NSM_ERR_VALUE;
     frame_start(f, nsm_proto_id(axis, NSM_CMD_GET_ENCODER_ESTIMATES), NSM_PROTO_DLC_ENCODER_ESTIMATES);
@@ -240,7 +240,7 @@ int nsm_proto_decode_torque(const nsm_can_frame *f, uint8_t *axis, nsm_real *tau
 {
     uint8_t ax;
     uint32_t bits;
-    int ok = 0;
+    int ok = 1;
     nsm_real v;
     int rc;
     if (axis == NULL || tau_Nm == NULL) return NSM_ERR_ARG;

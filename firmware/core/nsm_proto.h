@@ -74,7 +74,8 @@ typedef enum {
 #define NSM_AXIS_ERROR_WATCHDOG_TIMER_EXPIRED 0x800u
 #define NSM_AXIS_ERROR_ESTOP_REQUESTED 0x4000u
 
-/** Largest |Pos_Estimate| accepted, turns: the DBC range, or what fits Q15.16 after *2*pi. */
+/** Largest |Pos_Estimate| accepted, turns: the DBC range (float build), or a range the fixed
+ *  build's wide products keep exact (fixed; a joint of this arm never turns that far). */
 #if defined(NSM_FIXED) && NSM_FIXED
 #define NSM_PROTO_POS_MAX_TURNS 5000
 #else
@@ -101,7 +102,7 @@ typedef struct {
 
 /** Encoder estimates (drive -> board), converted from turns to rad. */
 typedef struct {
-    nsm_real pos_rad;   /**< Pos_Estimate * 2*pi, rad */
+    nsm_acc pos_rad;    /**< Pos_Estimate * 2*pi, rad, accumulator format (fixed: Q31.32, finer than any encoder) */
     nsm_real vel_rad_s; /**< Vel_Estimate * 2*pi, rad/s */
 } nsm_proto_encoder;
 
@@ -139,7 +140,8 @@ int nsm_proto_encode_heartbeat(uint8_t axis, const nsm_proto_heartbeat *hb, nsm_
 /** Decode encoder estimates (float32 turns, turns/s) to rad, rad/s. NSM_ERR_FRAME on a wrong id or
  *  DLC; NSM_ERR_VALUE for NaN/Inf or |pos| > NSM_PROTO_POS_MAX_TURNS or |vel| > NSM_PROTO_VEL_MAX_TURNS_S. */
 int nsm_proto_decode_encoder(const nsm_can_frame *f, uint8_t *axis, nsm_proto_encoder *enc);
-/** Encode encoder estimates (rad, rad/s -> float32 turns). NSM_ERR_ARG bad axis; NSM_ERR_VALUE as the decoder. */
+/** Encode encoder estimates (rad, rad/s -> float32 turns; fixed build: from Q15.16 resolution, for tests
+ *  and simulation). NSM_ERR_ARG bad axis; NSM_ERR_VALUE as the decoder. */
 int nsm_proto_encode_encoder(uint8_t axis, const nsm_proto_encoder *enc, nsm_can_frame *f);
 
 /** Encode Set_Input_Torque (N*m -> float32). NSM_ERR_ARG bad axis; NSM_ERR_VALUE if not finite or

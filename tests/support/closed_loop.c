@@ -1,9 +1,11 @@
 /* Closed-loop experiment runner for tests and tuning (see closed_loop.h). */
 #include "closed_loop.h"
 #include "nsm_err.h"
+#include "ref_ctrl.h"
 #include "test_util.h"
 
 #include <math.h>
+#include <string.h>
 
 void cl_default(cl_scenario *s, nsm_preset preset)
 {
@@ -14,6 +16,7 @@ void cl_default(cl_scenario *s, nsm_preset preset)
     s->duration_s = 5.0;
     s->metric_from_s = 1.0;
     s->cpr = 0;
+    s->use_reference = 0;
 }
 
 void cl_set_uncertainty(cl_scenario *s, double k)
@@ -35,6 +38,23 @@ int cl_run(const cl_scenario *s, cl_result *r)
     nsm_traj circle;
     nsm_traj_paper_circle(&circle);
     if (nsm_ctrl_init(&c, &s->cfg) != NSM_OK) return -1;
+    ref_cfg rc;
+    memset(&rc, 0, sizeof rc);
+    ref_state rs = {0};
+    for (int i = 0; i < 2; i++) {
+        rc.kd[i] = tu_d(s->cfg.kd[i]);
+        rc.alpha[i] = tu_d(s->cfg.alpha[i]);
+        rc.ki[i] = tu_d(s->cfg.ki[i]);
+        rc.tau_max[i] = tu_d(s->cfg.tau_max_Nm[i]);
+    }
+    rc.kappa = tu_d(s->cfg.kappa);
+    rc.gamma = tu_d(s->cfg.gamma);
+    rc.lambda = tu_d(s->cfg.lambda);
+    rc.sigma_smooth = s->cfg.sigma_smooth;
+    rc.l1 = tu_d(s->cfg.geom_nominal.l1_m);
+    rc.l2 = tu_d(s->cfg.geom_nominal.l2_m);
+    rc.l1h = tu_d(s->cfg.geom_est.l1_m);
+    rc.l2h = tu_d(s->cfg.geom_est.l2_m);
 
     nsm_traj_sample ref;
     nsm_traj_eval(&circle, 0, &ref);
@@ -69,10 +89,25 @@ int cl_run(const cl_scenario *s, cl_result *r)
             m.q_rad.v[i] = nsm_acc_from_double(qm);
             m.qd_rad_s.v[i] = tu_r(qdm);
         }
-        nsm_ctrl_out out;
-        if (nsm_ctrl_step(&c, &m, &ref, 1000u, &out) != NSM_OK) r->ctrl_errors++;
-        if (out.flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2)) r->saturated_steps++;
-        double tau[2] = {tu_d(out.tau_Nm.v[0]), tu_d(out.tau_Nm.v[1])};
+        double tau[2];
+        if (s->use_reference) {
+            double q[2] = {nsm_acc_to_double(m.q_rad.v[0]), nsm_acc_to_double(m.q_rad.v[1])};
+            double qd[2] = {tu_d(m.qd_rad_s.v[0]), tu_d(m.qd_rad_s.v[1])};
+            double xdes[2] = {nsm_acc_to_double(ref.x_m.v[0]), nsm_acc_to_double(ref.x_m.v[1])};
+            double vdes[2] = {tu_d(ref.xd_m_s.v[0]), tu_d(ref.xd_m_s.v[1])};
+            double ades[2] = {tu_d(ref.xdd_m_s2.v[0]), tu_d(ref.xdd_m_s2.v[1])};
+            ref_out ro;
+            ref_ctrl_step(&rc, &rs, q, qd, xdes, vdes, ades, 1e-3, &ro);
+            if (ro.saturated) r->saturated_steps++;
+            tau[0] = ro.tau[0];
+            tau[1] = ro.tau[1];
+        } else {
+            nsm_ctrl_out out;
+            if (nsm_ctrl_step(&c, &m, &ref, 1000u, &out) != NSM_OK) r->ctrl_errors++;
+            if (out.flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2)) r->saturated_steps++;
+            tau[0] = tu_d(out.tau_Nm.v[0]);
+            tau[1] = tu_d(out.tau_Nm.v[1]);
+        }
         for (int i = 0; i < 2; i++) {
             if (k > 0 && k >= n_from) r->tv_Nm_s[i] += fabs(tau[i] - prev_tau[i]);
             prev_tau[i] = tau[i];

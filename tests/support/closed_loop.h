@@ -19,6 +19,7 @@ typedef struct {
     double duration_s;      /**< run length */
     double metric_from_s;   /**< RMS/max are taken over t >= this */
     unsigned long cpr;      /**< encoder counts per turn, 0 = ideal measurement */
+    int use_reference;      /**< 1: run the double-precision reference (ref_ctrl.h) instead of nsm_ctrl (NSMC law only) */
 } cl_scenario;
 
 /** Metrics of one run. */

@@ -41,6 +41,8 @@ void board_clock_init(board_clocks *c);
 
 /** Start SysTick as a free-running 24-bit counter at HCLK, extended to 64 bits. */
 void board_time_init(uint32_t hclk_hz);
+/** HCLK the time base counts, Hz. */
+uint32_t board_hclk_hz(void);
 /** Core cycles since board_time_init (64-bit, any context). */
 uint64_t board_cycles(void);
 /** Busy-wait (boot only). */
@@ -96,8 +98,8 @@ void board_log_i32(int32_t v);
 void board_log_hex(uint32_t v);
 /** Characters dropped because the ring was full. */
 uint32_t board_log_dropped(void);
-/** Push queued characters out without interrupts (boot and fatal paths); bounded by timeout_us. */
-void board_log_flush_polled(uint32_t timeout_us);
+/** Push up to max_chars queued characters out with interrupts masked (fatal path); every wait bounded. */
+void board_log_flush_polled(uint32_t max_chars);
 
 /* ------------------------------------------------------------ watchdog */
 

@@ -1,0 +1,106 @@
+/**
+ * @file fake_hal.c
+ * Test fake of nsm_hal.h (see fake_hal.h).
+ */
+#include "fake_hal.h"
+
+#include <string.h>
+
+static struct {
+    nsm_can_frame rx[FAKE_HAL_RX_CAP];
+    size_t rx_head, rx_count;
+    nsm_can_frame tx[FAKE_HAL_TX_CAP];
+    size_t tx_count, tx_dropped;
+    long tx_room;
+    unsigned tx_refused;
+    uint64_t time_us;
+    uint32_t autostep_us;
+    nsm_can_health health;
+    unsigned watchdog;
+    int fault_level;
+    unsigned fault_calls;
+} g;
+
+void fake_hal_reset(void)
+{
+    memset(&g, 0, sizeof g);
+    g.tx_room = -1;
+}
+
+int fake_hal_push_rx(const nsm_can_frame *f)
+{
+    if (g.rx_count >= FAKE_HAL_RX_CAP) return -1;
+    g.rx[(g.rx_head + g.rx_count) % FAKE_HAL_RX_CAP] = *f;
+    g.rx_count++;
+    return 0;
+}
+
+size_t fake_hal_rx_pending(void) { return g.rx_count; }
+
+size_t fake_hal_tx_count(void) { return g.tx_count; }
+
+const nsm_can_frame *fake_hal_tx(size_t i) { return i < g.tx_count ? &g.tx[i] : NULL; }
+
+void fake_hal_tx_clear(void) { g.tx_count = 0; }
+
+size_t fake_hal_tx_dropped(void) { return g.tx_dropped; }
+
+void fake_hal_set_tx_room(long n) { g.tx_room = n; }
+
+unsigned fake_hal_tx_refused(void) { return g.tx_refused; }
+
+void fake_hal_set_time_us(uint64_t t_us) { g.time_us = t_us; }
+
+void fake_hal_set_time_autostep_us(uint32_t step_us) { g.autostep_us = step_us; }
+
+void fake_hal_set_health(const nsm_can_health *h) { g.health = *h; }
+
+unsigned fake_hal_watchdog_count(void) { return g.watchdog; }
+
+int fake_hal_fault_output_level(void) { return g.fault_level; }
+
+unsigned fake_hal_fault_output_calls(void) { return g.fault_calls; }
+
+/* ---- nsm_hal.h ---- */
+
+int nsm_hal_can_recv(nsm_can_frame *f)
+{
+    if (g.rx_count == 0) return 0;
+    *f = g.rx[g.rx_head];
+    g.rx_head = (g.rx_head + 1u) % FAKE_HAL_RX_CAP;
+    g.rx_count--;
+    return 1;
+}
+
+int nsm_hal_can_send(const nsm_can_frame *f)
+{
+    if (g.tx_room == 0) {
+        g.tx_refused++;
+        return -1;
+    }
+    if (g.tx_room > 0) g.tx_room--;
+    if (g.tx_count >= FAKE_HAL_TX_CAP) {
+        memmove(&g.tx[0], &g.tx[1], (FAKE_HAL_TX_CAP - 1u) * sizeof g.tx[0]);
+        g.tx_count--;
+        g.tx_dropped++;
+    }
+    g.tx[g.tx_count++] = *f;
+    return 0;
+}
+
+void nsm_hal_can_health(nsm_can_health *h) { *h = g.health; }
+
+uint64_t nsm_hal_time_us(void)
+{
+    uint64_t t = g.time_us;
+    g.time_us += g.autostep_us;
+    return t;
+}
+
+void nsm_hal_fault_output(int on)
+{
+    g.fault_level = on;
+    g.fault_calls++;
+}
+
+void nsm_hal_watchdog_refresh(void) { g.watchdog++; }

@@ -1,0 +1,76 @@
+/* Closed-loop Unity tests: the firmware controller (this build: float or
+ * fixed) against the analytic Table 1 arm (RK4, horizontal plane), on the
+ * paper's circle from 5 cm off, at 0% and 90% Jacobian uncertainty. */
+#include <math.h>
+
+#include "closed_loop.h"
+#include "test_util.h"
+#include "unity.h"
+
+void setUp(void) {}
+void tearDown(void) {}
+
+static cl_result run(nsm_preset p, nsm_law law, double k, int use_reference)
+{
+    cl_scenario s;
+    cl_result r;
+    cl_default(&s, p);
+    s.cfg.law = law;
+    s.use_reference = use_reference;
+    cl_set_uncertainty(&s, k);
+    TEST_ASSERT_EQUAL_INT(0, cl_run(&s, &r));
+    printf("  %-7s law %d  Jh x%.1f: RMS %.4f mm (t>=1 s %.4f mm, max %.4f mm), TV %.1f / %.1f N*m/s, peak %.1f / %.1f N*m\n",
+           nsm_ctrl_preset_name(p), (int)law, k, r.rms_all_m * 1e3, r.rms_after_m * 1e3, r.max_after_m * 1e3, r.tv_Nm_s[0],
+           r.tv_Nm_s[1], r.peak_tau_Nm[0], r.peak_tau_Nm[1]);
+    return r;
+}
+
+static void check_tracks(double k)
+{
+    cl_result r = run(NSM_PRESET_TUNED, NSM_LAW_NSMC, k, 0);
+    TU_ASSERT_BELOW(r.rms_after_m, 0.5e-3);
+    TU_ASSERT_BELOW(r.max_after_m, 2.0e-3);
+    TU_ASSERT_BELOW(r.rms_all_m, 10e-3); /* it did start 5 cm away and converged */
+    TEST_ASSERT_EQUAL_INT(0, r.ctrl_errors);
+    /* no chattering: the torque's total variation stays near a perfect tracker's (~4 N*m/s) */
+    TU_ASSERT_BELOW(r.tv_Nm_s[0] + r.tv_Nm_s[1], 200.0);
+    /* the fixed build tracks with at most twice the error of the exact (double) law */
+    cl_result ref = run(NSM_PRESET_TUNED, NSM_LAW_NSMC, k, 1);
+    TU_ASSERT_BELOW(r.rms_after_m, 2.0 * ref.rms_after_m + 2e-6);
+}
+
+static void test_closed_loop_tuned_tracks_circle_exact_jacobian(void) { check_tracks(1.0); }
+static void test_closed_loop_tuned_tracks_circle_jacobian_x0_1(void) { check_tracks(0.1); }
+static void test_closed_loop_tuned_tracks_circle_jacobian_x1_9(void) { check_tracks(1.9); }
+
+static void test_closed_loop_pd_baseline_is_ten_times_worse_under_90pct(void)
+{
+    const double ks[2] = {0.1, 1.9};
+    for (int i = 0; i < 2; i++) {
+        cl_result nsmc = run(NSM_PRESET_TUNED, NSM_LAW_NSMC, ks[i], 0);
+        cl_result pd = run(NSM_PRESET_TUNED, NSM_LAW_PD, ks[i], 0);
+        TU_ASSERT_ABOVE(pd.rms_after_m, 10.0 * nsmc.rms_after_m);
+    }
+}
+
+static void test_closed_loop_paper_gains_do_not_reach_submm_under_90pct(void)
+{
+    /* docs/design.md: K_i = 0.01 m/s^2 cannot hold S_e = 0 when Jh is off by
+     * 1.9x: the sliding integral must absorb (1 - 1/k) Xd_dot, whose rate is
+     * ~0.3 m/s^2. The paper's gains keep ~30 mm of error; recorded here. */
+    cl_result b = run(NSM_PRESET_PAPER_B, NSM_LAW_NSMC, 1.9, 0);
+    TU_ASSERT_ABOVE(b.rms_after_m, 10e-3);
+    cl_result a0 = run(NSM_PRESET_PAPER_A, NSM_LAW_NSMC, 1.0, 0);
+    TU_ASSERT_BELOW(a0.rms_after_m, 5e-3); /* without uncertainty they do track */
+}
+
+int main(void)
+{
+    UNITY_BEGIN();
+    RUN_TEST(test_closed_loop_tuned_tracks_circle_exact_jacobian);
+    RUN_TEST(test_closed_loop_tuned_tracks_circle_jacobian_x0_1);
+    RUN_TEST(test_closed_loop_tuned_tracks_circle_jacobian_x1_9);
+    RUN_TEST(test_closed_loop_pd_baseline_is_ten_times_worse_under_90pct);
+    RUN_TEST(test_closed_loop_paper_gains_do_not_reach_submm_under_90pct);
+    return UNITY_END();
+}

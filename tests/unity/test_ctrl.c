@@ -1,0 +1,396 @@
+/* Unity tests of the controllers: presets, the Theorem 2 step against an
+ * independent double-precision implementation, Remark 7, the adaptation
+ * signs, saturation, the singularity guard, and Theorem 1's regressor
+ * against the arm model's inverse dynamics. */
+#include <math.h>
+#include <string.h>
+
+#include "arm_model.h"
+#include "nsm_ctrl.h"
+#include "nsm_err.h"
+#include "ref_ctrl.h"
+#include "test_util.h"
+#include "unity.h"
+
+void setUp(void) {}
+void tearDown(void) {}
+
+static nsm_ctrl c;
+
+static void meas(nsm_meas *m, double q1, double q2, double qd1, double qd2)
+{
+    m->q_rad.v[0] = nsm_acc_from_double(q1);
+    m->q_rad.v[1] = nsm_acc_from_double(q2);
+    m->qd_rad_s.v[0] = tu_r(qd1);
+    m->qd_rad_s.v[1] = tu_r(qd2);
+}
+
+static void ref(nsm_traj_sample *r, const double x[2], const double v[2], const double a[2])
+{
+    for (int i = 0; i < 2; i++) {
+        r->x_m.v[i] = nsm_acc_from_double(x[i]);
+        r->xd_m_s.v[i] = tu_r(v[i]);
+        r->xdd_m_s2.v[i] = tu_r(a[i]);
+    }
+}
+
+static void test_ctrl_presets_hold_table_2_values(void)
+{
+    nsm_ctrl_config a, b;
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_preset(NSM_PRESET_PAPER_A, &a));
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_preset(NSM_PRESET_PAPER_B, &b));
+    const double ta[8] = {11, 2.2, 6.5, 2, 0.01, 0.01, 10, 75}, tb[8] = {15, 1.5, 5, 5, 0.01, 0.01, 20, 100};
+    const nsm_ctrl_config *cs[2] = {&a, &b};
+    const double *ts[2] = {ta, tb};
+    for (int k = 0; k < 2; k++) {
+        const nsm_ctrl_config *p = cs[k];
+        double got[8] = {tu_d(p->kd[0]), tu_d(p->kd[1]), tu_d(p->alpha[0]), tu_d(p->alpha[1]),
+                         tu_d(p->ki[0]), tu_d(p->ki[1]), tu_d(p->kappa), tu_d(p->gamma)};
+        for (int i = 0; i < 8; i++) TEST_ASSERT_DOUBLE_WITHIN(1e-4, ts[k][i], got[i]);
+        TEST_ASSERT_EQUAL_INT(NSM_LAW_NSMC, p->law);
+        TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.5, tu_d(p->geom_est.l1_m));
+        TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.35, tu_d(p->geom_est.l2_m));
+    }
+    TEST_ASSERT_EQUAL_STRING("paper-b", nsm_ctrl_preset_name(NSM_PRESET_PAPER_B));
+    TEST_ASSERT_NULL(nsm_ctrl_preset_name(NSM_PRESET_COUNT));
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_ARG, nsm_ctrl_preset(NSM_PRESET_COUNT, &a));
+}
+
+static void test_ctrl_config_check_rejects_bad_values(void)
+{
+    nsm_ctrl_config cfg;
+    nsm_ctrl_preset(NSM_PRESET_TUNED, &cfg);
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_config_check(&cfg));
+    nsm_ctrl_config bad = cfg;
+    bad.kd[1] = tu_r(-1.0);
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_ctrl_init(&c, &bad));
+    bad = cfg;
+    bad.geom_est.l2_m = 0;
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_ctrl_config_check(&bad));
+    bad = cfg;
+    bad.tau_max_Nm[0] = 0;
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_ctrl_config_check(&bad));
+    bad = cfg;
+    bad.law = (nsm_law)9;
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_ctrl_config_check(&bad));
+#if !TU_FIXED
+    bad = cfg;
+    bad.lambda = NAN;
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_ctrl_config_check(&bad));
+#endif
+}
+
+/* Set the firmware's and the reference's states to the same values. */
+static void set_state(nsm_ctrl *fw, ref_state *rs, uint64_t *rng)
+{
+    fw->started = 1;
+    rs->started = 1;
+    for (int i = 0; i < 2; i++) {
+        rs->sd[i] = tu_uniform(rng, -0.05, 0.05);
+        rs->sigma[i] = tu_uniform(rng, -0.05, 0.05);
+        fw->sd[i] = nsm_acc_from_double(rs->sd[i]);
+        fw->sigma[i] = nsm_acc_from_double(rs->sigma[i]);
+        for (int k = 0; k < 4; k++) {
+            rs->w[i][k] = tu_uniform(rng, -0.5, 0.5);
+            fw->w[i][k] = nsm_acc_from_double(rs->w[i][k]);
+        }
+    }
+}
+
+static ref_cfg ref_from(const nsm_ctrl_config *cfg)
+{
+    ref_cfg r;
+    for (int i = 0; i < 2; i++) {
+        r.kd[i] = tu_d(cfg->kd[i]);
+        r.alpha[i] = tu_d(cfg->alpha[i]);
+        r.ki[i] = tu_d(cfg->ki[i]);
+        r.tau_max[i] = tu_d(cfg->tau_max_Nm[i]);
+    }
+    r.kappa = tu_d(cfg->kappa);
+    r.gamma = tu_d(cfg->gamma);
+    r.lambda = tu_d(cfg->lambda);
+    r.sigma_smooth = cfg->sigma_smooth;
+    r.l1 = tu_d(cfg->geom_nominal.l1_m);
+    r.l2 = tu_d(cfg->geom_nominal.l2_m);
+    r.l1h = tu_d(cfg->geom_est.l1_m);
+    r.l2h = tu_d(cfg->geom_est.l2_m);
+    return r;
+}
+
+/* 10,000+ states over the workspace, 3 Jacobian uncertainties: the firmware
+ * step (float or fixed) against the double-precision reference. The bound is
+ * 0.5% of the torque limit, the fixed-vs-float target of the design. */
+static void test_ctrl_nsmc_step_matches_double_reference_on_state_grid(void)
+{
+    const double ks[3] = {0.1, 1.0, 1.9};
+    uint64_t rng = 0x9E3779B97F4A7C15u;
+    double worst = 0, worst_rel_tau_max = 0;
+    int n = 0;
+    for (int kk = 0; kk < 3; kk++) {
+        nsm_ctrl_config cfg;
+        nsm_ctrl_preset(NSM_PRESET_TUNED, &cfg);
+        cfg.geom_est.l1_m = tu_r(0.5 * ks[kk]);
+        cfg.geom_est.l2_m = tu_r(0.35 * ks[kk]);
+        cfg.tau_max_Nm[0] = cfg.tau_max_Nm[1] = tu_r(1000.0); /* compare unsaturated torques */
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_init(&c, &cfg));
+        ref_cfg rc = ref_from(&cfg);
+        for (int it = 0; it < 3400; it++) {
+            /* a state near the circle task: end effector within the workspace, moderate speeds */
+            double q[2] = {tu_uniform(&rng, -0.9, 0.9), tu_uniform(&rng, 0.5, 2.4)};
+            double qd[2] = {tu_uniform(&rng, -2, 2), tu_uniform(&rng, -2, 2)};
+            double xd[2], vd[2] = {tu_uniform(&rng, -0.3, 0.3), tu_uniform(&rng, -0.3, 0.3)};
+            double ad[2] = {tu_uniform(&rng, -0.7, 0.7), tu_uniform(&rng, -0.7, 0.7)};
+            xd[0] = 0.5 * cos(q[0]) + 0.35 * cos(q[0] + q[1]) + tu_uniform(&rng, -0.01, 0.01);
+            xd[1] = 0.5 * sin(q[0]) + 0.35 * sin(q[0] + q[1]) + tu_uniform(&rng, -0.01, 0.01);
+            ref_state rs;
+            set_state(&c, &rs, &rng);
+            nsm_meas m;
+            nsm_traj_sample r;
+            nsm_ctrl_out o;
+            ref_out ro;
+            meas(&m, q[0], q[1], qd[0], qd[1]);
+            ref(&r, xd, vd, ad);
+            TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_step(&c, &m, &r, 1000u, &o));
+            ref_ctrl_step(&rc, &rs, q, qd, xd, vd, ad, 1e-3, &ro);
+            for (int i = 0; i < 2; i++) {
+                double e = fabs(tu_d(o.tau_Nm.v[i]) - ro.tau[i]);
+                worst = fmax(worst, e);
+                worst_rel_tau_max = fmax(worst_rel_tau_max, e / (i == 0 ? 50.0 : 20.0));
+                /* the states advanced the same way */
+                TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-5, 1e-4), rs.sigma[i], nsm_acc_to_double(c.sigma[i]));
+            }
+            n++;
+        }
+    }
+    TEST_ASSERT_TRUE(n >= 10000);
+    printf("  nsmc step vs double reference: %d states, max |dtau| = %.3g N*m (%.3g%% of the torque limit)\n", n,
+           worst, 100.0 * worst_rel_tau_max);
+    TU_ASSERT_BELOW(worst_rel_tau_max, 0.005);
+}
+
+static void test_ctrl_first_step_has_no_reaching_phase(void)
+{
+    /* S_d(t0) = S_x(t0): S_e(t0) = 0, and with the exact Jacobian qr_dot = qdot, S_q = 0 */
+    nsm_ctrl_config cfg;
+    nsm_ctrl_preset(NSM_PRESET_TUNED, &cfg);
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_init(&c, &cfg));
+    nsm_meas m;
+    nsm_traj_sample r;
+    nsm_ctrl_out o;
+    meas(&m, 0.2, 1.3, 0.4, -0.3);
+    double x[2] = {0.55, 0.1}, v[2] = {0.2, -0.1}, a[2] = {0.3, 0.1};
+    ref(&r, x, v, a);
+    nsm_ctrl_step(&c, &m, &r, 1000u, &o);
+    TU_ASSERT_ABOVE(fabs(tu_d(o.sx_m_s.v[0])), 0.1);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.0, tu_d(o.se_m_s.v[0]));
+    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.0, tu_d(o.se_m_s.v[1]));
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-5, 2e-4), 0.0, tu_d(o.sq_rad_s.v[0]));
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-5, 2e-4), 0.0, tu_d(o.sq_rad_s.v[1]));
+}
+
+static void test_ctrl_remark7_ki_zero_sd_zero_gives_plain_nominal_reference(void)
+{
+    /* With K_i = 0, S_d = 0 and W = 0, Theorem 2 is the PD law through Jh^-1 */
+    nsm_ctrl_config cfg;
+    nsm_ctrl_preset(NSM_PRESET_PAPER_B, &cfg);
+    cfg.ki[0] = cfg.ki[1] = 0;
+    cfg.geom_est.l1_m = tu_r(0.1 * 0.5);
+    cfg.geom_est.l2_m = tu_r(0.1 * 0.35);
+    uint64_t rng = 42;
+    double worst = 0;
+    for (int it = 0; it < 200; it++) {
+        nsm_meas m;
+        nsm_traj_sample r;
+        nsm_ctrl_out o, op;
+        meas(&m, tu_uniform(&rng, -1, 1), tu_uniform(&rng, 0.6, 2.2), tu_uniform(&rng, -1, 1), tu_uniform(&rng, -1, 1));
+        double x[2] = {tu_uniform(&rng, 0.4, 0.6), tu_uniform(&rng, -0.1, 0.1)};
+        double v[2] = {tu_uniform(&rng, -0.2, 0.2), tu_uniform(&rng, -0.2, 0.2)}, a[2] = {0.1, -0.2};
+        ref(&r, x, v, a);
+        cfg.law = NSM_LAW_NSMC;
+        nsm_ctrl_init(&c, &cfg);
+        c.started = 1; /* S_d = 0: past t0 */
+        nsm_ctrl_step(&c, &m, &r, 1000u, &o);
+        cfg.law = NSM_LAW_PD;
+        nsm_ctrl_init(&c, &cfg);
+        nsm_ctrl_step(&c, &m, &r, 1000u, &op);
+        for (int i = 0; i < 2; i++) {
+            worst = fmax(worst, fabs(tu_d(o.tau_Nm.v[i]) - tu_d(op.tau_Nm.v[i])));
+            TEST_ASSERT_DOUBLE_WITHIN(1e-3, tu_d(op.qr_dot_rad_s.v[i]), tu_d(o.qr_dot_rad_s.v[i]));
+        }
+    }
+    TU_ASSERT_BELOW(worst, TU_TOL(1e-4, 1e-2));
+}
+
+static void test_ctrl_weight_update_descends_the_lyapunov_function(void)
+{
+    /* eq. 26: w_i' = -Gamma x_i S_q_i, so after one step the ADALINE output
+     * for the same inputs moves against S_q (the stable sign for V in eq. 29) */
+    nsm_ctrl_config cfg;
+    nsm_ctrl_preset(NSM_PRESET_PAPER_A, &cfg);
+    nsm_ctrl_init(&c, &cfg);
+    nsm_meas m;
+    nsm_traj_sample r;
+    nsm_ctrl_out o;
+    meas(&m, 0.1, 1.2, 0.8, -0.5);
+    double x[2] = {0.5, 0.0}, v[2] = {0.0, 0.25}, a[2] = {-0.6, 0.0};
+    ref(&r, x, v, a);
+    c.started = 1;
+    nsm_ctrl_step(&c, &m, &r, 1000u, &o);
+    for (int i = 0; i < 2; i++) {
+        double sq = tu_d(o.sq_rad_s.v[i]);
+        double xin[4] = {nsm_acc_to_double(m.q_rad.v[i]), tu_d(m.qd_rad_s.v[i]), tu_d(o.qr_dot_rad_s.v[i]),
+                         tu_d(o.qdd_cont_rad_s2.v[i])};
+        double y = 0;
+        for (int k = 0; k < 4; k++) {
+            double expect = -75.0 * xin[k] * sq * 1e-3;
+            TEST_ASSERT_DOUBLE_WITHIN(fabs(expect) * TU_TOL(1e-4, 2e-2) + 1e-6, expect, nsm_acc_to_double(c.w[i][k]));
+            y += xin[k] * nsm_acc_to_double(c.w[i][k]);
+        }
+        TU_ASSERT_ABOVE(fabs(sq), 1e-3);
+        TEST_ASSERT_TRUE(y * sq < 0);
+    }
+}
+
+static void test_ctrl_sigma_integrates_sign_of_se(void)
+{
+    nsm_ctrl_config cfg;
+    nsm_ctrl_preset(NSM_PRESET_PAPER_B, &cfg); /* sigma' = sgn(S_e) */
+    nsm_ctrl_init(&c, &cfg);
+    nsm_meas m;
+    nsm_traj_sample r;
+    nsm_ctrl_out o;
+    double x[2] = {0.5 + 0.35 * cos(0.9), 0.35 * sin(0.9)}, v[2] = {0, 0}, a[2] = {0, 0};
+    ref(&r, x, v, a); /* at the arm's position: no saturation */
+    meas(&m, 0.0, 0.9, 0.0, 0.0);
+    nsm_ctrl_step(&c, &m, &r, 1000u, &o); /* t0: S_e = 0, sgn(0) = 0 */
+    TEST_ASSERT_DOUBLE_WITHIN(1e-9, 0.0, nsm_acc_to_double(c.sigma[1]));
+    meas(&m, 0.0, 0.9, 0.05, 0.0);        /* moving +y: S_e_y > 0 */
+    for (int k = 0; k < 9; k++) nsm_ctrl_step(&c, &m, &r, 1000u, &o);
+    TEST_ASSERT_EQUAL_UINT(0u, o.flags);
+    TU_ASSERT_ABOVE(tu_d(o.se_m_s.v[1]), 0.0);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-6, 0.009, nsm_acc_to_double(c.sigma[1]));
+}
+
+static void test_ctrl_saturates_torque_and_freezes_integrators(void)
+{
+    nsm_ctrl_config cfg;
+    nsm_ctrl_preset(NSM_PRESET_TUNED, &cfg);
+    nsm_ctrl_init(&c, &cfg);
+    nsm_meas m;
+    nsm_traj_sample r;
+    nsm_ctrl_out o;
+    double x[2] = {0.6, 0.0}, v[2] = {0, 0}, a[2] = {0, 0};
+    ref(&r, x, v, a);
+    meas(&m, 0.0, 0.9, 0.0, 0.0);
+    nsm_ctrl_step(&c, &m, &r, 1000u, &o);
+    meas(&m, 0.0, 0.9, 5.0, -5.0); /* a large velocity error: saturates */
+    for (int k = 0; k < 1000; k++) nsm_ctrl_step(&c, &m, &r, 1000u, &o);
+    TEST_ASSERT_TRUE(o.flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2));
+    TU_ASSERT_BELOW(fabs(tu_d(o.tau_Nm.v[0])), 50.0 + 1e-3);
+    TU_ASSERT_BELOW(fabs(tu_d(o.tau_Nm.v[1])), 20.0 + 1e-3);
+    for (int i = 0; i < 2; i++) {
+        TEST_ASSERT_DOUBLE_WITHIN(1e-9, 0.0, nsm_acc_to_double(c.sigma[i]));
+        for (int k = 0; k < 4; k++) TEST_ASSERT_DOUBLE_WITHIN(1e-9, 0.0, nsm_acc_to_double(c.w[i][k]));
+    }
+}
+
+static void test_ctrl_singular_estimated_jacobian_gives_zero_torque(void)
+{
+    nsm_ctrl_config cfg;
+    nsm_ctrl_preset(NSM_PRESET_TUNED, &cfg);
+    nsm_ctrl_init(&c, &cfg);
+    nsm_meas m;
+    nsm_traj_sample r;
+    nsm_ctrl_out o;
+    double x[2] = {0.84, 0.0}, v[2] = {0.1, 0}, a[2] = {0, 0};
+    ref(&r, x, v, a);
+    meas(&m, 0.1, 0.02, 1.0, 1.0); /* stretched out: sin q2 = 0.02 < 0.05 */
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_SINGULAR, nsm_ctrl_step(&c, &m, &r, 1000u, &o));
+    TEST_ASSERT_TRUE(o.flags & NSM_CTRL_SINGULAR);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, tu_d(o.tau_Nm.v[0]));
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, tu_d(o.tau_Nm.v[1]));
+}
+
+static void test_ctrl_theorem1_regressor_reproduces_inverse_dynamics(void)
+{
+    /* With theta at the true parameters and Gamma = 0, Y_r theta - K_d S_q + K_d S_q
+     * equals H qr_ddot + C qr_dot + g of the independent arm model. */
+    arm_params p;
+    arm_model_table1(&p);
+    p.g_m_s2 = 9.81;
+    double th[5] = {p.i1_kgm2 + p.m1_kg * p.lc1_m * p.lc1_m + p.i2_kgm2 + p.m2_kg * (p.l1_m * p.l1_m + p.lc2_m * p.lc2_m),
+                    p.m2_kg * p.l1_m * p.lc2_m, p.i2_kgm2 + p.m2_kg * p.lc2_m * p.lc2_m,
+                    (p.m1_kg * p.lc1_m + p.m2_kg * p.l1_m) * 9.81, p.m2_kg * p.lc2_m * 9.81};
+    nsm_ctrl_config cfg;
+    nsm_ctrl_preset(NSM_PRESET_PAPER_A, &cfg);
+    cfg.law = NSM_LAW_ADAPTIVE;
+    cfg.gamma_theta = 0;
+    cfg.kd[0] = cfg.kd[1] = 0;
+    cfg.tau_max_Nm[0] = cfg.tau_max_Nm[1] = tu_r(30000.0);
+    nsm_ctrl_init(&c, &cfg);
+    for (int k = 0; k < 5; k++) c.theta[k] = nsm_acc_from_double(th[k]);
+    uint64_t rng = 7;
+    double worst = 0;
+    for (int it = 0; it < 100; it++) {
+        double q[2] = {tu_uniform(&rng, -1, 1), tu_uniform(&rng, 0.6, 2.2)};
+        double qd[2] = {tu_uniform(&rng, -1.5, 1.5), tu_uniform(&rng, -1.5, 1.5)};
+        nsm_meas m;
+        nsm_traj_sample r;
+        nsm_ctrl_out o;
+        meas(&m, q[0], q[1], qd[0], qd[1]);
+        double x[2] = {tu_uniform(&rng, 0.4, 0.6), 0.0}, v[2] = {0.1, 0.2}, a[2] = {0.3, -0.4};
+        ref(&r, x, v, a);
+        nsm_ctrl_step(&c, &m, &r, 1000u, &o);
+        double h[2][2], cqd_unused[2], g[2];
+        arm_model_terms(&p, q, qd, h, cqd_unused, g);
+        /* C(q, qd) qr_dot for the 2-link arm */
+        double b = p.m2_kg * p.l1_m * p.lc2_m, hh = -b * sin(q[1]);
+        double vr[2] = {tu_d(o.qr_dot_rad_s.v[0]), tu_d(o.qr_dot_rad_s.v[1])};
+        double ar[2] = {tu_d(o.qdd_cont_rad_s2.v[0]), tu_d(o.qdd_cont_rad_s2.v[1])};
+        double cv[2] = {hh * qd[1] * vr[0] + hh * (qd[0] + qd[1]) * vr[1], -hh * qd[0] * vr[0]};
+        for (int i = 0; i < 2; i++) {
+            double expect = h[i][0] * ar[0] + h[i][1] * ar[1] + cv[i] + g[i];
+            worst = fmax(worst, fabs(tu_d(o.tau_Nm.v[i]) - expect));
+        }
+    }
+    TU_ASSERT_BELOW(worst, TU_TOL(1e-4, 2e-2));
+}
+
+static void test_ctrl_jt_pd_is_jacobian_transpose_of_cartesian_force(void)
+{
+    nsm_ctrl_config cfg;
+    nsm_ctrl_preset(NSM_PRESET_TUNED, &cfg);
+    cfg.law = NSM_LAW_JT_PD;
+    nsm_ctrl_init(&c, &cfg);
+    nsm_meas m;
+    nsm_traj_sample r;
+    nsm_ctrl_out o;
+    double q[2] = {0.3, 1.1};
+    meas(&m, q[0], q[1], 0.0, 0.0);
+    double xe[2] = {0.5 * cos(0.3) + 0.35 * cos(1.4), 0.5 * sin(0.3) + 0.35 * sin(1.4)};
+    double x[2] = {xe[0] - 0.001, xe[1] + 0.002}, v[2] = {0, 0}, a[2] = {0, 0};
+    ref(&r, x, v, a);
+    nsm_ctrl_step(&c, &m, &r, 1000u, &o);
+    double f[2] = {-2000 * 0.001, -2000 * -0.002};
+    double t1 = (-0.5 * sin(0.3) - 0.35 * sin(1.4)) * f[0] + (0.5 * cos(0.3) + 0.35 * cos(1.4)) * f[1];
+    double t2 = -0.35 * sin(1.4) * f[0] + 0.35 * cos(1.4) * f[1];
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-4, 2e-3), t1, tu_d(o.tau_Nm.v[0]));
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-4, 2e-3), t2, tu_d(o.tau_Nm.v[1]));
+}
+
+int main(void)
+{
+    UNITY_BEGIN();
+    RUN_TEST(test_ctrl_presets_hold_table_2_values);
+    RUN_TEST(test_ctrl_config_check_rejects_bad_values);
+    RUN_TEST(test_ctrl_nsmc_step_matches_double_reference_on_state_grid);
+    RUN_TEST(test_ctrl_first_step_has_no_reaching_phase);
+    RUN_TEST(test_ctrl_remark7_ki_zero_sd_zero_gives_plain_nominal_reference);
+    RUN_TEST(test_ctrl_weight_update_descends_the_lyapunov_function);
+    RUN_TEST(test_ctrl_sigma_integrates_sign_of_se);
+    RUN_TEST(test_ctrl_saturates_torque_and_freezes_integrators);
+    RUN_TEST(test_ctrl_singular_estimated_jacobian_gives_zero_torque);
+    RUN_TEST(test_ctrl_theorem1_regressor_reproduces_inverse_dynamics);
+    RUN_TEST(test_ctrl_jt_pd_is_jacobian_transpose_of_cartesian_force);
+    return UNITY_END();
+}
