@@ -37,7 +37,7 @@ STAMP_SETUP := $(BUILD)/.setup-done
 
 .SECONDARY:
 .PHONY: help setup venv unity test test-unity test-python core-host cross check-portable \
-        sil bench clean lint
+        tune clean lint
 
 help: ## List the documented targets
 	@echo "nsmc-arm make targets:"
@@ -71,6 +71,8 @@ $(BUILD)/host-$(1)/obj/%.o: %.c $(CORE_HDR) $(wildcard tests/support/*.h) $(wild
 $(BUILD)/host-$(1)/tests/%: $(BUILD)/host-$(1)/obj/tests/unity/%.o $(patsubst %.c,$(BUILD)/host-$(1)/obj/%.o,$(CORE_SRC) $(SUPPORT_SRC)) $(BUILD)/host-$(1)/unity.o
 	@mkdir -p $$(@D)
 	$(CC) $(EXTRA_CFLAGS) $$^ -lm -o $$@
+$(BUILD)/host-$(1)/tune: $(BUILD)/host-$(1)/obj/tests/bench/tune.o $(patsubst %.c,$(BUILD)/host-$(1)/obj/%.o,$(CORE_SRC) $(SUPPORT_SRC))
+	$(CC) $$^ -lm -o $$@
 endef
 $(foreach v,$(VARIANTS),$(eval $(call unity_rules,$(v))))
 
@@ -95,6 +97,12 @@ test: $(STAMP_SETUP) ## Set up if needed, run every test (Unity + pytest), print
 	$(MAKE) --no-print-directory test-python || rc=1; \
 	$(PY) scripts/test_summary.py $(BUILD)/results || rc=1; exit $$rc
 
+# ---------------------------------------------------------------- tuning benchmark
+tune: $(BUILD)/host-float/tune $(BUILD)/host-fixed/tune ## Print the tuned preset's closed-loop metrics (float, fixed); SEARCH=1 runs the gain search
+	@KS=0.1,0.3,0.6,1,1.4,1.9 $(BUILD)/host-float/tune
+	@KS=0.1,0.3,0.6,1,1.4,1.9 $(BUILD)/host-fixed/tune
+	@if [ -n "$(SEARCH)" ]; then python3 scripts/tune_search.py $(BUILD)/host-float/tune; fi
+
 # ---------------------------------------------------------------- cross builds of the portable core
 cross: $(STAMP_SETUP) ## Compile the portable core for Cortex-M4F (float) and Cortex-M3 (fixed)
 	@mkdir -p $(BUILD)/cross-m4f $(BUILD)/cross-m3
@@ -112,4 +120,6 @@ check-portable: ## Check that the portable core includes only the C library and 
 clean: ## Remove build outputs (keeps the venv and Unity)
 	rm -rf $(BUILD)/host-* $(BUILD)/cross-* $(BUILD)/results $(BUILD)/stm32-* $(BUILD)/sil
 
+-include firmware/ports/host.mk
 -include firmware/ports/stm32f405/port.mk
+-include host/host.mk

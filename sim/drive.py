@@ -198,7 +198,7 @@ class Drive:
             return 0.0
         lim = self.config.torque_limit_Nm
         t = self.input_torque_Nm
-        return lim if t > lim else (max(t, -lim))
+        return min(max(t, -lim), lim)
 
     # --- state machine ----------------------------------------------------------
 

@@ -187,16 +187,17 @@ static int build_pending(uint32_t bit, nsm_can_frame *f)
     }
 }
 
-/* Send queued command frames in bit order, at most NSM_APP_CMD_FRAMES_PER_TICK;
- * stop at the first refusal so that the order (mode before closed loop) holds. */
-static void flush_pending(nsm_app *app)
+/* Send queued command frames in bit order, at most NSM_APP_CMD_FRAMES_PER_TICK,
+ * only those queued on an earlier tick (carried) and not dropped since; stop at
+ * the first refusal so that the order (mode before closed loop) holds. */
+static void flush_pending(nsm_app *app, uint32_t carried)
 {
     unsigned sent = 0u;
     unsigned b;
     for (b = 0; b < (unsigned)P_COUNT && sent < NSM_APP_CMD_FRAMES_PER_TICK; b++) {
         uint32_t bit = 1u << b;
         nsm_can_frame f;
-        if ((app->pending & bit) == 0u) continue;
+        if ((app->pending & carried & bit) == 0u) continue;
         if (build_pending(bit, &f) != NSM_OK) {
             app->pending &= ~bit;
             continue;
@@ -204,6 +205,9 @@ static void flush_pending(nsm_app *app)
         if (send(app, &f) != 0) break;
         app->pending &= ~bit;
         sent++;
+        /* Heartbeats received so far predate this command: wait for one that reflects it. */
+        if (bit & (P_CLEAR1 | P_CLOSED1 | P_IDLE1)) app->drive[0].hb_new = 0u;
+        if (bit & (P_CLEAR2 | P_CLOSED2 | P_IDLE2)) app->drive[1].hb_new = 0u;
     }
 }
 
@@ -262,6 +266,7 @@ static void drain(nsm_app *app)
             app->drive[ax - 1u].hb = hb;
             app->drive[ax - 1u].hb_age_ticks = 0u;
             app->drive[ax - 1u].hb_seen = 1u;
+            app->drive[ax - 1u].hb_new = 1u;
         } else if (a.cmd == NSM_CMD_GET_ENCODER_ESTIMATES) {
             nsm_proto_encoder e;
             int rc = nsm_proto_decode_encoder(&f, &ax, &e);
@@ -365,7 +370,7 @@ static void advance_segment(nsm_app *app)
 static int drive_ok_for_enable(const nsm_app *app, unsigned i)
 {
     const nsm_app_drive *d = &app->drive[i];
-    return d->hb_seen && d->hb_age_ticks <= app->cfg.heartbeat_timeout_ticks && d->hb.axis_error == 0u
+    return d->hb_new && d->hb_age_ticks <= app->cfg.heartbeat_timeout_ticks && d->hb.axis_error == 0u
         && d->enc_seen && d->enc_age_ticks <= app->cfg.feedback_timeout_ticks;
 }
 
@@ -471,7 +476,8 @@ static void enabling_tick(nsm_app *app)
     const nsm_app_drive *d1 = &app->drive[0];
     const nsm_app_drive *d2 = &app->drive[1];
     if (supervise_drives(app, 0)) return;
-    if ((app->pending & P_ENABLE) == 0u && d1->hb.axis_state == NSM_AXIS_STATE_CLOSED_LOOP_CONTROL
+    if ((app->pending & P_ENABLE) == 0u && d1->hb_new && d2->hb_new
+        && d1->hb.axis_state == NSM_AXIS_STATE_CLOSED_LOOP_CONTROL
         && d2->hb.axis_state == NSM_AXIS_STATE_CLOSED_LOOP_CONTROL && d1->enc_age_ticks == 0u
         && d2->enc_age_ticks == 0u && d1->enc_fresh && d2->enc_fresh) {
         enter_approach(app);
@@ -505,10 +511,16 @@ static void handle_requests(nsm_app *app)
                 app->fault = NSM_FAULT_NONE;
                 app->fault_axis = 0u;
                 app->pending |= P_CLEAR1 | P_CLEAR2;
+                app->drive[0].hb_new = 0u;
+                app->drive[1].hb_new = 0u;
                 set_state(app, NSM_APP_WAIT_DRIVES);
             }
         } else {
-            if (app->state == NSM_APP_WAIT_DRIVES) app->pending |= P_CLEAR1 | P_CLEAR2;
+            if (app->state == NSM_APP_WAIT_DRIVES) {
+                app->pending |= P_CLEAR1 | P_CLEAR2;
+                app->drive[0].hb_new = 0u;
+                app->drive[1].hb_new = 0u;
+            }
             app->clear_seen = app->clear_requests;
         }
     }
@@ -558,6 +570,7 @@ void nsm_app_tick(nsm_app *app)
     uint64_t t1;
     uint32_t dt;
     unsigned i;
+    uint32_t carried;
     nsm_app_state entry_state;
     if (app == NULL) return;
     t0 = nsm_hal_time_us();
@@ -570,9 +583,11 @@ void nsm_app_tick(nsm_app *app)
     app->state_ticks = sat_inc(app->state_ticks);
     drain(app);
     nsm_hal_can_health(&app->health);
-    flush_pending(app);
+    carried = app->pending;
     entry_state = app->state;
+    /* Requests and bus faults first: a fault drops queued enable frames before they can go out. */
     handle_requests(app);
+    flush_pending(app, carried);
 
     switch (app->state) {
     case NSM_APP_BOOT:

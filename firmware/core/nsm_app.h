@@ -73,6 +73,8 @@ typedef struct {
     nsm_proto_heartbeat hb;   /**< latest heartbeat */
     uint32_t hb_age_ticks;    /**< ticks since it arrived (0 = this tick), saturating */
     uint8_t hb_seen;          /**< a heartbeat arrived since init */
+    uint8_t hb_new;           /**< a heartbeat arrived since the last Clear_Errors / Set_Axis_State
+                                   to this drive (and since entering WAIT_DRIVES): it reflects them */
     nsm_proto_encoder enc;    /**< latest valid encoder sample */
     uint32_t enc_age_ticks;   /**< ticks since it arrived (0 = this tick), saturating */
     uint8_t enc_seen;         /**< a valid sample arrived since init */

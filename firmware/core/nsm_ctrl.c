@@ -116,7 +116,8 @@ int nsm_ctrl_init(nsm_ctrl *c, const nsm_ctrl_config *cfg)
     if (c == NULL || cfg == NULL) return NSM_ERR_ARG;
     if (nsm_ctrl_config_check(cfg) != NSM_OK) return NSM_ERR_CONFIG;
     c->cfg = *cfg;
-    c->det_min_m2 = nsm_mul(nsm_mul(cfg->sin_q2_min, cfg->geom_est.l1_m), cfg->geom_est.l2_m);
+    c->inv_l_est[0] = nsm_div(NSM_ONE, cfg->geom_est.l1_m);
+    c->inv_l_est[1] = nsm_div(NSM_ONE, cfg->geom_est.l2_m);
     c->sd_decay = NSM_ONE;
     c->sd_decay_dt_us = 0;
     nsm_ctrl_reset(c);
@@ -142,7 +143,7 @@ static void zero_out(nsm_ctrl_out *o)
 static void mat_mul_wide(const nsm_mat2 *a, const nsm_wvec2 *x, nsm_vec2 *y)
 {
     for (int i = 0; i < 2; i++) {
-        y->v[i] = nsm_acc_to_real(nsm_acc_add(nsm_acc_mul_real(x->v[0], a->m[i][0]), nsm_acc_mul_real(x->v[1], a->m[i][1])));
+        y->v[i] = nsm_acc_to_real(nsm_acc_add(nsm_acc_scale(x->v[0], a->m[i][0]), nsm_acc_scale(x->v[1], a->m[i][1])));
     }
 }
 
@@ -198,7 +199,7 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
     nsm_mat2_mul_vec(&j, &m->qd_rad_s, &xd);
     for (int i = 0; i < 2; i++) {
         dxw.v[i] = nsm_acc_sub(xw.v[i], r->x_m.v[i]);
-        adxw.v[i] = nsm_acc_mul_real(dxw.v[i], cfg->alpha[i]);
+        adxw.v[i] = nsm_acc_scale(dxw.v[i], cfg->alpha[i]);
         o->x_m.v[i] = nsm_acc_to_real(xw.v[i]);
         o->dx_m.v[i] = nsm_acc_to_real(dxw.v[i]);
         o->dxd_m_s.v[i] = nsm_sub(xd.v[i], r->xd_m_s.v[i]);
@@ -207,7 +208,7 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
 
     /* The estimated Jacobian (eq. 18) and its inverse, with the singularity guard */
     nsm_kin_jacobian(&cfg->geom_est, &tr, &jh);
-    if (nsm_mat2_inv(&jh, c->det_min_m2, &jh_inv) != NSM_OK) {
+    if (nsm_kin_jacobian_inv(c->inv_l_est, &tr, cfg->sin_q2_min, &jh_inv) != NSM_OK) {
         o->flags = NSM_CTRL_SINGULAR;
         return NSM_ERR_SINGULAR;
     }
@@ -282,7 +283,7 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
         o->se_m_s.v[i] = nsm_sub(o->sx_m_s.v[i], sd.v[i]);
         th.v[i] = nsm_tanh(nsm_mul(cfg->lambda, o->se_m_s.v[i]));
         /* eq. 12: Xr_dot = Xd_dot - alpha dX + S_d - K_i sigma */
-        nsm_acc ki_sigma = nsm_acc_mul_real(c->sigma[i], cfg->ki[i]);
+        nsm_acc ki_sigma = nsm_acc_scale(c->sigma[i], cfg->ki[i]);
         xrw.v[i] = nsm_acc_sub(nsm_acc_add(nsm_acc_sub(nsm_acc_from_real(r->xd_m_s.v[i]), adxw.v[i]), c->sd[i]), ki_sigma);
         o->xr_dot_m_s.v[i] = nsm_acc_to_real(xrw.v[i]);
         /* smooth part of d/dt Xr_dot: Xdd_d - alpha dXd - kappa S_d - K_i tanh(lambda S_e) */

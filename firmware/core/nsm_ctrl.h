@@ -65,7 +65,7 @@ typedef struct {
     nsm_ctrl_config cfg;
     int started;                          /**< 0 until the first step after reset (captures S_x(t0)) */
     nsm_acc sd[2];                        /**< S_d, m/s */
-    nsm_real det_min_m2;                  /**< sin_q2_min * l1h * l2h, m^2 */
+    nsm_real inv_l_est[2];                /**< 1/l1h, 1/l2h, 1/m (for the closed-form Jh^-1) */
     nsm_real sd_decay;                    /**< exp(-kappa dt) for the last dt */
     uint32_t sd_decay_dt_us;              /**< dt the decay factor was computed for */
     nsm_acc sigma[2];                     /**< sliding integral sigma, s */

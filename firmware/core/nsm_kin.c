@@ -9,6 +9,7 @@ void nsm_kin_trig(const nsm_wvec2 *q_rad, nsm_trig *t)
     t->c1w = nsm_cos_acc(q_rad->v[0]);
     t->s12w = nsm_sin_acc(q12);
     t->c12w = nsm_cos_acc(q12);
+    t->s2w = nsm_sin_acc(q_rad->v[1]);
     t->s1 = nsm_acc_to_real(t->s1w);
     t->c1 = nsm_acc_to_real(t->c1w);
     t->s12 = nsm_acc_to_real(t->s12w);
@@ -17,8 +18,8 @@ void nsm_kin_trig(const nsm_wvec2 *q_rad, nsm_trig *t)
 
 void nsm_kin_fk(const nsm_geom *g, const nsm_trig *t, nsm_wvec2 *x_m)
 {
-    x_m->v[0] = nsm_acc_add(nsm_acc_mul_real(t->c1w, g->l1_m), nsm_acc_mul_real(t->c12w, g->l2_m));
-    x_m->v[1] = nsm_acc_add(nsm_acc_mul_real(t->s1w, g->l1_m), nsm_acc_mul_real(t->s12w, g->l2_m));
+    x_m->v[0] = nsm_acc_add(nsm_acc_scale(t->c1w, g->l1_m), nsm_acc_scale(t->c12w, g->l2_m));
+    x_m->v[1] = nsm_acc_add(nsm_acc_scale(t->s1w, g->l1_m), nsm_acc_scale(t->s12w, g->l2_m));
 }
 
 void nsm_kin_jacobian(const nsm_geom *g, const nsm_trig *t, nsm_mat2 *j)
@@ -78,6 +79,34 @@ int nsm_mat2_inv(const nsm_mat2 *a, nsm_real det_min, nsm_mat2 *inv)
     inv->m[0][1] = nsm_neg(nsm_mul(a->m[0][1], r));
     inv->m[1][0] = nsm_neg(nsm_mul(a->m[1][0], r));
     inv->m[1][1] = nsm_mul(a->m[0][0], r);
+    return NSM_OK;
+}
+
+int nsm_kin_jacobian_inv(const nsm_real inv_l[2], const nsm_trig *t, nsm_real sin_q2_min, nsm_mat2 *jinv)
+{
+    nsm_real s2 = nsm_acc_to_real(t->s2w);
+    if (!(nsm_abs(s2) >= sin_q2_min) || s2 == 0) {
+        return NSM_ERR_SINGULAR;
+    }
+    nsm_real r; /* 1 / sin q2 */
+#if defined(NSM_FIXED) && NSM_FIXED
+    /* 2^48 / (sin q2 in Q31.32) is 1/sin q2 in Q15.16, to 0.5 LSB */
+    int64_t mag = t->s2w < 0 ? -t->s2w : t->s2w;
+    int64_t rq = ((INT64_C(1) << 48) + mag / 2) / mag;
+    r = nsm_sat64(t->s2w < 0 ? -rq : rq);
+#else
+    r = NSM_ONE / s2;
+#endif
+    /* the entries in the accumulator format: the estimated lengths of a 0.1x
+     * arm make 1/l ~ 20 1/m, and Q15.16 entries would lose 4 bits */
+    nsm_acc e00 = nsm_acc_scale(t->c12w, inv_l[0]);
+    nsm_acc e01 = nsm_acc_scale(t->s12w, inv_l[0]);
+    nsm_acc e10 = nsm_acc_add(nsm_acc_scale(t->c1w, inv_l[1]), e00);
+    nsm_acc e11 = nsm_acc_add(nsm_acc_scale(t->s1w, inv_l[1]), e01);
+    jinv->m[0][0] = nsm_acc_to_real(nsm_acc_scale(e00, r));
+    jinv->m[0][1] = nsm_acc_to_real(nsm_acc_scale(e01, r));
+    jinv->m[1][0] = nsm_neg(nsm_acc_to_real(nsm_acc_scale(e10, r)));
+    jinv->m[1][1] = nsm_neg(nsm_acc_to_real(nsm_acc_scale(e11, r)));
     return NSM_OK;
 }
 

@@ -30,6 +30,7 @@ typedef struct {
     nsm_real s1, c1;   /**< sin(q1), cos(q1) */
     nsm_real s12, c12; /**< sin(q1+q2), cos(q1+q2) */
     nsm_acc s1w, c1w, s12w, c12w; /**< the same in the accumulator format, for forward kinematics */
+    nsm_acc s2w;       /**< sin(q2), accumulator format (determinant of J / (l1 l2)) */
 } nsm_trig;
 
 /** Compute the trigonometric terms for joint angles q (rad). */
@@ -48,6 +49,10 @@ int nsm_mat2_inv(const nsm_mat2 *a, nsm_real det_min, nsm_mat2 *inv);
 void nsm_mat2_mul_vec(const nsm_mat2 *a, const nsm_vec2 *x, nsm_vec2 *y);
 /** c = a * b. */
 void nsm_mat2_mul(const nsm_mat2 *a, const nsm_mat2 *b, nsm_mat2 *c);
+/** Inverse Jacobian in closed form from the reciprocal link lengths inv_l = {1/l1, 1/l2} (1/m):
+ *  J^-1 = [[c12/l1, s12/l1], [-(c1/l2 + c12/l1), -(s1/l2 + s12/l1)]] / sin q2, formed in the
+ *  accumulator format. Returns NSM_ERR_SINGULAR (jinv untouched) if |sin q2| < sin_q2_min. */
+int nsm_kin_jacobian_inv(const nsm_real inv_l[2], const nsm_trig *t, nsm_real sin_q2_min, nsm_mat2 *jinv);
 /** d/dt(J^-1) = -J^-1 * Jdot * J^-1. */
 void nsm_kin_inv_dot(const nsm_mat2 *jinv, const nsm_mat2 *jdot, nsm_mat2 *jinv_dot);
 

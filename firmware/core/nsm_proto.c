@@ -201,7 +201,7 @@ int nsm_proto_decode_encoder(const nsm_can_frame *f, uint8_t *axis, nsm_proto_en
     vel_turns_s = nsm_from_f32_bits(vb, &ok);
     if (!ok) return NSM_ERR_VALUE;
     /* Fixed: 2*pi in Q15.16 is 4.1e-7 relative off (2.6e-6 rad per turn), far below any encoder LSB. */
-    enc->pos_rad = nsm_acc_mul_real(pos_turns, TWO_PI);
+    enc->pos_rad = nsm_acc_scale(pos_turns, TWO_PI);
     enc->vel_rad_s = nsm_mul(vel_turns_s, TWO_PI);
     *axis = ax;
     return NSM_OK;

@@ -58,8 +58,8 @@ static uint32_t phase_of(nsm_real x)
     return (uint32_t)(uint64_t)(hi + lo);
 }
 
-/* sin(2*pi * phase / 2^32) in Q15.16. */
-static nsm_real sin_of_phase(uint32_t phase)
+/* sin(2*pi * phase / 2^32) in Q30 (|v| <= 2^30). */
+static int32_t sin_of_phase_q30(uint32_t phase)
 {
     /* quadrant nearest to the phase, t in [-1/2, 1/2) quadrant in Q30 */
     uint32_t p = phase + (UINT32_C(1) << 29);
@@ -72,9 +72,39 @@ static nsm_real sin_of_phase(uint32_t phase)
     } else {
         v = mul_q30(mul_q30(mul_q30(S5, u) + S3, u) + S1, t);
     }
-    if (quad & 2u) v = -v;
+    return (quad & 2u) ? -v : v;
+}
+
+/* sin(2*pi * phase / 2^32) in Q15.16. */
+static nsm_real sin_of_phase(uint32_t phase)
+{
     /* |v| <= 2^30: Q30 -> Q16 with rounding */
-    return (nsm_real)((v + (INT32_C(1) << 13)) >> 14);
+    return (nsm_real)((sin_of_phase_q30(phase) + (INT32_C(1) << 13)) >> 14);
+}
+
+/* Wide angle (Q31.32 rad) -> phase in units of 2^-32 turn, modulo one turn.
+ * x = hi * 2^32 + lo; phase = x / (2*pi) = hi * K + lo * K / 2^32 with
+ * K = 2^32 / (2*pi) = K_INT + K_FRAC / 2^32. |hi| is limited to 2^24 rad
+ * (beyond, the angle saturates: no physical joint gets there). */
+#define K_INT INT64_C(683565275)
+#define K_FRAC INT64_C(2475754826)
+static uint32_t phase_of_acc(nsm_acc x)
+{
+    int64_t hi = x >> 32; /* floor */
+    uint32_t lo = (uint32_t)x;
+    if (hi > (INT64_C(1) << 24)) hi = INT64_C(1) << 24;
+    if (hi < -(INT64_C(1) << 24)) hi = -(INT64_C(1) << 24);
+    int64_t ph = hi * K_INT + ((hi * K_FRAC) >> 32);                       /* |.| < 2^54 */
+    int64_t pl = (int64_t)(((uint64_t)lo * (uint64_t)K_INT + (((uint64_t)lo * (uint64_t)K_FRAC) >> 32) +
+                            (UINT64_C(1) << 31)) >> 32);                     /* < 2^30 */
+    return (uint32_t)(uint64_t)(ph + pl);
+}
+
+nsm_acc nsm_sin_acc(nsm_acc x_rad) { return (nsm_acc)sin_of_phase_q30(phase_of_acc(x_rad)) * 4; }
+
+nsm_acc nsm_cos_acc(nsm_acc x_rad)
+{
+    return (nsm_acc)sin_of_phase_q30(phase_of_acc(x_rad) + (UINT32_C(1) << 30)) * 4;
 }
 
 nsm_real nsm_sin(nsm_real x_rad) { return sin_of_phase(phase_of(x_rad)); }

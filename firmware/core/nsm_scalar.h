@@ -123,6 +123,8 @@ static inline nsm_acc nsm_acc_add(nsm_acc a, nsm_acc b)
     if (b < 0 && a < -INT64_MAX - b) return NSM_ACC_MIN;
     return a + b;
 }
+/** a - b in the accumulator format, saturating. */
+static inline nsm_acc nsm_acc_sub(nsm_acc a, nsm_acc b) { return nsm_acc_add(a, b == INT64_MIN ? INT64_MAX : -b); }
 /**
  * a * k (a in Q31.32, k an nsm_real factor of any value), Q31.32 result
  * rounded to nearest (ties towards +inf), saturating.
@@ -206,8 +208,6 @@ static inline nsm_acc nsm_acc_mul(nsm_real rate, nsm_acc dt_s) { return rate * d
 
 /** Exact product a * b in the accumulator format (fixed: Q15.16 x Q15.16 = Q31.32, no rounding). */
 nsm_acc nsm_mul_wide(nsm_real a, nsm_real b);
-/** a * k (accumulator times nsm_real), in the accumulator format, saturating. */
-nsm_acc nsm_acc_mul_real(nsm_acc a, nsm_real k);
 /** sin(x) of a wide angle (accumulator format, rad); |error| <= 1e-6, result in the accumulator format. */
 nsm_acc nsm_sin_acc(nsm_acc x_rad);
 /** cos(x) of a wide angle (accumulator format, rad); |error| <= 1e-6. */
@@ -219,17 +219,20 @@ nsm_acc nsm_acc_from_double(double d);
 /** Host/test helper: accumulator format to double. */
 double nsm_acc_to_double(nsm_acc a);
 
-/** sin(x), x in rad (any value; reduced exactly modulo 2*pi). Fixed: |error| <= 4e-5 (measured 7.9e-6). */
+/** sin(x), x in rad (any value; reduced exactly modulo 2*pi). Fixed: |error| <= 4e-5 (measured 8.2e-6). */
 nsm_real nsm_sin(nsm_real x_rad);
-/** cos(x), x in rad (any value). Fixed: |error| <= 4e-5 (measured 7.7e-6). */
+/** cos(x), x in rad (any value). Fixed: |error| <= 4e-5 (measured 8.2e-6). */
 nsm_real nsm_cos(nsm_real x_rad);
 /** tanh(x), x dimensionless. Fixed: |error| <= 1e-4 (measured 7.7e-6). */
 nsm_real nsm_tanh(nsm_real x);
-/** exp(x) for x <= 0 (decays); x > 0 is treated as 0 (returns 1). Fixed: |error| <= 4e-5. */
+/** exp(x) for x <= 0 (decays); x > 0 is treated as 0 (returns 1). Fixed: |error| <= 4e-5 (measured 7.7e-6). */
 nsm_real nsm_exp_neg(nsm_real x);
 /** sqrt(x) for x >= 0 (returns 0 for x < 0). Fixed: correctly rounded (<= 0.5 LSB). */
 nsm_real nsm_sqrt(nsm_real x);
-/** Wrap an angle to [-pi, pi) rad. Fixed: within 0.5 LSB of the exact x - 2*pi*k; in-range x unchanged. */
+/**
+ * Wrap an angle to [-pi, pi) rad. Fixed: within 0.5 LSB (+1e-4) of the exact x - 2*pi*k,
+ * in-range x unchanged. Float: float pi, exact reduction for |x| < 25736 rad.
+ */
 nsm_real nsm_wrap_pi(nsm_real x_rad);
 /** sign(x): -1, 0 or +1 (0 for NaN in the float build). */
 static inline nsm_real nsm_sgn(nsm_real x) { return x > 0 ? NSM_ONE : (x < 0 ? nsm_neg(NSM_ONE) : 0); }

@@ -6,33 +6,19 @@
  */
 #include "nsm_scalar.h"
 
+#include <stddef.h>
+
 #if defined(NSM_FIXED) && NSM_FIXED
 
 nsm_acc nsm_mul_wide(nsm_real a, nsm_real b) { return (nsm_acc)a * (nsm_acc)b; }
-
-nsm_acc nsm_acc_mul_real(nsm_acc a, nsm_real k)
-{
-    /* (a * k) >> 16 with a = hi * 2^16 + lo; |hi| < 2^31 keeps hi * k below 2^62 */
-    int64_t hi = a / 65536;
-    int64_t lo = a - hi * 65536; /* |lo| < 2^16, same sign as a */
-    if (hi > INT32_MAX || hi < -INT32_MAX) {
-        /* |a| >= 2^47 (32768 units): beyond every signal's range, saturate */
-        if (k == 0) return 0;
-        return ((a < 0) != (k < 0)) ? -INT64_MAX : INT64_MAX;
-    }
-    int64_t p = hi * (int64_t)k;
-    int64_t l = lo * (int64_t)k; /* < 2^47 */
-    return nsm_acc_add(p, (l + (l >= 0 ? 32768 : -32768)) / 65536);
-}
 
 nsm_acc nsm_acc_from_f32_bits(uint32_t bits, int *ok)
 {
     uint32_t e = (bits >> 23) & 0xFFu;
     uint32_t mant = bits & 0x7FFFFFu;
     int neg = (bits >> 31) != 0u;
-    *ok = 1;
     if (e == 0xFFu) {
-        *ok = 0;
+        if (ok != NULL) *ok = 0; /* only ever cleared, as nsm_from_f32_bits */
         return 0;
     }
     if (e == 0u) return 0; /* zero and denormals (< 2^-126) are 0 at 2^-32 resolution */
@@ -69,7 +55,6 @@ double nsm_acc_to_double(nsm_acc a) { return (double)a / 4294967296.0; }
 #include <math.h>
 
 nsm_acc nsm_mul_wide(nsm_real a, nsm_real b) { return a * b; }
-nsm_acc nsm_acc_mul_real(nsm_acc a, nsm_real k) { return a * k; }
 nsm_acc nsm_sin_acc(nsm_acc x_rad) { return sinf(x_rad); }
 nsm_acc nsm_cos_acc(nsm_acc x_rad) { return cosf(x_rad); }
 nsm_acc nsm_acc_from_f32_bits(uint32_t bits, int *ok) { return nsm_from_f32_bits(bits, ok); }

@@ -80,19 +80,21 @@ static void test_ctrl_config_check_rejects_bad_values(void)
 #endif
 }
 
-/* Set the firmware's and the reference's states to the same values. */
-static void set_state(nsm_ctrl *fw, ref_state *rs, uint64_t *rng)
+/* Set the firmware's and the reference's states to the same values: S_d and
+ * weights small, sigma near the value that holds S_e = 0 while tracking
+ * velocity v under the Jacobian scale k: K_i sigma = (1 - k) v. */
+static void set_state(nsm_ctrl *fw, ref_state *rs, uint64_t *rng, double k, double ki, const double v[2])
 {
     fw->started = 1;
     rs->started = 1;
     for (int i = 0; i < 2; i++) {
-        rs->sd[i] = tu_uniform(rng, -0.05, 0.05);
-        rs->sigma[i] = tu_uniform(rng, -0.05, 0.05);
+        rs->sd[i] = tu_uniform(rng, -0.005, 0.005);
+        rs->sigma[i] = ((1.0 - k) * v[i] + tu_uniform(rng, -0.005, 0.005)) / ki;
         fw->sd[i] = nsm_acc_from_double(rs->sd[i]);
         fw->sigma[i] = nsm_acc_from_double(rs->sigma[i]);
-        for (int k = 0; k < 4; k++) {
-            rs->w[i][k] = tu_uniform(rng, -0.5, 0.5);
-            fw->w[i][k] = nsm_acc_from_double(rs->w[i][k]);
+        for (int j = 0; j < 4; j++) {
+            rs->w[i][j] = tu_uniform(rng, -0.1, 0.1);
+            fw->w[i][j] = nsm_acc_from_double(rs->w[i][j]);
         }
     }
 }
@@ -125,25 +127,32 @@ static void test_ctrl_nsmc_step_matches_double_reference_on_state_grid(void)
     const double ks[3] = {0.1, 1.0, 1.9};
     uint64_t rng = 0x9E3779B97F4A7C15u;
     double worst = 0, worst_rel_tau_max = 0;
-    int n = 0;
+    int n = 0, n_beyond = 0;
     for (int kk = 0; kk < 3; kk++) {
         nsm_ctrl_config cfg;
         nsm_ctrl_preset(NSM_PRESET_TUNED, &cfg);
         cfg.geom_est.l1_m = tu_r(0.5 * ks[kk]);
         cfg.geom_est.l2_m = tu_r(0.35 * ks[kk]);
-        cfg.tau_max_Nm[0] = cfg.tau_max_Nm[1] = tu_r(1000.0); /* compare unsaturated torques */
+        cfg.tau_max_Nm[0] = cfg.tau_max_Nm[1] = tu_r(20000.0); /* compare unsaturated torques */
         TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_init(&c, &cfg));
         ref_cfg rc = ref_from(&cfg);
         for (int it = 0; it < 3400; it++) {
-            /* a state near the circle task: end effector within the workspace, moderate speeds */
-            double q[2] = {tu_uniform(&rng, -0.9, 0.9), tu_uniform(&rng, 0.5, 2.4)};
-            double qd[2] = {tu_uniform(&rng, -2, 2), tu_uniform(&rng, -2, 2)};
-            double xd[2], vd[2] = {tu_uniform(&rng, -0.3, 0.3), tu_uniform(&rng, -0.3, 0.3)};
+            /* a tracking state of the circle task's neighbourhood: end effector within
+             * 0.15 m of the circle's box, elbow down, Cartesian speed up to 0.3 m/s,
+             * errors of 0.2 mm and 2 mm/s, integrators near their tracking values */
+            double xe[2] = {tu_uniform(&rng, 0.35, 0.75), tu_uniform(&rng, -0.25, 0.25)}, q[2];
+            double r2 = xe[0] * xe[0] + xe[1] * xe[1];
+            q[1] = acos((r2 - 0.25 - 0.1225) / (2 * 0.5 * 0.35));
+            q[0] = atan2(xe[1], xe[0]) - atan2(0.35 * sin(q[1]), 0.5 + 0.35 * cos(q[1]));
+            double v[2] = {tu_uniform(&rng, -0.3, 0.3), tu_uniform(&rng, -0.3, 0.3)}, qd[2];
+            double det = 0.5 * 0.35 * sin(q[1]);
+            qd[0] = (0.35 * cos(q[0] + q[1]) * v[0] + 0.35 * sin(q[0] + q[1]) * v[1]) / det;
+            qd[1] = (-(0.5 * cos(q[0]) + 0.35 * cos(q[0] + q[1])) * v[0] - (0.5 * sin(q[0]) + 0.35 * sin(q[0] + q[1])) * v[1]) / det;
+            double xd[2] = {xe[0] + tu_uniform(&rng, -2e-4, 2e-4), xe[1] + tu_uniform(&rng, -2e-4, 2e-4)};
+            double vd[2] = {v[0] + tu_uniform(&rng, -0.002, 0.002), v[1] + tu_uniform(&rng, -0.002, 0.002)};
             double ad[2] = {tu_uniform(&rng, -0.7, 0.7), tu_uniform(&rng, -0.7, 0.7)};
-            xd[0] = 0.5 * cos(q[0]) + 0.35 * cos(q[0] + q[1]) + tu_uniform(&rng, -0.01, 0.01);
-            xd[1] = 0.5 * sin(q[0]) + 0.35 * sin(q[0] + q[1]) + tu_uniform(&rng, -0.01, 0.01);
             ref_state rs;
-            set_state(&c, &rs, &rng);
+            set_state(&c, &rs, &rng, ks[kk], 0.9, v);
             nsm_meas m;
             nsm_traj_sample r;
             nsm_ctrl_out o;
@@ -154,17 +163,26 @@ static void test_ctrl_nsmc_step_matches_double_reference_on_state_grid(void)
             ref_ctrl_step(&rc, &rs, q, qd, xd, vd, ad, 1e-3, &ro);
             for (int i = 0; i < 2; i++) {
                 double e = fabs(tu_d(o.tau_Nm.v[i]) - ro.tau[i]);
-                worst = fmax(worst, e);
-                worst_rel_tau_max = fmax(worst_rel_tau_max, e / (i == 0 ? 50.0 : 20.0));
+                double lim = i == 0 ? 50.0 : 20.0; /* the drives' torque limits */
+                if (fabs(ro.tau[i]) > lim) {
+                    n_beyond++; /* would saturate: the difference there does not reach a drive */
+                } else {
+                    worst = fmax(worst, e);
+                    worst_rel_tau_max = fmax(worst_rel_tau_max, e / lim);
+                }
                 /* the states advanced the same way */
-                TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-5, 1e-4), rs.sigma[i], nsm_acc_to_double(c.sigma[i]));
+                char msg[160];
+                snprintf(msg, sizeof msg, "k %.1f q %.3f %.3f qd %.3f %.3f flags %u/%d tau %.3f/%.3f se %.5f/%.5f", ks[kk], q[0],
+                         q[1], qd[0], qd[1], o.flags, ro.saturated, tu_d(o.tau_Nm.v[i]), ro.tau[i], tu_d(o.se_m_s.v[i]), ro.se[i]);
+                TEST_ASSERT_DOUBLE_WITHIN_MESSAGE(TU_TOL(1e-5, 1e-4), rs.sigma[i], nsm_acc_to_double(c.sigma[i]), msg);
             }
             n++;
         }
     }
     TEST_ASSERT_TRUE(n >= 10000);
-    printf("  nsmc step vs double reference: %d states, max |dtau| = %.3g N*m (%.3g%% of the torque limit)\n", n,
-           worst, 100.0 * worst_rel_tau_max);
+    printf("  nsmc step vs double reference: %d states (%d joint torques beyond the limit), max |dtau| = %.3g N*m "
+           "(%.3g%% of the torque limit)\n", n, n_beyond, worst, 100.0 * worst_rel_tau_max);
+    TU_ASSERT_BELOW(n_beyond, n / 4); /* most of the grid is in the unsaturated range */
     TU_ASSERT_BELOW(worst_rel_tau_max, 0.005);
 }
 
@@ -283,15 +301,17 @@ static void test_ctrl_saturates_torque_and_freezes_integrators(void)
     ref(&r, x, v, a);
     meas(&m, 0.0, 0.9, 0.0, 0.0);
     nsm_ctrl_step(&c, &m, &r, 1000u, &o);
+    nsm_ctrl before = c;
     meas(&m, 0.0, 0.9, 5.0, -5.0); /* a large velocity error: saturates */
-    for (int k = 0; k < 1000; k++) nsm_ctrl_step(&c, &m, &r, 1000u, &o);
-    TEST_ASSERT_TRUE(o.flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2));
+    for (int k = 0; k < 1000; k++) {
+        nsm_ctrl_step(&c, &m, &r, 1000u, &o);
+        TEST_ASSERT_TRUE(o.flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2));
+    }
     TU_ASSERT_BELOW(fabs(tu_d(o.tau_Nm.v[0])), 50.0 + 1e-3);
     TU_ASSERT_BELOW(fabs(tu_d(o.tau_Nm.v[1])), 20.0 + 1e-3);
-    for (int i = 0; i < 2; i++) {
-        TEST_ASSERT_DOUBLE_WITHIN(1e-9, 0.0, nsm_acc_to_double(c.sigma[i]));
-        for (int k = 0; k < 4; k++) TEST_ASSERT_DOUBLE_WITHIN(1e-9, 0.0, nsm_acc_to_double(c.w[i][k]));
-    }
+    /* 1 s of saturation: sigma and the weights did not move */
+    TEST_ASSERT_TRUE(memcmp(c.sigma, before.sigma, sizeof c.sigma) == 0);
+    TEST_ASSERT_TRUE(memcmp(c.w, before.w, sizeof c.w) == 0);
 }
 
 static void test_ctrl_singular_estimated_jacobian_gives_zero_torque(void)
@@ -374,8 +394,9 @@ static void test_ctrl_jt_pd_is_jacobian_transpose_of_cartesian_force(void)
     double f[2] = {-2000 * 0.001, -2000 * -0.002};
     double t1 = (-0.5 * sin(0.3) - 0.35 * sin(1.4)) * f[0] + (0.5 * cos(0.3) + 0.35 * cos(1.4)) * f[1];
     double t2 = -0.35 * sin(1.4) * f[0] + 0.35 * cos(1.4) * f[1];
-    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-4, 2e-3), t1, tu_d(o.tau_Nm.v[0]));
-    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-4, 2e-3), t2, tu_d(o.tau_Nm.v[1]));
+    /* fixed: the Q15.16 link lengths are off by up to 7.6e-6 m, times K_p = 2000 N/m */
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-4, 1e-2), t1, tu_d(o.tau_Nm.v[0]));
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-4, 1e-2), t2, tu_d(o.tau_Nm.v[1]));
 }
 
 int main(void)

@@ -40,7 +40,8 @@ static void test_kin_fk_matches_direct_formula_over_workspace(void)
             worst = fmax(worst, fmax(fabs(nsm_acc_to_double(x.v[0]) - ex), fabs(nsm_acc_to_double(x.v[1]) - ey)));
         }
     }
-    TU_ASSERT_BELOW(worst, TU_TOL(1e-6, 2e-6)); /* wide FK: sub-micrometre in both builds */
+    /* fixed: wide trig (1e-6), plus the Q15.16 rounding of l2 = 0.35 m (6.1e-6 m) */
+    TU_ASSERT_BELOW(worst, TU_TOL(1e-6, 8e-6));
 }
 
 static void test_kin_jacobian_matches_finite_differences_of_fk(void)
@@ -110,7 +111,8 @@ static void test_kin_jacobian_dot_matches_finite_differences(void)
     nsm_geom g = geom(1.0);
     for (int a = 0; a < 10; a++) {
         double q[2] = {-2.0 + a * 0.45, 0.4 + a * 0.2}, qd[2] = {1.5 - a * 0.3, -0.8 + a * 0.25};
-        nsm_wvec2 qv = {{nsm_acc_from_double(q[0]), nsm_acc_from_double(q[1])}}, qdv = {{tu_r(qd[0]), tu_r(qd[1])}};
+        nsm_wvec2 qv = {{nsm_acc_from_double(q[0]), nsm_acc_from_double(q[1])}};
+        nsm_vec2 qdv = {{tu_r(qd[0]), tu_r(qd[1])}};
         nsm_trig t;
         nsm_mat2 jd, jp, jm;
         nsm_kin_trig(&qv, &t);
@@ -140,7 +142,8 @@ static void test_kin_inverse_dot_matches_finite_differences_of_inverse(void)
     nsm_real det_min = tu_r(0.01 * L1 * L2);
     for (int a = 0; a < 10; a++) {
         double q[2] = {-1.5 + a * 0.3, 0.6 + a * 0.15}, qd[2] = {0.9 - a * 0.2, -0.5 + a * 0.12};
-        nsm_wvec2 qv = {{nsm_acc_from_double(q[0]), nsm_acc_from_double(q[1])}}, qdv = {{tu_r(qd[0]), tu_r(qd[1])}};
+        nsm_wvec2 qv = {{nsm_acc_from_double(q[0]), nsm_acc_from_double(q[1])}};
+        nsm_vec2 qdv = {{tu_r(qd[0]), tu_r(qd[1])}};
         nsm_trig t;
         nsm_mat2 j, ji, jd, jid;
         nsm_kin_trig(&qv, &t);

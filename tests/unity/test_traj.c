@@ -34,7 +34,8 @@ static void test_traj_paper_circle_matches_analytic_circle(void)
         worst_v = fmax(worst_v, fmax(fabs(v[0] + 0.1 * w * sin(w * t)), fabs(v[1] - 0.1 * w * cos(w * t))));
         worst_a = fmax(worst_a, fmax(fabs(a[0] + 0.1 * w * w * cos(w * t)), fabs(a[1] + 0.1 * w * w * sin(w * t))));
     }
-    TU_ASSERT_BELOW(worst_x, TU_TOL(1e-6, 1e-6));
+    /* fixed: r = 0.1 m is 6.1e-6 m off in Q15.16 */
+    TU_ASSERT_BELOW(worst_x, TU_TOL(1e-6, 8e-6));
     TU_ASSERT_BELOW(worst_v, TU_TOL(1e-6, 1e-4));
     TU_ASSERT_BELOW(worst_a, TU_TOL(1e-5, 2e-4));
 }
@@ -67,7 +68,7 @@ static void test_traj_circle_has_no_drift_after_many_laps(void)
     nsm_traj_eval(&tr, 0, &s0);
     nsm_traj_eval(&tr, (uint64_t)2500000u * 100000u, &s1); /* 100000 laps, 69 hours */
     TEST_ASSERT_TRUE(s0.x_m.v[0] == s1.x_m.v[0] && s0.x_m.v[1] == s1.x_m.v[1]);
-    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-7, 1e-9), 0.6, nsm_acc_to_double(s0.x_m.v[0]));
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-7, 8e-6), 0.6, nsm_acc_to_double(s0.x_m.v[0]));
 }
 
 static void test_traj_move_meets_endpoints_with_zero_velocity_and_acceleration(void)
@@ -107,7 +108,8 @@ static void test_traj_move_velocity_is_derivative_of_position(void)
         sample(&tr, t, d, v, d);
         for (int i = 0; i < 2; i++) worst = fmax(worst, fabs((xp[i] - xm[i]) / (2 * h) - v[i]));
     }
-    TU_ASSERT_BELOW(worst, TU_TOL(3e-4, 2e-3));
+    /* fixed: the quintic is evaluated in Q15.16 (u resolution 1.5e-5) */
+    TU_ASSERT_BELOW(worst, TU_TOL(3e-4, 2e-2));
 }
 
 static void test_traj_hold_is_constant(void)

@@ -43,6 +43,9 @@ void board_clock_init(board_clocks *c);
 void board_time_init(uint32_t hclk_hz);
 /** HCLK the time base counts, Hz. */
 uint32_t board_hclk_hz(void);
+/** Fallback tick: SysTick wraps at tick_hz and sets interrupt irqn pending on each wrap
+ *  (used when TIM2 does not keep its period, as in QEMU 7.2). The time base continues. */
+void board_time_drive_tick(uint32_t tick_hz, uint32_t irqn);
 /** Core cycles since board_time_init (64-bit, any context). */
 uint64_t board_cycles(void);
 /** Busy-wait (boot only). */

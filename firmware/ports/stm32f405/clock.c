@@ -187,24 +187,54 @@ void board_clock_init(board_clocks *c)
 
 /* ---------------------------------------------------------------- time base */
 
-#define SYSTICK_RELOAD 0x00FFFFFFu
+#define SYSTICK_MAX_RELOAD 0x00FFFFFFu
 
 static volatile uint32_t s_systick_wraps;
+static uint32_t s_systick_reload = SYSTICK_MAX_RELOAD;
+static uint64_t s_cycles_base;    /* cycles counted before the last SysTick reprogramming */
+static uint32_t s_pend_irq_bit;   /* != 0: SysTick drives the tick by pending this IRQ */
+static uint32_t s_pend_irqn;
 static uint32_t s_hclk_hz = NSM_STM32_HSI_HZ;
 
 uint32_t board_hclk_hz(void) { return s_hclk_hz; }
 
-void SysTick_Handler(void) { s_systick_wraps = s_systick_wraps + 1u; }
+void SysTick_Handler(void)
+{
+    s_systick_wraps = s_systick_wraps + 1u;
+    if (s_pend_irq_bit != 0u) {
+        NVIC_ISPR(s_pend_irqn) = s_pend_irq_bit;
+    }
+}
+
+static void systick_program(uint32_t reload)
+{
+    SYSTICK_CSR = 0u;
+    s_systick_reload = reload;
+    s_systick_wraps = 0u;
+    SYSTICK_RVR = reload;
+    SYSTICK_CVR = 0u;
+    SYSTICK_CSR = SYSTICK_CSR_CLKSOURCE_Msk | SYSTICK_CSR_TICKINT_Msk | SYSTICK_CSR_ENABLE_Msk;
+}
 
 void board_time_init(uint32_t hclk_hz)
 {
     s_hclk_hz = hclk_hz != 0u ? hclk_hz : NSM_STM32_HSI_HZ;
-    SYSTICK_CSR = 0u;
-    SYSTICK_RVR = SYSTICK_RELOAD;
-    SYSTICK_CVR = 0u;
+    s_cycles_base = 0u;
+    s_pend_irq_bit = 0u;
     SCB_SHPR3 = (SCB_SHPR3 & ~SCB_SHPR3_PRI_15_Msk) |
                 ((NSM_STM32_PRIO_SYSTICK << (8u - NVIC_PRIO_BITS)) << SCB_SHPR3_PRI_15_Pos);
-    SYSTICK_CSR = SYSTICK_CSR_CLKSOURCE_Msk | SYSTICK_CSR_TICKINT_Msk | SYSTICK_CSR_ENABLE_Msk;
+    systick_program(SYSTICK_MAX_RELOAD);
+}
+
+void board_time_drive_tick(uint32_t tick_hz, uint32_t irqn)
+{
+    uint32_t primask = nsm_irq_save();
+    uint64_t now = board_cycles();
+    s_cycles_base = now;
+    s_pend_irqn = irqn;
+    s_pend_irq_bit = NVIC_BIT(irqn);
+    systick_program(s_hclk_hz / tick_hz - 1u);
+    nsm_irq_restore(primask);
 }
 
 uint64_t board_cycles(void)
@@ -218,8 +248,13 @@ uint64_t board_cycles(void)
         v = SYSTICK_CVR;
         wraps++;
     }
+    uint32_t reload = s_systick_reload;
+    uint64_t base = s_cycles_base;
     nsm_irq_restore(primask);
-    return ((uint64_t)wraps << 24) + (uint64_t)(SYSTICK_RELOAD - (v & SYSTICK_RELOAD));
+    if (v > reload) {
+        v = reload;
+    }
+    return base + (uint64_t)wraps * ((uint64_t)reload + 1u) + (uint64_t)(reload - v);
 }
 
 uint64_t nsm_hal_time_us(void)

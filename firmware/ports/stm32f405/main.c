@@ -23,8 +23,7 @@ uint32_t board_stack_size(void);
 _Static_assert(NSM_STM32_TIM_COUNT_HZ % NSM_STM32_TICK_HZ == 0u, "whole number of counts per tick");
 _Static_assert(NSM_STM32_TIM_COUNT_HZ / NSM_STM32_TICK_HZ <= 0x10000u, "tick period fits 16 bits");
 
-/* The application is the biggest state: in CCM, next to the stack. */
-static nsm_app s_app __attribute__((section(".ccm_bss")));
+static nsm_app s_app;
 static nsm_app_config s_cfg;
 static board_clocks s_clk;
 static board_can_status s_can;
@@ -35,13 +34,25 @@ static volatile uint32_t s_overruns;
 static volatile uint32_t s_tick_max_us;
 static volatile uint32_t s_tick_last_us;
 static volatile int s_in_tick;
+static uint32_t s_cycles_per_us;
+static int s_tick_from_systick; /* 1: fallback, SysTick pends TIM2's interrupt */
+static uint32_t s_tim2_check_updates;
+
+static int tick_pending(void)
+{
+    return (TIM2_SR & TIM2_SR_UIF_Msk) != 0u || (NVIC_ISPR(TIM2_IRQn) & NVIC_BIT(TIM2_IRQn)) != 0u;
+}
 
 void TIM2_IRQHandler(void)
 {
+    uint64_t c0 = board_cycles();
     /* Acknowledge first (rc_w0: writing 0 clears UIF only), read back so the
-     * clear has reached the timer before this handler can return. */
+     * clear has reached the timer, then drop a pending state the NVIC may
+     * have latched before the clear: a pending bit at the end is then a new
+     * period. */
     TIM2_SR = ~TIM2_SR_UIF_Msk;
     (void)TIM2_SR;
+    NVIC_ICPR(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn);
     if (s_in_tick) {
         /* Re-entered while a tick runs (only possible if priorities are changed). */
         s_overruns = s_overruns + 1u;
@@ -53,22 +64,20 @@ void TIM2_IRQHandler(void)
     board_can_tick_begin();
     nsm_app_tick(&s_app);
     s_in_tick = 0;
-    /* TIM2 counts microseconds within the period. If the update flag is set
-     * again the next period began while the tick ran: an overrun. The pending
+    /* The next period began while the tick ran: an overrun. The pending
      * update runs the next tick late rather than dropping it. */
-    uint32_t cost = TIM2_CNT;
-    if (TIM2_SR & TIM2_SR_UIF_Msk) {
-        cost += NSM_STM32_TIM_COUNT_HZ / NSM_STM32_TICK_HZ;
+    if (tick_pending()) {
         s_overruns = s_overruns + 1u;
         nsm_app_report_overrun(&s_app);
     }
+    uint32_t cost = (uint32_t)((board_cycles() - c0) / s_cycles_per_us);
     s_tick_last_us = cost;
     if (cost > s_tick_max_us) {
         s_tick_max_us = cost;
     }
 }
 
-static void tick_start(uint32_t tim_hz)
+static void tim2_program(uint32_t tim_hz)
 {
     RCC_APB1ENR |= RCC_APB1ENR_TIM2EN_Msk;
     (void)RCC_APB1ENR;
@@ -79,11 +88,47 @@ static void tick_start(uint32_t tim_hz)
     TIM2_EGR = TIM2_EGR_UG_Msk; /* the prescaler is buffered: load it now */
     TIM2_CNT = 0u;
     TIM2_SR = 0u;
-    NVIC_IPR_BYTE(TIM2_IRQn) = (uint8_t)(NSM_STM32_PRIO_TICK << (8u - NVIC_PRIO_BITS));
-    NVIC_ICPR(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn);
-    NVIC_ISER(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn);
     TIM2_DIER = TIM2_DIER_UIE_Msk;
     TIM2_CR1 = TIM2_CR1_URS_Msk | TIM2_CR1_CEN_Msk;
+}
+
+/** Count TIM2 updates (polled, interrupt not yet enabled) over 10 periods of
+ *  the core clock; a working timer gives 10 (9..11 with the phase). */
+static uint32_t tim2_check(void)
+{
+    uint32_t n = 0u;
+    uint64_t c0 = board_cycles();
+    uint64_t span = (uint64_t)board_hclk_hz() / NSM_STM32_TICK_HZ * 10u;
+    while (board_cycles() - c0 < span) {
+        if (TIM2_SR & TIM2_SR_UIF_Msk) {
+            TIM2_SR = ~TIM2_SR_UIF_Msk;
+            n++;
+        }
+    }
+    return n;
+}
+
+static void tick_start(uint32_t tim_hz)
+{
+    tim2_program(tim_hz);
+    s_tim2_check_updates = tim2_check();
+    NVIC_IPR_BYTE(TIM2_IRQn) = (uint8_t)(NSM_STM32_PRIO_TICK << (8u - NVIC_PRIO_BITS));
+    if (s_tim2_check_updates < 9u || s_tim2_check_updates > 11u) {
+        /* TIM2 does not keep its period (QEMU 7.2's model re-arms it late):
+         * let SysTick, which the emulator models exactly, pend the same
+         * interrupt at the tick rate. The handler is the same trampoline. */
+        TIM2_CR1 = 0u;
+        TIM2_DIER = 0u;
+        TIM2_SR = 0u;
+        s_tick_from_systick = 1;
+        NVIC_ICPR(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn);
+        NVIC_ISER(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn);
+        board_time_drive_tick(NSM_STM32_TICK_HZ, TIM2_IRQn);
+        return;
+    }
+    TIM2_SR = 0u;
+    NVIC_ICPR(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn);
+    NVIC_ISER(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn);
 }
 
 static const char *clk_name(board_clk_source s)
@@ -147,10 +192,23 @@ static void status_line(void)
     board_log_str("status");
     log_kv("t_ms", (uint32_t)(nsm_hal_time_us() / 1000u));
     log_kv("ticks", s_ticks);
+    board_log_str(s_tick_from_systick ? " tick_src=systick" : " tick_src=tim2");
+    nsm_app_state st = nsm_app_get_state(&s_app);
+    nsm_vec2 tau = nsm_app_torque_cmd(&s_app);
+    const nsm_app_counters *ac = nsm_app_get_counters(&s_app);
     board_log_str(" state=");
-    board_log_i32(nsm_app_state(&s_app));
+    board_log_str(nsm_app_state_name(st));
+    board_log_str(" state_code=");
+    board_log_i32((int32_t)st);
     board_log_str(" fault=");
-    board_log_i32(nsm_app_fault(&s_app));
+    board_log_i32((int32_t)nsm_app_get_fault(&s_app));
+    board_log_str(" tau_mNm=");
+    board_log_i32(nsm_to_scaled_int(tau.v[0], NSM_R(1000), -1000000000, 1000000000));
+    board_log_str(",");
+    board_log_i32(nsm_to_scaled_int(tau.v[1], NSM_R(1000), -1000000000, 1000000000));
+    log_kv("app_ticks", ac->ticks);
+    log_kv("app_tick_max_us", ac->tick_time_max_us);
+    log_kv("app_tx_failed", ac->tx_failed);
     log_kv("overruns", s_overruns);
     log_kv("wdg", board_watchdog_refreshes());
     log_kv("tick_us", s_tick_last_us);
@@ -210,9 +268,13 @@ int main(void)
     /* A rejected configuration still runs the tick: the core reports its
      * fault on CAN and keeps the drives disabled. */
 
+    s_cycles_per_us = board_hclk_hz() / 1000000u;
     board_watchdog_start();
     tick_start(tim_hz);
-    board_log_str("tick: started; watchdog: started");
+    board_log_str("tick: source=");
+    board_log_str(s_tick_from_systick ? "systick (TIM2 failed its period check)" : "tim2");
+    log_kv("tim2_updates_in_10_periods", s_tim2_check_updates);
+    board_log_str("\r\nwatchdog: started");
     log_kv("iwdg_reload", NSM_STM32_IWDG_RELOAD);
     log_kv("iwdg_prescaler_code", NSM_STM32_IWDG_PR);
     log_kv("stack_size", board_stack_size());

@@ -1,8 +1,9 @@
 /*
  * Linker script of the STM32F405xG controller board.
  *   FLASH 1 MiB at 0x08000000 (vector table first; aliased at 0 on boot)
- *   SRAM  128 KiB at 0x20000000 (SRAM1 112 KiB + SRAM2 16 KiB, contiguous): .data, .bss
- *   CCM   64 KiB at 0x10000000 (core-coupled, no DMA): the main stack (bottom), .ccm_bss
+ *   SRAM  128 KiB at 0x20000000 (SRAM1 112 KiB + SRAM2 16 KiB, contiguous):
+ *         the main stack (bottom), .data, .bss
+ *   CCM   64 KiB at 0x10000000 (core-coupled, no DMA): .ccm_bss, empty by default
  * No heap: nothing in firmware/ allocates, and _sbrk is not provided, so a
  * stray malloc fails to link.
  */
@@ -41,6 +42,16 @@ SECTIONS
         __exidx_end = .;
     } > FLASH
 
+    /* The stack takes the bottom of SRAM: an overflow runs into the reserved
+     * space below 0x20000000 and bus-faults (then locks up, and the IWDG
+     * resets the board) instead of silently overwriting .data/.bss. */
+    .stack (NOLOAD) : ALIGN(8)
+    {
+        _sstack = .;
+        . += __stack_size;
+        _estack = .;
+    } > SRAM
+
     .data : ALIGN(4)
     {
         _sdata = .;
@@ -59,16 +70,9 @@ SECTIONS
         _ebss = .;
     } > SRAM
 
-    /* The stack takes the bottom of CCM: an overflow runs into the reserved
-     * space below 0x10000000 and bus-faults (then locks up, and the IWDG
-     * resets the board) instead of silently overwriting state. */
-    .stack (NOLOAD) : ALIGN(8)
-    {
-        _sstack = .;
-        . += __stack_size;
-        _estack = .;
-    } > CCM
-
+    /* CCM (zeroed at reset) for big state that the CPU alone touches. Empty
+     * by default: QEMU 7.2's netduinoplus2 (Debian 12) does not map CCM, and
+     * the QEMU boot test runs the real image. */
     .ccm_bss (NOLOAD) : ALIGN(8)
     {
         _sccm_bss = .;
@@ -77,7 +81,7 @@ SECTIONS
         _eccm_bss = .;
     } > CCM
 
-    ASSERT(_sstack == ORIGIN(CCM), "the stack must start at the bottom of CCM")
+    ASSERT(_sstack == ORIGIN(SRAM), "the stack must start at the bottom of SRAM")
 
     /DISCARD/ : { *(.note.GNU-stack) *(.gnu_debuglink) }
 }

@@ -1,0 +1,139 @@
+# firmware/ports/stm32f405/port.mk -- build of the STM32F405 controller board.
+#
+# A GNU make fragment: the top-level Makefile includes it; it also works alone
+# from the repository root:  make -f firmware/ports/stm32f405/port.mk stm32
+#
+# Targets (all prefixed stm32-; size/stack/flash are recipe-less aliases):
+#   stm32            ELF + .bin of every variant (float, fixed)
+#   stm32-float      build/stm32-float/nsmc-stm32f405.{elf,bin,map}
+#   stm32-fixed      build/stm32-fixed/...  (-DNSM_FIXED=1, -mfloat-abi=soft: no FPU at all)
+#   stm32-size       flash and RAM use of each variant (arm-none-eabi-size)
+#   stm32-stack      worst-case stack of the interrupt paths (.su files + call graph)
+#   stm32-flash      program a board: FLASH_TOOL=openocd (default) | pyocd | st-flash
+#   stm32-qemu       run STM32_VARIANT in qemu-system-arm -M netduinoplus2 (Ctrl-A X quits)
+#   stm32-test       the STM32 pytest files (SVD check, QEMU boot)
+#   stm32-bench      instructions per tick in unicorn (bench_tick.py)
+#   stm32-clean      remove build/stm32-*
+# Variables (override on the command line):
+#   BUILD=build            output root (build/stm32-<variant>/)
+#   ARM_CC=arm-none-eabi-gcc  cross compiler (size/objcopy/objdump from the same prefix)
+#   STM32_VARIANT=float    variant for stm32-flash / stm32-qemu / stm32-bench
+#   STM32_DEFS=            extra -D options (board_config.h macros, e.g. -DNSM_STM32_CAN_PINS=1)
+#   STM32_OPT=-Os          optimisation level
+#   FLASH_TOOL=openocd     openocd | pyocd | st-flash
+#   OPENOCD_CFG=-f interface/stlink.cfg -f target/stm32f4x.cfg
+#   PYOCD_TARGET=stm32f405rg
+#   QEMU=qemu-system-arm   PY=build/venv/bin/python (stm32-test, stm32-bench)
+# Linked: the port's sources plus every firmware/core/*.c (the application is
+# firmware/core/nsm_app.c); --gc-sections drops what the image does not use.
+
+ifeq ($(.DEFAULT_GOAL),)
+.DEFAULT_GOAL := stm32
+endif
+
+BUILD ?= build
+ARM_CC ?= arm-none-eabi-gcc
+PY ?= $(BUILD)/venv/bin/python
+QEMU ?= qemu-system-arm
+STM32_VARIANT ?= float
+STM32_DEFS ?=
+STM32_OPT ?= -Os
+FLASH_TOOL ?= openocd
+OPENOCD_CFG ?= -f interface/stlink.cfg -f target/stm32f4x.cfg
+PYOCD_TARGET ?= stm32f405rg
+
+STM32_PREFIX := $(patsubst %gcc,%,$(ARM_CC))
+STM32_SIZE := $(STM32_PREFIX)size
+STM32_OBJCOPY := $(STM32_PREFIX)objcopy
+STM32_OBJDUMP := $(STM32_PREFIX)objdump
+
+STM32_DIR := firmware/ports/stm32f405
+STM32_CORE_DIR := firmware/core
+STM32_VARIANTS := float fixed
+STM32_IMAGE := nsmc-stm32f405
+
+STM32_PORT_SRC := $(STM32_DIR)/startup.c $(STM32_DIR)/main.c $(STM32_DIR)/clock.c $(STM32_DIR)/can.c \
+                  $(STM32_DIR)/log.c $(STM32_DIR)/hal.c
+STM32_CORE_SRC := $(wildcard $(STM32_CORE_DIR)/*.c)
+STM32_SRC := $(STM32_PORT_SRC) $(STM32_CORE_SRC)
+
+STM32_WARN := -std=c11 -Wall -Wextra -Werror -pedantic -Wdouble-promotion -Wconversion -Wshadow
+STM32_CPU_float := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
+STM32_CPU_fixed := -mcpu=cortex-m4 -mthumb -mfloat-abi=soft
+STM32_VDEFS_float :=
+STM32_VDEFS_fixed := -DNSM_FIXED=1
+STM32_CFLAGS = $(STM32_WARN) $(STM32_OPT) -g3 -ffunction-sections -fdata-sections -fno-common \
+               -fstack-usage -fcallgraph-info=su -MMD -MP \
+               -I$(STM32_DIR) -I$(STM32_CORE_DIR) $(STM32_DEFS)
+STM32_LDFLAGS = --specs=nano.specs -nostartfiles -T$(STM32_DIR)/stm32f405.ld -Wl,--gc-sections \
+                -Wl,--no-warn-rwx-segments
+
+.PHONY: stm32 stm32-float stm32-fixed stm32-size stm32-stack stm32-flash stm32-qemu stm32-test \
+        stm32-bench stm32-clean size stack flash
+
+stm32: $(foreach v,$(STM32_VARIANTS),stm32-$(v)) ## STM32F405: build the float and fixed images (ELF + .bin)
+
+# $(1) = variant
+define stm32_variant_rules
+STM32_OUT_$(1) := $(BUILD)/stm32-$(1)
+STM32_OBJ_$(1) := $$(patsubst %.c,$(BUILD)/stm32-$(1)/obj/%.o,$(STM32_SRC))
+STM32_ELF_$(1) := $(BUILD)/stm32-$(1)/$(STM32_IMAGE).elf
+
+$(BUILD)/stm32-$(1)/obj/%.o: %.c $(MAKEFILE_LIST)
+	@mkdir -p $$(@D)
+	$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_VDEFS_$(1)) $$(STM32_CFLAGS) -c $$< -o $$@
+
+$$(STM32_ELF_$(1)): $$(STM32_OBJ_$(1)) $(STM32_DIR)/stm32f405.ld
+	$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_LDFLAGS) -Wl,-Map=$(BUILD)/stm32-$(1)/$(STM32_IMAGE).map \
+	  $$(STM32_OBJ_$(1)) -lm -o $$@
+
+$(BUILD)/stm32-$(1)/$(STM32_IMAGE).bin: $$(STM32_ELF_$(1))
+	$(STM32_OBJCOPY) -O binary $$< $$@
+
+stm32-$(1): $(BUILD)/stm32-$(1)/$(STM32_IMAGE).bin
+
+-include $$(STM32_OBJ_$(1):.o=.d)
+endef
+$(foreach v,$(STM32_VARIANTS),$(eval $(call stm32_variant_rules,$(v))))
+
+STM32_ELFS := $(foreach v,$(STM32_VARIANTS),$(BUILD)/stm32-$(v)/$(STM32_IMAGE).elf)
+
+stm32-size: stm32 ## STM32F405: flash/RAM use per variant (text+data in flash; data+bss in SRAM; CCM)
+	@for v in $(STM32_VARIANTS); do \
+	  elf=$(BUILD)/stm32-$$v/$(STM32_IMAGE).elf; \
+	  $(STM32_SIZE) -A $$elf | awk -v v=$$v ' \
+	    $$1==".isr_vector"||$$1==".text"||$$1==".ARM.exidx"||$$1==".ARM.extab" {fl+=$$2} \
+	    $$1==".data" {fl+=$$2; ram+=$$2} $$1==".bss" {ram+=$$2} $$1==".stack" {st=$$2} \
+	    $$1==".ccm_bss" {ccm+=$$2} \
+	    END {printf "stm32-%-5s flash %6d B (%.1f%% of 1 MiB)  sram %6d B = data+bss %d + stack %d (%.1f%% of 128 KiB)  ccm %d B\n", \
+	         v, fl, 100*fl/1048576, ram+st, ram, st, 100*(ram+st)/131072, ccm}'; \
+	done
+	@$(STM32_SIZE) -B $(STM32_ELFS)
+
+stm32-stack: stm32 ## STM32F405: worst-case stack depth of the interrupt paths (from .su + call graph)
+	@for v in $(STM32_VARIANTS); do \
+	  echo "== stm32-$$v"; \
+	  python3 $(STM32_DIR)/stack_depth.py --elf $(BUILD)/stm32-$$v/$(STM32_IMAGE).elf \
+	    --su-dir $(BUILD)/stm32-$$v/obj --objdump $(STM32_OBJDUMP) --variant $$v || exit 1; \
+	done
+
+stm32-flash: stm32-$(STM32_VARIANT) ## STM32F405: program a board (FLASH_TOOL=openocd|pyocd|st-flash, STM32_VARIANT=float|fixed)
+	FLASH_TOOL=$(FLASH_TOOL) OPENOCD_CFG="$(OPENOCD_CFG)" PYOCD_TARGET=$(PYOCD_TARGET) \
+	  bash hil/flash.sh $(BUILD)/stm32-$(STM32_VARIANT)/$(STM32_IMAGE).elf
+
+stm32-qemu: stm32-$(STM32_VARIANT) ## STM32F405: boot the image in QEMU (netduinoplus2), serial on stdio
+	$(QEMU) -M netduinoplus2 -kernel $(BUILD)/stm32-$(STM32_VARIANT)/$(STM32_IMAGE).elf \
+	  -nographic -icount shift=0,sleep=off
+
+stm32-test: stm32 ## STM32F405: pytest of the register header (SVD) and the QEMU boot
+	$(PY) -m pytest -q tests/python/test_stm32_svd.py tests/python/test_stm32_qemu.py
+
+stm32-bench: ## STM32F405: instructions per control tick in unicorn (STM32_VARIANT)
+	$(PY) $(STM32_DIR)/bench_tick.py --variant $(STM32_VARIANT) --build $(BUILD)
+
+stm32-clean: ## STM32F405: remove build/stm32-*
+	rm -rf $(BUILD)/stm32-*
+
+size: stm32-size ## Alias of stm32-size
+stack: stm32-stack ## Alias of stm32-stack
+flash: stm32-flash ## Alias of stm32-flash

@@ -1,0 +1,424 @@
+"""SIL scenarios: plain TOML files in ``scenarios/`` (one per experiment), validated.
+
+Format (every key, its type, range and default: :data:`SCHEMA`; docs/sil.md)::
+
+    description = "..."                 # required
+
+    [firmware]                          # parameters of the firmware (nsm_sil_param_set)
+    preset = "tuned"                    # paper-a | paper-b | tuned (or 0, 1, 2); applied first
+    law = "nsmc"                        # nsmc | adaptive | pd | jt_pd (or 0..3)
+    # any other firmware parameter by its name, e.g. kd1 = 300.0, lambda = 220.0
+
+    [jacobian]                          # the paper's "X% uncertainty" of the Jacobian
+    uncertainty_pct = 90                # U
+    direction = "minus"                 # minus: est_scale = 1 - U/100, plus: 1 + U/100
+    # (or give firmware.est_scale directly; not both)
+
+    [path]
+    offset_m = [0.05, 0.0]              # approach target = circle start + offset (firmware offset_x/y)
+    approach_s = 1.0
+    hold_s = 0.2
+    laps = 0                            # 0 = track until the end of the run
+
+    [arm]
+    start_m = [0.05, 0.0]               # start at rest at circle start + this (or start_q_rad = [q1, q2])
+    elbow = "down"                      # down: q2 > 0, up: q2 < 0 (for start_m and the perfect tracker)
+    payload_kg = 0.0
+    gravity = false                     # false: horizontal plane (default), true: vertical, -y
+    viscous_Nm_s_rad = [0.0, 0.0]
+    coulomb_Nm = [0.0, 0.0]
+
+    [drive]
+    cpr = 65536                         # encoder counts per turn (0 = ideal encoder)
+    pll_bandwidth_rad_s = 1000.0        # velocity-estimate PLL (0 = report the true velocity)
+    torque_limit_Nm = [60.0, 20.0]
+
+    [run]
+    duration_s = 6.0                    # simulated time from power-on
+    window_s = 1.0                      # metric window: t >= this many seconds of tracking
+
+    [thresholds]                        # pass/fail; each one optional
+    rms_window_mm = 0.5
+    ...
+
+Overrides: ``--set section.key=value`` (value in TOML syntax: ``1e-3``,
+``[0.05, 0]``, ``"pd"``); a bare ``key=value`` works when the key exists in
+one section only (``kd1=300`` is ``firmware.kd1``).
+"""
+
+from __future__ import annotations
+
+import copy
+import difflib
+import math
+import tomllib
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from host.sil_lib import LAWS, PRESETS
+
+SCENARIO_DIR: Path = Path(__file__).resolve().parent.parent / "scenarios"
+
+
+class ScenarioError(ValueError):
+    """A scenario file or override is invalid (message says where and why)."""
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scenario key: kind, default, range and a one-line help."""
+
+    kind: str  # "float", "int", "bool", "str", "vec2", "choice"
+    default: Any
+    help: str
+    lo: float | None = None
+    hi: float | None = None
+    choices: tuple[str, ...] = ()
+
+
+_INF = math.inf
+
+#: Every section and key a scenario may hold (besides the free-form [firmware] table).
+SCHEMA: dict[str, dict[str, Key]] = {
+    "jacobian": {
+        "uncertainty_pct": Key("float", 0.0, "Jacobian uncertainty U in percent", 0.0, 99.0),
+        "direction": Key("choice", "minus", "est_scale = 1 - U/100 (minus) or 1 + U/100 (plus)",
+                         choices=("minus", "plus")),
+    },
+    "path": {
+        "offset_m": Key("vec2", [0.0, 0.0], "approach target = circle start + offset, m", -0.2, 0.2),
+        "approach_s": Key("float", 1.0, "duration of the approach move, s", 0.001, 30.0),
+        "hold_s": Key("float", 0.2, "hold at the approach target before tracking, s", 0.0, 30.0),
+        "laps": Key("int", 0, "laps of the circle before STOPPED (0 = forever)", 0, 10000),
+    },
+    "arm": {
+        "start_m": Key("vec2", [0.0, 0.0], "start at rest at circle start + this, m", -0.45, 0.45),
+        "start_q_rad": Key("vec2", None, "start at rest at these joint angles, rad (instead of start_m)",
+                           -math.pi, math.pi),
+        "elbow": Key("choice", "down", "elbow branch: down = q2 > 0, up = q2 < 0", choices=("down", "up")),
+        "payload_kg": Key("float", 0.0, "point mass at the end effector, kg", 0.0, 20.0),
+        "gravity": Key("bool", False, "true: vertical plane (gravity -y); false: horizontal plane"),
+        "viscous_Nm_s_rad": Key("vec2", [0.0, 0.0], "viscous joint friction, N m s/rad", 0.0, 50.0),
+        "coulomb_Nm": Key("vec2", [0.0, 0.0], "Coulomb joint friction, N m", 0.0, 5.0),
+        "coulomb_eps_rad_s": Key("float", 0.01, "velocity scale of the smooth Coulomb law, rad/s", 1e-4, 10.0),
+    },
+    "drive": {
+        "cpr": Key("int", 65536, "encoder counts per turn (0 = ideal encoder)", 0, 2**31 - 1),
+        "pll_bandwidth_rad_s": Key("float", 1000.0, "drive velocity-estimate PLL bandwidth (0 = true velocity)",
+                                   0.0, 4000.0),
+        "torque_limit_Nm": Key("vec2", [60.0, 20.0], "drive torque clamp per joint, N m", 0.0, 1000.0),
+        "watchdog_ms": Key("float", 10.0, "drive command watchdog (0 = off), ms", 0.0, 1000.0),
+    },
+    "run": {
+        "duration_s": Key("float", 6.0, "simulated time from power-on, s", 0.01, 3600.0),
+        "window_s": Key("float", 1.0, "metric window: t >= this many seconds of tracking", 0.0, 3600.0),
+    },
+    "thresholds": {
+        "rms_window_mm": Key("float", None, "max RMS error over the window, mm", 0.0, _INF),
+        "rms_track_mm": Key("float", None, "max RMS error over the whole tracking phase, mm", 0.0, _INF),
+        "max_window_mm": Key("float", None, "max error over the window, mm", 0.0, _INF),
+        "settle_1mm_s": Key("float", None, "latest time to stay under 1 mm, s of tracking", 0.0, _INF),
+        "peak_torque_Nm": Key("vec2", None, "max peak torque per joint, N m", 0.0, _INF),
+        "tv_ratio": Key("float", None, "max TV/s over the perfect tracker's, either joint", 0.0, _INF),
+        "require_tracking": Key("bool", True, "the run must reach TRACKING"),
+        "allow_fault": Key("bool", False, "a FAULT does not fail the run"),
+    },
+}
+
+#: Known firmware parameters (firmware/ports/common/nsm_params.c) with sane ranges.
+#: A key outside this table is accepted if the loaded SIL library knows it.
+FIRMWARE_KEYS: dict[str, tuple[float, float]] = {
+    "kd1": (0.0, 1e5), "kd2": (0.0, 1e5), "alpha1": (0.0, 1e4), "alpha2": (0.0, 1e4),
+    "ki1": (0.0, 1e4), "ki2": (0.0, 1e4), "kappa": (0.0, 1e4), "gamma": (0.0, 1e6),
+    "lambda": (0.0, 1e6), "sigma_smooth": (0, 1), "est_scale": (0.01, 10.0),
+    "l1_est": (0.01, 5.0), "l2_est": (0.01, 5.0), "tau_max1": (0.0, 1e4), "tau_max2": (0.0, 1e4),
+    "reset_weights": (0, 1), "feedback_timeout_ticks": (1, 1e6),
+}
+#: Firmware keys that the scenario sets from other sections (not allowed in [firmware]).
+DERIVED_FIRMWARE_KEYS = ("offset_x", "offset_y", "approach_s", "hold_s", "laps")
+
+
+@dataclass
+class Scenario:
+    """A validated scenario: ``values[section][key]`` with every default filled in."""
+
+    name: str
+    description: str
+    values: dict[str, dict[str, Any]]
+    firmware: dict[str, float | int]
+    source: Path | None = None
+    overrides: list[str] = field(default_factory=list)
+
+    # --- convenient views -------------------------------------------------------
+
+    def get(self, section: str, key: str) -> Any:
+        return self.values[section][key]
+
+    @property
+    def est_scale(self) -> float:
+        """Jacobian estimate factor (link lengths of the estimated Jacobian = nominal * est_scale)."""
+        if "est_scale" in self.firmware:
+            return float(self.firmware["est_scale"])
+        j = self.values["jacobian"]
+        u = float(j["uncertainty_pct"]) / 100.0
+        return 1.0 - u if j["direction"] == "minus" else 1.0 + u
+
+    def firmware_params(self) -> list[tuple[str, float]]:
+        """Ordered ``(key, value)`` for nsm_sil_param_set: preset first, then law, the rest, derived keys."""
+        fw = dict(self.firmware)
+        out: list[tuple[str, float]] = []
+        for k in ("preset", "law"):
+            if k in fw:
+                out.append((k, float(fw.pop(k))))
+        fw.pop("est_scale", None)
+        out.extend((k, float(v)) for k, v in fw.items())
+        p = self.values["path"]
+        out.append(("est_scale", self.est_scale))
+        out.append(("offset_x", float(p["offset_m"][0])))
+        out.append(("offset_y", float(p["offset_m"][1])))
+        out.append(("approach_s", float(p["approach_s"])))
+        out.append(("hold_s", float(p["hold_s"])))
+        out.append(("laps", float(p["laps"])))
+        return out
+
+    def as_dict(self) -> dict[str, Any]:
+        """Resolved scenario for metrics.json."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "source": str(self.source) if self.source else None,
+            "overrides": list(self.overrides),
+            "est_scale": self.est_scale,
+            "firmware": dict(self.firmware),
+            **{s: copy.deepcopy(v) for s, v in self.values.items()},
+        }
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def scenario_names(directory: Path = SCENARIO_DIR) -> list[str]:
+    """Names of the scenario files in ``directory`` (without ``.toml``), sorted."""
+    return sorted(p.stem for p in directory.glob("*.toml"))
+
+
+def resolve_path(name_or_path: str, directory: Path = SCENARIO_DIR) -> Path:
+    """A scenario name (``paper-90-B``) or a path to a ``.toml`` file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" and p.exists():
+        return p
+    cand = directory / f"{name_or_path}.toml"
+    if cand.exists():
+        return cand
+    names = scenario_names(directory)
+    close = difflib.get_close_matches(name_or_path, names, n=3)
+    hint = f"; did you mean {', '.join(close)}?" if close else ""
+    raise ScenarioError(
+        f"unknown scenario {name_or_path!r}{hint}\n  known: {', '.join(names) or '(none)'} "
+        f"(in {directory}); `python -m host.sil list` lists them"
+    )
+
+
+def load(
+    name_or_path: str,
+    overrides: Sequence[str] = (),
+    directory: Path = SCENARIO_DIR,
+    firmware_names: Iterable[str] | None = None,
+) -> Scenario:
+    """Load, override and validate a scenario. Raises :class:`ScenarioError` with a clear message.
+
+    :param firmware_names: parameter names the SIL library accepts (if known),
+        to accept firmware keys beyond :data:`FIRMWARE_KEYS`.
+    """
+    path = resolve_path(name_or_path, directory)
+    try:
+        with path.open("rb") as f:
+            raw = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(f"{path}: not valid TOML: {e}") from e
+    for ov in overrides:
+        apply_override(raw, ov)
+    return validate(raw, name=path.stem, source=path, overrides=list(overrides), firmware_names=firmware_names)
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """``'section.key=value'`` -> ``(['section', 'key'], value)``; value parsed as TOML."""
+    if "=" not in text:
+        raise ScenarioError(f"bad --set {text!r}: expected key=value (e.g. firmware.kd1=300)")
+    key, _, val = text.partition("=")
+    key, val = key.strip(), val.strip()
+    if not key or not val:
+        raise ScenarioError(f"bad --set {text!r}: expected key=value (e.g. firmware.kd1=300)")
+    try:
+        value = tomllib.loads(f"v = {val}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = val  # a bare word: a string (e.g. law=pd)
+    return key.split("."), value
+
+
+def apply_override(raw: dict[str, Any], text: str) -> None:
+    """Apply one ``--set`` to the raw TOML dict (validation follows in :func:`validate`)."""
+    parts, value = parse_override(text)
+    if len(parts) == 1:
+        k = parts[0]
+        if k == "description":
+            raw[k] = value
+            return
+        owners = [s for s, keys in SCHEMA.items() if k in keys]
+        if k in FIRMWARE_KEYS or k in ("preset", "law") or k in raw.get("firmware", {}):
+            owners.append("firmware")
+        owners = sorted(set(owners))
+        if len(owners) != 1:
+            where = f"it is in {', '.join(owners)}" if owners else "no section has it"
+            raise ScenarioError(f"bad --set {text!r}: give the section ({where}), e.g. firmware.{k}=...")
+        parts = [owners[0], k]
+    if len(parts) != 2:
+        raise ScenarioError(f"bad --set {text!r}: keys are section.key (e.g. arm.payload_kg=1.0)")
+    sec, k = parts
+    if sec not in SCHEMA and sec != "firmware":
+        raise ScenarioError(f"bad --set {text!r}: unknown section {sec!r} ({', '.join(_sections())})")
+    raw.setdefault(sec, {})
+    if not isinstance(raw[sec], dict):
+        raise ScenarioError(f"bad --set {text!r}: {sec} is not a table in the scenario")
+    raw[sec][k] = value
+
+
+def _sections() -> list[str]:
+    return ["firmware", *SCHEMA]
+
+
+def _unknown(where: str, key: str, known: Iterable[str]) -> ScenarioError:
+    known = sorted(known)
+    close = difflib.get_close_matches(key, known, n=2)
+    hint = f" (did you mean {' or '.join(close)}?)" if close else ""
+    return ScenarioError(f"{where}: unknown key {key!r}{hint}; known: {', '.join(known)}")
+
+
+def _check_value(where: str, k: Key, v: Any) -> Any:
+    def num(x: Any) -> float:
+        if isinstance(x, bool) or not isinstance(x, int | float):
+            raise ScenarioError(f"{where}: expected a number, got {type(x).__name__} {x!r}")
+        if not math.isfinite(float(x)):
+            raise ScenarioError(f"{where}: must be finite, got {x!r}")
+        return float(x)
+
+    def rng(x: float) -> None:
+        if (k.lo is not None and x < k.lo) or (k.hi is not None and x > k.hi):
+            raise ScenarioError(f"{where}: {x!r} out of range [{k.lo:g}, {k.hi:g}]")
+
+    if k.kind == "bool":
+        if not isinstance(v, bool):
+            raise ScenarioError(f"{where}: expected true or false, got {type(v).__name__} {v!r}")
+        return v
+    if k.kind == "str":
+        if not isinstance(v, str):
+            raise ScenarioError(f"{where}: expected a string, got {type(v).__name__} {v!r}")
+        return v
+    if k.kind == "choice":
+        if v not in k.choices:
+            raise ScenarioError(f"{where}: expected one of {', '.join(k.choices)}, got {v!r}")
+        return v
+    if k.kind == "int":
+        if isinstance(v, bool) or not isinstance(v, int):
+            if isinstance(v, float) and v.is_integer():
+                v = int(v)
+            else:
+                raise ScenarioError(f"{where}: expected an integer, got {type(v).__name__} {v!r}")
+        rng(float(v))
+        return int(v)
+    if k.kind == "float":
+        x = num(v)
+        rng(x)
+        return x
+    if k.kind == "vec2":
+        if not isinstance(v, list) or len(v) != 2:
+            raise ScenarioError(f"{where}: expected a list of two numbers, got {v!r}")
+        xs = [num(x) for x in v]
+        for x in xs:
+            rng(x)
+        return xs
+    raise AssertionError(k.kind)
+
+
+def _firmware_value(where: str, key: str, v: Any, firmware_names: set[str] | None) -> float | int:
+    if key == "preset":
+        if isinstance(v, str):
+            if v not in PRESETS:
+                raise ScenarioError(f"{where}: expected one of {', '.join(PRESETS)}, got {v!r}")
+            return PRESETS[v]
+        if isinstance(v, int) and not isinstance(v, bool) and v in PRESETS.values():
+            return v
+        raise ScenarioError(f"{where}: expected one of {', '.join(PRESETS)}, got {v!r}")
+    if key == "law":
+        if isinstance(v, str):
+            if v not in LAWS:
+                raise ScenarioError(f"{where}: expected one of {', '.join(LAWS)}, got {v!r}")
+            return LAWS[v]
+        if isinstance(v, int) and not isinstance(v, bool) and v in LAWS.values():
+            return v
+        raise ScenarioError(f"{where}: expected one of {', '.join(LAWS)}, got {v!r}")
+    if key in DERIVED_FIRMWARE_KEYS:
+        sec = "path.offset_m" if key.startswith("offset") else f"path.{key}"
+        raise ScenarioError(f"{where}: set by the scenario's {sec}; put it there")
+    if key not in FIRMWARE_KEYS and (firmware_names is None or key not in firmware_names):
+        known = set(FIRMWARE_KEYS) | {"preset", "law"} | (firmware_names or set())
+        raise _unknown("[firmware]", key, known - set(DERIVED_FIRMWARE_KEYS))
+    if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
+        raise ScenarioError(f"{where}: expected a finite number, got {type(v).__name__} {v!r}")
+    if key in FIRMWARE_KEYS:
+        lo, hi = FIRMWARE_KEYS[key]
+        if not lo <= float(v) <= hi:
+            raise ScenarioError(f"{where}: {v!r} out of range [{lo:g}, {hi:g}]")
+    return v
+
+
+def validate(
+    raw: Mapping[str, Any],
+    name: str = "scenario",
+    source: Path | None = None,
+    overrides: list[str] | None = None,
+    firmware_names: Iterable[str] | None = None,
+) -> Scenario:
+    """Check a raw TOML dict against :data:`SCHEMA`, fill defaults, return a :class:`Scenario`."""
+    fname = str(source) if source else name
+    fwn = set(firmware_names) if firmware_names is not None else None
+    for top in raw:
+        if top not in SCHEMA and top not in ("description", "firmware"):
+            raise _unknown(fname, top, ["description", *_sections()])
+    desc = raw.get("description")
+    if not isinstance(desc, str) or not desc.strip():
+        raise ScenarioError(f"{fname}: 'description' (a non-empty string) is required")
+    values: dict[str, dict[str, Any]] = {}
+    for sec, keys in SCHEMA.items():
+        given = raw.get(sec, {})
+        if not isinstance(given, dict):
+            raise ScenarioError(f"{fname}: [{sec}] must be a table")
+        for k in given:
+            if k not in keys:
+                raise _unknown(f"{fname} [{sec}]", k, keys)
+        values[sec] = {k: _check_value(f"{fname}: {sec}.{k}", spec, given[k]) if k in given else
+                       copy.deepcopy(spec.default) for k, spec in keys.items()}
+    fw_raw = raw.get("firmware", {})
+    if not isinstance(fw_raw, dict):
+        raise ScenarioError(f"{fname}: [firmware] must be a table")
+    firmware = {k: _firmware_value(f"{fname}: firmware.{k}", k, v, fwn) for k, v in fw_raw.items()}
+    if "est_scale" in firmware and "uncertainty_pct" in raw.get("jacobian", {}):
+        raise ScenarioError(f"{fname}: give either firmware.est_scale or jacobian.uncertainty_pct, not both")
+    arm = values["arm"]
+    if "start_q_rad" in raw.get("arm", {}) and "start_m" in raw.get("arm", {}):
+        raise ScenarioError(f"{fname}: give either arm.start_m or arm.start_q_rad, not both")
+    r = values["run"]
+    if r["window_s"] >= r["duration_s"]:
+        raise ScenarioError(f"{fname}: run.window_s ({r['window_s']}) must be below run.duration_s")
+    if arm["start_q_rad"] is None:
+        from host.metrics import PAPER_CIRCLE
+
+        sx = PAPER_CIRCLE.start_m[0] + arm["start_m"][0]
+        sy = PAPER_CIRCLE.start_m[1] + arm["start_m"][1]
+        rr = math.hypot(sx, sy)
+        if not 0.2 <= rr <= 0.8:
+            raise ScenarioError(f"{fname}: arm.start_m puts the arm at |X| = {rr:.3f} m, outside 0.2 .. 0.8 m")
+    return Scenario(name=name, description=desc.strip(), values=values, firmware=firmware, source=source,
+                    overrides=list(overrides or []))

@@ -1,0 +1,60 @@
+/* Tuning benchmark: runs the NSMC law (this build's variant) against the
+ * analytic arm for a list of Jacobian scale factors and prints the tracking
+ * metrics, one line per factor. Driven by scripts/tune_search.py (`make tune`).
+ *
+ * usage: tune [kd1 kd2 alpha ki kappa gamma lambda sigma_smooth [cpr [law]]]
+ *        KS=0.1,1,1.9 (environment) selects the factors; no gains: the tuned preset. */
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "closed_loop.h"
+#include "test_util.h"
+
+int main(int argc, char **argv)
+{
+    cl_scenario s;
+    cl_default(&s, NSM_PRESET_TUNED);
+    if (argc != 1 && argc < 9) {
+        fprintf(stderr, "usage: %s [kd1 kd2 alpha ki kappa gamma lambda sigma_smooth [cpr [law]]]\n", argv[0]);
+        return 2;
+    }
+    if (argc >= 9) {
+        s.cfg.kd[0] = tu_r(atof(argv[1]));
+        s.cfg.kd[1] = tu_r(atof(argv[2]));
+        s.cfg.alpha[0] = s.cfg.alpha[1] = tu_r(atof(argv[3]));
+        s.cfg.ki[0] = s.cfg.ki[1] = tu_r(atof(argv[4]));
+        s.cfg.kappa = tu_r(atof(argv[5]));
+        s.cfg.gamma = tu_r(atof(argv[6]));
+        s.cfg.lambda = tu_r(atof(argv[7]));
+        s.cfg.sigma_smooth = atoi(argv[8]);
+    }
+    if (argc > 9) s.cpr = strtoul(argv[9], NULL, 10);
+    if (argc > 10) s.cfg.law = (nsm_law)atoi(argv[10]);
+    double ks[16] = {1.0, 0.1, 1.9};
+    int nk = 3;
+    const char *env = getenv("KS");
+    if (env != NULL) {
+        char *p = (char *)env;
+        nk = 0;
+        while (*p != '\0' && nk < 16) {
+            ks[nk++] = strtod(p, &p);
+            if (*p == ',') p++;
+        }
+    }
+    s.duration_s = 6.0;
+    printf("# variant %s, %s, 6 s from 5 cm off, metrics over t >= 1 s\n", NSM_VARIANT_NAME,
+           s.cpr ? "quantised encoder" : "ideal sensors");
+    for (int i = 0; i < nk; i++) {
+        cl_scenario t = s;
+        cl_result r;
+        cl_set_uncertainty(&t, ks[i]);
+        if (cl_run(&t, &r) != 0) {
+            printf("k=%.3f rejected\n", ks[i]);
+            continue;
+        }
+        printf("k=%.3f rms_all=%.4fmm rms>1s=%.4fmm max>1s=%.4fmm tv=%.1f %.1f Nm/s peak=%.1f %.1f sat=%d err=%d\n",
+               ks[i], r.rms_all_m * 1e3, r.rms_after_m * 1e3, r.max_after_m * 1e3, r.tv_Nm_s[0], r.tv_Nm_s[1],
+               r.peak_tau_Nm[0], r.peak_tau_Nm[1], r.saturated_steps, r.ctrl_errors);
+    }
+    return 0;
+}

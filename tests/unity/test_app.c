@@ -1,0 +1,935 @@
+/* Unity tests of the firmware application (nsm_app) end to end: a fake HAL
+ * (tests/support/fake_hal.h) carries frames built with the codec between the
+ * application and two emulated drives (ODrive-like: IDLE on boot, closed loop
+ * on request, 10 ms torque watchdog, estop, clear errors, heartbeat every
+ * 10 ms, encoder estimates every 1 ms). One test closes the loop over the
+ * analytic arm model (tests/support/arm_model.h). */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "arm_model.h"
+#include "fake_hal.h"
+#include "nsm_app.h"
+#include "nsm_proto.h"
+#include "test_util.h"
+#include "unity.h"
+
+
+/* ---------------------------------------------------------------- emulated drives */
+
+typedef struct {
+    int hb_on, enc_on;          /* emit heartbeats / encoder estimates */
+    int obey_closed_loop;       /* go to closed loop when asked */
+    int watchdog_on;            /* 10 ms torque watchdog while in closed loop */
+    uint8_t state;              /* ODrive axis state */
+    uint32_t error;             /* ODrive axis error bits */
+    double q_rad, qd_rad_s;     /* measured joint */
+    unsigned since_torque;      /* ticks since the last torque frame */
+    double tau_Nm;              /* last torque command */
+    unsigned n_torque, n_idle, n_closed, n_estop, n_clear, n_mode;
+    uint32_t mode_control, mode_input;
+    int nan_next;               /* next encoder frame carries a NaN position */
+} sim_drive;
+
+#define TICK_FRAMES_MAX 64
+static nsm_app app;
+static nsm_app_config cfg;
+static sim_drive drv[2];
+static unsigned tick_no;
+static nsm_can_frame tick_tx[TICK_FRAMES_MAX]; /* what the board sent in the last tick */
+static size_t tick_tx_n;
+static int use_plant;
+static arm_params plant;
+static arm_state plant_state;
+
+static const double Q1 = 0.3, Q2 = 1.2; /* end effector at r = 0.707 m, well conditioned */
+
+static void drive_reset(sim_drive *d, double q)
+{
+    memset(d, 0, sizeof *d);
+    d->hb_on = d->enc_on = 1;
+    d->obey_closed_loop = 1;
+    d->watchdog_on = 1;
+    d->state = NSM_AXIS_STATE_IDLE;
+    d->q_rad = q;
+}
+
+static void test_config(nsm_app_config *c)
+{
+    nsm_app_default_config(c);
+    c->approach_us = 20000u; /* 20 ticks */
+    c->hold_us = 10000u;     /* 10 ticks */
+}
+
+void setUp(void)
+{
+    fake_hal_reset();
+    drive_reset(&drv[0], Q1);
+    drive_reset(&drv[1], Q2);
+    tick_no = 0;
+    tick_tx_n = 0;
+    use_plant = 0;
+    test_config(&cfg);
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_app_init(&app, &cfg));
+}
+
+void tearDown(void) {}
+
+static void reinit(void) { TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_app_init(&app, &cfg)); }
+
+static void push(const nsm_can_frame *f) { TEST_ASSERT_EQUAL_INT(0, fake_hal_push_rx(f)); }
+
+static void drive_emit(unsigned i)
+{
+    sim_drive *d = &drv[i];
+    uint8_t axis = (uint8_t)(i + 1u);
+    nsm_can_frame f;
+    if (d->enc_on) {
+        nsm_proto_encoder e;
+        e.pos_rad = nsm_acc_from_double(d->q_rad);
+        e.vel_rad_s = tu_r(d->qd_rad_s);
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_encode_encoder(axis, &e, &f));
+        if (d->nan_next) {
+            f.data[0] = 0x00;
+            f.data[1] = 0x00;
+            f.data[2] = 0xC0;
+            f.data[3] = 0x7F;
+            d->nan_next = 0;
+        }
+        push(&f);
+    }
+    /* heartbeats every 10 ms, drive 2 half a period after drive 1 */
+    if (d->hb_on && tick_no % 10u == 5u * i) {
+        nsm_proto_heartbeat hb = {d->error, d->state, 0, 0};
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_encode_heartbeat(axis, &hb, &f));
+        push(&f);
+    }
+}
+
+static void drive_consume(const nsm_can_frame *f)
+{
+    nsm_proto_addr a;
+    if (nsm_proto_classify(f->id, &a) != NSM_OK || a.axis == NSM_PROTO_AXIS_BOARD) return;
+    sim_drive *d = &drv[a.axis - 1u];
+    uint8_t axis;
+    switch (a.cmd) {
+    case NSM_CMD_SET_INPUT_TORQUE: {
+        nsm_real tau;
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_decode_torque(f, &axis, &tau));
+        d->tau_Nm = tu_d(tau);
+        d->since_torque = 0;
+        d->n_torque++;
+        break;
+    }
+    case NSM_CMD_SET_AXIS_STATE: {
+        uint32_t st;
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_decode_set_axis_state(f, &axis, &st));
+        if (st == NSM_AXIS_STATE_IDLE) {
+            d->n_idle++;
+            d->state = NSM_AXIS_STATE_IDLE;
+        } else if (st == NSM_AXIS_STATE_CLOSED_LOOP_CONTROL) {
+            d->n_closed++;
+            if (d->obey_closed_loop && d->error == 0u) {
+                d->state = NSM_AXIS_STATE_CLOSED_LOOP_CONTROL;
+                d->since_torque = 0;
+            }
+        }
+        break;
+    }
+    case NSM_CMD_SET_CONTROLLER_MODE:
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_decode_controller_mode(f, &axis, &d->mode_control, &d->mode_input));
+        d->n_mode++;
+        break;
+    case NSM_CMD_ESTOP:
+        d->n_estop++;
+        d->state = NSM_AXIS_STATE_IDLE;
+        d->error |= NSM_AXIS_ERROR_ESTOP_REQUESTED;
+        break;
+    case NSM_CMD_CLEAR_ERRORS:
+        d->n_clear++;
+        d->error = 0;
+        break;
+    default:
+        break;
+    }
+}
+
+/* One millisecond: drives send, the board ticks, drives act on what it sent. */
+static void sim_tick(void)
+{
+    for (unsigned i = 0; i < 2; i++) drive_emit(i);
+    nsm_app_tick(&app);
+    tick_tx_n = fake_hal_tx_count();
+    TEST_ASSERT_TRUE(tick_tx_n <= TICK_FRAMES_MAX);
+    for (size_t k = 0; k < tick_tx_n; k++) {
+        tick_tx[k] = *fake_hal_tx(k);
+        drive_consume(&tick_tx[k]);
+    }
+    fake_hal_tx_clear();
+    for (unsigned i = 0; i < 2; i++) {
+        sim_drive *d = &drv[i];
+        if (d->state != NSM_AXIS_STATE_CLOSED_LOOP_CONTROL) continue;
+        if (d->watchdog_on && ++d->since_torque > 10u) {
+            d->state = NSM_AXIS_STATE_IDLE;
+            d->error |= NSM_AXIS_ERROR_WATCHDOG_TIMER_EXPIRED;
+        }
+    }
+    if (use_plant) {
+        double tau[2];
+        for (unsigned i = 0; i < 2; i++)
+            tau[i] = drv[i].state == NSM_AXIS_STATE_CLOSED_LOOP_CONTROL ? drv[i].tau_Nm : 0.0;
+        arm_model_step(&plant, &plant_state, tau, 1e-3, 4);
+        for (unsigned i = 0; i < 2; i++) {
+            drv[i].q_rad = plant_state.q[i];
+            drv[i].qd_rad_s = plant_state.qd[i];
+        }
+    }
+    tick_no++;
+}
+
+static void run(unsigned n)
+{
+    for (unsigned i = 0; i < n; i++) sim_tick();
+}
+
+/* Tick until the state is s; returns the number of ticks taken (fails after max). */
+static unsigned run_until(nsm_app_state s, unsigned max)
+{
+    for (unsigned i = 1; i <= max; i++) {
+        sim_tick();
+        if (nsm_app_get_state(&app) == s) return i;
+    }
+    char msg[80];
+    (void)snprintf(msg, sizeof msg, "state %s not reached in %u ticks (now %s)", nsm_app_state_name(s), max,
+                   nsm_app_state_name(nsm_app_get_state(&app)));
+    TEST_FAIL_MESSAGE(msg);
+    return 0;
+}
+
+/* ---- inspecting what the board sent in the last tick ---- */
+
+static unsigned count_id(uint32_t id)
+{
+    unsigned n = 0;
+    for (size_t k = 0; k < tick_tx_n; k++) n += tick_tx[k].id == id;
+    return n;
+}
+
+static const nsm_can_frame *find_id(uint32_t id)
+{
+    for (size_t k = 0; k < tick_tx_n; k++)
+        if (tick_tx[k].id == id) return &tick_tx[k];
+    return NULL;
+}
+
+static uint32_t id_of(uint8_t axis, uint8_t cmd) { return nsm_proto_id(axis, cmd); }
+
+/* Torque sent to axis in the last tick; fails unless exactly one torque frame went out. */
+static double torque_sent(uint8_t axis)
+{
+    uint32_t id = id_of(axis, NSM_CMD_SET_INPUT_TORQUE);
+    TEST_ASSERT_EQUAL_UINT_MESSAGE(1, count_id(id), "one torque frame per drive per tick");
+    nsm_real tau;
+    uint8_t ax;
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_decode_torque(find_id(id), &ax, &tau));
+    return tu_d(tau);
+}
+
+static void assert_zero_torque_both(void)
+{
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, torque_sent(1));
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, torque_sent(2));
+}
+
+static uint32_t axis_state_sent(uint8_t axis)
+{
+    const nsm_can_frame *f = find_id(id_of(axis, NSM_CMD_SET_AXIS_STATE));
+    uint32_t st;
+    uint8_t ax;
+    if (f == NULL) return 0xFFFFFFFFu;
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_decode_set_axis_state(f, &ax, &st));
+    return st;
+}
+
+static int last_status(nsm_proto_status *st)
+{
+    const nsm_can_frame *f = find_id(NSM_PROTO_BOARD_STATUS_ID);
+    if (f == NULL) return 0;
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_decode_status(f, st));
+    return 1;
+}
+
+/* Run until a tick that carries Board_Status, and decode it. */
+static nsm_proto_status next_status(void)
+{
+    nsm_proto_status st;
+    for (unsigned i = 0; i < 20; i++) {
+        sim_tick();
+        if (last_status(&st)) return st;
+    }
+    TEST_FAIL_MESSAGE("no Board_Status in 20 ticks");
+    memset(&st, 0, sizeof st);
+    return st;
+}
+
+static unsigned to_tracking(void) { return run_until(NSM_APP_TRACKING, 200); }
+
+static void assert_fault(nsm_fault code)
+{
+    TEST_ASSERT_EQUAL_STRING("FAULT", nsm_app_state_name(nsm_app_get_state(&app)));
+    TEST_ASSERT_EQUAL_INT(code, nsm_app_get_fault(&app));
+}
+
+/* ---------------------------------------------------------------- start-up */
+
+static void test_app_boot_then_wait_drives_sends_no_drive_commands(void)
+{
+    TEST_ASSERT_EQUAL_INT(NSM_APP_BOOT, nsm_app_get_state(&app));
+    drv[0].hb_on = drv[1].hb_on = 0;
+    drv[0].enc_on = drv[1].enc_on = 0;
+    sim_tick();
+    TEST_ASSERT_EQUAL_INT(NSM_APP_WAIT_DRIVES, nsm_app_get_state(&app));
+    for (unsigned i = 0; i < 200; i++) {
+        sim_tick();
+        for (size_t k = 0; k < tick_tx_n; k++)
+            TEST_ASSERT_TRUE_MESSAGE(tick_tx[k].id >= 0x200u, "only board frames while waiting for the drives");
+    }
+    TEST_ASSERT_EQUAL_INT(NSM_APP_WAIT_DRIVES, nsm_app_get_state(&app));
+    TEST_ASSERT_EQUAL_UINT(0, drv[0].n_torque + drv[1].n_torque + drv[0].n_closed + drv[1].n_closed);
+}
+
+static void test_app_enables_only_after_both_heartbeats(void)
+{
+    drv[1].hb_on = 0;
+    run(100);
+    TEST_ASSERT_EQUAL_INT(NSM_APP_WAIT_DRIVES, nsm_app_get_state(&app));
+    TEST_ASSERT_EQUAL_UINT(0, drv[0].n_mode + drv[0].n_closed + drv[1].n_mode + drv[1].n_closed);
+    drv[1].hb_on = 1; /* its next heartbeat is at tick 105 */
+    TEST_ASSERT_EQUAL_UINT(6, run_until(NSM_APP_ENABLING, 20));
+    /* the entry tick feeds the torque watchdogs; mode next tick, closed loop after it */
+    assert_zero_torque_both();
+    TEST_ASSERT_EQUAL_UINT(0, drv[0].n_mode + drv[1].n_mode);
+    sim_tick();
+    TEST_ASSERT_EQUAL_UINT(1, count_id(id_of(1, NSM_CMD_SET_CONTROLLER_MODE)));
+    TEST_ASSERT_EQUAL_UINT(1, count_id(id_of(2, NSM_CMD_SET_CONTROLLER_MODE)));
+    TEST_ASSERT_EQUAL_UINT(0, drv[0].n_closed + drv[1].n_closed);
+    TEST_ASSERT_EQUAL_UINT32(NSM_CONTROL_MODE_TORQUE, drv[0].mode_control);
+    TEST_ASSERT_EQUAL_UINT32(NSM_INPUT_MODE_PASSTHROUGH, drv[0].mode_input);
+    TEST_ASSERT_EQUAL_UINT32(NSM_CONTROL_MODE_TORQUE, drv[1].mode_control);
+    TEST_ASSERT_EQUAL_UINT32(NSM_INPUT_MODE_PASSTHROUGH, drv[1].mode_input);
+    assert_zero_torque_both();
+    sim_tick();
+    TEST_ASSERT_EQUAL_UINT32(NSM_AXIS_STATE_CLOSED_LOOP_CONTROL, axis_state_sent(1));
+    TEST_ASSERT_EQUAL_UINT32(NSM_AXIS_STATE_CLOSED_LOOP_CONTROL, axis_state_sent(2));
+    assert_zero_torque_both();
+    /* APPROACH once both heartbeats report closed loop (drive 2's at tick 115) */
+    TEST_ASSERT_EQUAL_UINT(8, run_until(NSM_APP_APPROACH, 20));
+    TEST_ASSERT_EQUAL_UINT(1, drv[0].n_closed);
+    TEST_ASSERT_EQUAL_UINT(1, drv[1].n_closed);
+}
+
+static void test_app_waits_for_both_encoder_streams(void)
+{
+    drv[0].enc_on = 0;
+    run(100);
+    TEST_ASSERT_EQUAL_INT(NSM_APP_WAIT_DRIVES, nsm_app_get_state(&app));
+    drv[0].enc_on = 1;
+    run_until(NSM_APP_ENABLING, 20);
+}
+
+static void test_app_does_not_enable_a_drive_reporting_an_error(void)
+{
+    drv[1].error = NSM_AXIS_ERROR_WATCHDOG_TIMER_EXPIRED;
+    run(100);
+    TEST_ASSERT_EQUAL_INT(NSM_APP_WAIT_DRIVES, nsm_app_get_state(&app));
+    TEST_ASSERT_EQUAL_UINT(0, drv[1].n_clear);
+    /* an explicit clear from WAIT_DRIVES sends Clear_Errors, then the drives enable */
+    nsm_app_clear_faults(&app);
+    sim_tick();
+    sim_tick();
+    TEST_ASSERT_EQUAL_UINT(1, drv[0].n_clear);
+    TEST_ASSERT_EQUAL_UINT(1, drv[1].n_clear);
+    run_until(NSM_APP_APPROACH, 40);
+}
+
+static void test_app_enable_timeout_faults_and_idles(void)
+{
+    drv[0].obey_closed_loop = 0;
+    run_until(NSM_APP_ENABLING, 20);
+    unsigned n = run_until(NSM_APP_FAULT, 1000);
+    TEST_ASSERT_EQUAL_UINT(cfg.enable_timeout_ticks, n);
+    assert_fault(NSM_FAULT_ENABLE_TIMEOUT);
+    assert_zero_torque_both();
+    sim_tick();
+    TEST_ASSERT_EQUAL_UINT32(NSM_AXIS_STATE_IDLE, axis_state_sent(1));
+    TEST_ASSERT_EQUAL_UINT32(NSM_AXIS_STATE_IDLE, axis_state_sent(2));
+}
+
+static void test_app_enabling_feeds_the_drive_watchdog_every_tick(void)
+{
+    run_until(NSM_APP_ENABLING, 20);
+    while (nsm_app_get_state(&app) == NSM_APP_ENABLING) {
+        assert_zero_torque_both();
+        sim_tick();
+    }
+    TEST_ASSERT_EQUAL_INT(NSM_APP_APPROACH, nsm_app_get_state(&app));
+    TEST_ASSERT_EQUAL_HEX32(0, drv[0].error | drv[1].error);
+}
+
+/* ---------------------------------------------------------------- running */
+
+static void test_app_runs_approach_hold_tracking_with_one_step_per_tick(void)
+{
+    run_until(NSM_APP_APPROACH, 40);
+    uint32_t steps0 = nsm_app_get_counters(&app)->ctrl_steps;
+    TEST_ASSERT_EQUAL_UINT32(1, steps0); /* the entry tick already steps */
+    torque_sent(1);
+    torque_sent(2);
+    /* 20 approach ticks including the entry tick, then 10 hold ticks */
+    TEST_ASSERT_EQUAL_UINT(19, run_until(NSM_APP_HOLD, 40));
+    TEST_ASSERT_EQUAL_UINT(10, run_until(NSM_APP_TRACKING, 40));
+    for (unsigned i = 0; i < 100; i++) {
+        sim_tick();
+        torque_sent(1);
+        torque_sent(2);
+    }
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
+    const nsm_app_counters *c = nsm_app_get_counters(&app);
+    TEST_ASSERT_EQUAL_UINT32(steps0 + 19 + 10 + 100, c->ctrl_steps);
+    TEST_ASSERT_EQUAL_UINT32(0, c->torque_holds + c->torque_zeroed + c->rx_malformed + c->rx_unknown);
+    /* the sent torque is the controller's output */
+    TEST_ASSERT_EQUAL_DOUBLE(tu_d(nsm_app_last_output(&app)->tau_Nm.v[0]), drv[0].tau_Nm);
+    TEST_ASSERT_EQUAL_DOUBLE(tu_d(nsm_app_last_output(&app)->tau_Nm.v[1]), drv[1].tau_Nm);
+    TEST_ASSERT_EQUAL_DOUBLE(tu_d(nsm_app_torque_cmd(&app).v[1]), drv[1].tau_Nm);
+}
+
+static void test_app_approach_ends_at_the_path_start_plus_offset(void)
+{
+    cfg.start_offset_m.v[0] = tu_r(0.03);
+    cfg.start_offset_m.v[1] = tu_r(-0.02);
+    reinit();
+    run_until(NSM_APP_HOLD, 100);
+    /* the circle starts at (0.6, 0); the hold reference is the approach target */
+    sim_tick();
+    const nsm_traj_sample *r = nsm_app_last_reference(&app);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.63, nsm_acc_to_double(r->x_m.v[0]));
+    TEST_ASSERT_DOUBLE_WITHIN(1e-4, -0.02, nsm_acc_to_double(r->x_m.v[1]));
+}
+
+static void test_app_stops_after_the_laps_and_holds_the_end_point(void)
+{
+    cfg.laps = 1;
+    reinit();
+    to_tracking();
+    TEST_ASSERT_EQUAL_UINT(2500, run_until(NSM_APP_STOPPED, 3000));
+    for (unsigned i = 0; i < 50; i++) {
+        sim_tick();
+        torque_sent(1);
+        torque_sent(2);
+    }
+    TEST_ASSERT_EQUAL_INT(NSM_APP_STOPPED, nsm_app_get_state(&app));
+    const nsm_traj_sample *r = nsm_app_last_reference(&app);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-3, 0.6, nsm_acc_to_double(r->x_m.v[0]));
+    TEST_ASSERT_DOUBLE_WITHIN(1e-3, 0.0, nsm_acc_to_double(r->x_m.v[1]));
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, tu_d(r->xd_m_s.v[0]));
+}
+
+static void test_app_tracks_the_circle_on_the_arm_model(void)
+{
+    double x0[2] = {0.55, 0.05}, q0[2];
+    arm_model_table1(&plant);
+    TEST_ASSERT_EQUAL_INT(1, arm_model_ik(&plant, x0, q0));
+    memset(&plant_state, 0, sizeof plant_state);
+    plant_state.q[0] = q0[0];
+    plant_state.q[1] = q0[1];
+    drv[0].q_rad = q0[0];
+    drv[1].q_rad = q0[1];
+    use_plant = 1;
+    cfg.approach_us = 1000000u;
+    cfg.hold_us = 200000u;
+    cfg.laps = 2;
+    reinit();
+    run_until(NSM_APP_STOPPED, 8000);
+    double worst = 0.0;
+    for (unsigned i = 0; i < 200; i++) {
+        sim_tick();
+        const nsm_ctrl_out *o = nsm_app_last_output(&app);
+        worst = fmax(worst, hypot(tu_d(o->dx_m.v[0]), tu_d(o->dx_m.v[1])));
+    }
+    TEST_ASSERT_EQUAL_INT(NSM_APP_STOPPED, nsm_app_get_state(&app));
+    TEST_ASSERT_EQUAL_HEX32(0, drv[0].error | drv[1].error);
+    TU_ASSERT_BELOW(worst, 5e-3);
+    double x[2];
+    arm_model_fk(&plant, plant_state.q, x);
+    TEST_ASSERT_DOUBLE_WITHIN(5e-3, 0.6, x[0]);
+    TEST_ASSERT_DOUBLE_WITHIN(5e-3, 0.0, x[1]);
+}
+
+/* ---------------------------------------------------------------- stale and missing feedback */
+
+static void test_app_holds_previous_torque_for_one_missing_sample(void)
+{
+    to_tracking();
+    run(5);
+    double t1 = torque_sent(1), t2 = torque_sent(2);
+    drv[0].enc_on = 0;
+    sim_tick(); /* drive 1's sample is 1 tick old: the same torques again, no step */
+    uint32_t steps = nsm_app_get_counters(&app)->ctrl_steps;
+    TEST_ASSERT_EQUAL_DOUBLE(t1, torque_sent(1));
+    TEST_ASSERT_EQUAL_DOUBLE(t2, torque_sent(2));
+    TEST_ASSERT_EQUAL_UINT32(1, nsm_app_get_counters(&app)->torque_holds);
+    drv[0].enc_on = 1;
+    sim_tick();
+    TEST_ASSERT_EQUAL_UINT32(steps + 1, nsm_app_get_counters(&app)->ctrl_steps);
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
+}
+
+static void test_app_sends_zero_torque_when_the_sample_is_two_ticks_old(void)
+{
+    to_tracking();
+    run(5);
+    drv[1].enc_on = 0;
+    sim_tick();
+    TEST_ASSERT_EQUAL_UINT32(1, nsm_app_get_counters(&app)->torque_holds);
+    sim_tick();
+    assert_zero_torque_both();
+    TEST_ASSERT_EQUAL_UINT32(1, nsm_app_get_counters(&app)->torque_zeroed);
+    drv[1].enc_on = 1;
+    sim_tick();
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
+    TEST_ASSERT_TRUE(torque_sent(1) == tu_d(nsm_app_last_output(&app)->tau_Nm.v[0]));
+}
+
+static void test_app_feedback_timeout_sends_zero_torque_then_idle(void)
+{
+    to_tracking();
+    run(5);
+    drv[1].enc_on = 0;
+    sim_tick(); /* age 1: hold */
+    sim_tick(); /* age 2: zero */
+    assert_zero_torque_both();
+    sim_tick(); /* age 3 = timeout: still zero, not yet a fault */
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
+    assert_zero_torque_both();
+    sim_tick(); /* age 4 > timeout: fault, zero torque on this very tick */
+    assert_fault(NSM_FAULT_FEEDBACK_TIMEOUT);
+    TEST_ASSERT_EQUAL_UINT8(2, nsm_app_get_fault_axis(&app));
+    assert_zero_torque_both();
+    TEST_ASSERT_EQUAL_UINT32(0xFFFFFFFFu, axis_state_sent(1));
+    sim_tick(); /* next tick: IDLE to both, zero torque once more */
+    TEST_ASSERT_EQUAL_UINT32(NSM_AXIS_STATE_IDLE, axis_state_sent(1));
+    TEST_ASSERT_EQUAL_UINT32(NSM_AXIS_STATE_IDLE, axis_state_sent(2));
+    assert_zero_torque_both();
+    TEST_ASSERT_EQUAL_INT(1, fake_hal_fault_output_level());
+    sim_tick();
+    TEST_ASSERT_EQUAL_UINT(0, count_id(id_of(1, NSM_CMD_SET_INPUT_TORQUE)));
+    TEST_ASSERT_EQUAL_UINT(0, count_id(id_of(1, NSM_CMD_ESTOP)));
+    run(100);
+    assert_fault(NSM_FAULT_FEEDBACK_TIMEOUT); /* latched */
+    TEST_ASSERT_EQUAL_UINT(1, drv[0].n_idle);
+    TEST_ASSERT_EQUAL_UINT(1, drv[1].n_idle);
+}
+
+static void test_app_heartbeat_timeout_faults(void)
+{
+    to_tracking();
+    drv[0].hb_on = 0;
+    unsigned last_hb = tick_no - 1u - (tick_no - 1u) % 10u; /* tick of drive 1's last heartbeat */
+    unsigned n = run_until(NSM_APP_FAULT, 100);
+    TEST_ASSERT_EQUAL_UINT(last_hb + cfg.heartbeat_timeout_ticks + 1u, tick_no - 1u);
+    (void)n;
+    assert_fault(NSM_FAULT_FEEDBACK_TIMEOUT);
+    TEST_ASSERT_EQUAL_UINT8(1, nsm_app_get_fault_axis(&app));
+    assert_zero_torque_both();
+}
+
+/* ---------------------------------------------------------------- bad input */
+
+static void test_app_ignores_and_counts_malformed_frames(void)
+{
+    to_tracking();
+    const nsm_app_counters *c = nsm_app_get_counters(&app);
+    uint32_t steps = c->ctrl_steps;
+    for (unsigned i = 0; i < 20; i++) {
+        nsm_can_frame f;
+        nsm_proto_heartbeat hb = {0x40, NSM_AXIS_STATE_IDLE, 0, 0}; /* would fault if accepted */
+        nsm_proto_encoder e = {nsm_acc_from_double(2.0), 0};
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_encode_heartbeat(1, &hb, &f));
+        f.dlc = 7;
+        push(&f);
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_encode_encoder(2, &e, &f));
+        f.dlc = 4;
+        push(&f);
+        f.id = 0x123u;
+        push(&f);
+        f.id = 0x61u; /* a heartbeat id of node 3 */
+        f.dlc = 8;
+        push(&f);
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_encode_torque(1, tu_r(5.0), &f)); /* a command, not for us */
+        push(&f);
+        sim_tick();
+        torque_sent(1);
+        torque_sent(2);
+    }
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
+    TEST_ASSERT_EQUAL_UINT32(40, c->rx_malformed);
+    TEST_ASSERT_EQUAL_UINT32(40, c->rx_unknown);
+    TEST_ASSERT_EQUAL_UINT32(20, c->rx_ignored);
+    TEST_ASSERT_EQUAL_UINT32(steps + 20, c->ctrl_steps);
+    TEST_ASSERT_EQUAL_UINT32(0, c->torque_holds);
+}
+
+static void test_app_drains_at_most_32_frames_per_tick(void)
+{
+    nsm_can_frame f;
+    memset(&f, 0, sizeof f);
+    f.id = 0x123u;
+    for (unsigned i = 0; i < 40; i++) push(&f);
+    nsm_app_tick(&app);
+    TEST_ASSERT_EQUAL_UINT32(NSM_APP_RX_MAX_PER_TICK, nsm_app_get_counters(&app)->rx_frames);
+    TEST_ASSERT_EQUAL_UINT(40 - NSM_APP_RX_MAX_PER_TICK, fake_hal_rx_pending());
+}
+
+static void test_app_refuses_a_nan_measurement(void)
+{
+    to_tracking();
+    run(3);
+    drv[0].nan_next = 1;
+    sim_tick();
+    assert_fault(NSM_FAULT_BAD_MEASUREMENT);
+    TEST_ASSERT_EQUAL_UINT8(1, nsm_app_get_fault_axis(&app));
+    assert_zero_torque_both(); /* and no torque computed from it */
+    TEST_ASSERT_EQUAL_UINT32(1, nsm_app_get_counters(&app)->rx_bad_value);
+}
+
+static void test_app_nan_stream_never_counts_as_present(void)
+{
+    for (unsigned i = 0; i < 50; i++) {
+        drv[0].nan_next = 1;
+        sim_tick();
+    }
+    TEST_ASSERT_EQUAL_INT(NSM_APP_WAIT_DRIVES, nsm_app_get_state(&app));
+    TEST_ASSERT_EQUAL_UINT32(50, nsm_app_get_counters(&app)->rx_bad_value);
+}
+
+/* ---------------------------------------------------------------- drive faults */
+
+static void test_app_drive_error_faults(void)
+{
+    to_tracking();
+    drv[1].error = 0x40; /* MOTOR_FAILED, reported in its next heartbeat */
+    run_until(NSM_APP_FAULT, 11);
+    TEST_ASSERT_EQUAL_UINT(5, (tick_no - 1u) % 10u); /* the tick drive 2's heartbeat arrived */
+    assert_fault(NSM_FAULT_DRIVE_ERROR);
+    TEST_ASSERT_EQUAL_UINT8(2, nsm_app_get_fault_axis(&app));
+    assert_zero_torque_both();
+}
+
+static void test_app_drive_leaving_closed_loop_faults(void)
+{
+    to_tracking();
+    drv[0].state = NSM_AXIS_STATE_IDLE;
+    run_until(NSM_APP_FAULT, 11);
+    assert_fault(NSM_FAULT_DRIVE_LEFT_CLOSED_LOOP);
+    TEST_ASSERT_EQUAL_UINT8(1, nsm_app_get_fault_axis(&app));
+}
+
+/* ---------------------------------------------------------------- limits */
+
+static void test_app_joint_limit_faults_before_any_torque(void)
+{
+    cfg.q_max_rad[1] = tu_r(1.0); /* q2 = 1.2 is beyond */
+    reinit();
+    run_until(NSM_APP_FAULT, 40);
+    assert_fault(NSM_FAULT_JOINT_LIMIT);
+    TEST_ASSERT_EQUAL_UINT8(2, nsm_app_get_fault_axis(&app));
+    assert_zero_torque_both();
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, drv[0].tau_Nm);
+    TEST_ASSERT_EQUAL_UINT32(0, nsm_app_get_counters(&app)->ctrl_steps);
+}
+
+static void test_app_workspace_limit_faults(void)
+{
+    cfg.r_max_m = tu_r(0.6); /* the arm is at r = 0.707 m */
+    reinit();
+    run_until(NSM_APP_FAULT, 40);
+    assert_fault(NSM_FAULT_WORKSPACE_LIMIT);
+    assert_zero_torque_both();
+}
+
+static void test_app_singular_configuration_faults(void)
+{
+    drv[1].q_rad = 0.0; /* stretched arm: det(Jh) = 0 */
+    run_until(NSM_APP_FAULT, 40);
+    assert_fault(NSM_FAULT_SINGULARITY);
+    assert_zero_torque_both();
+}
+
+/* ---------------------------------------------------------------- system faults */
+
+static void test_app_bus_off_faults(void)
+{
+    to_tracking();
+    nsm_can_health h = {200, 10, 1, 1};
+    fake_hal_set_health(&h);
+    sim_tick();
+    assert_fault(NSM_FAULT_CAN_BUS_OFF);
+    assert_zero_torque_both();
+}
+
+static void test_app_reported_overruns_fault_and_are_counted(void)
+{
+    to_tracking();
+    nsm_app_report_overrun(&app);
+    nsm_app_report_overrun(&app);
+    sim_tick();
+    assert_fault(NSM_FAULT_TICK_OVERRUN);
+    TEST_ASSERT_EQUAL_UINT32(2, nsm_app_get_counters(&app)->overruns);
+    nsm_proto_status st = next_status();
+    TEST_ASSERT_EQUAL_UINT32(2, st.tick_overruns);
+    TEST_ASSERT_EQUAL_UINT8(NSM_FAULT_TICK_OVERRUN, st.fault_code);
+}
+
+static void test_app_estop_sends_zero_torque_idle_and_estop(void)
+{
+    to_tracking();
+    run(3);
+    nsm_app_request_estop(&app);
+    sim_tick();
+    assert_fault(NSM_FAULT_ESTOP);
+    assert_zero_torque_both();
+    TEST_ASSERT_EQUAL_UINT(0, count_id(id_of(1, NSM_CMD_ESTOP)));
+    sim_tick();
+    TEST_ASSERT_EQUAL_UINT32(NSM_AXIS_STATE_IDLE, axis_state_sent(1));
+    TEST_ASSERT_EQUAL_UINT32(NSM_AXIS_STATE_IDLE, axis_state_sent(2));
+    assert_zero_torque_both();
+    sim_tick();
+    TEST_ASSERT_EQUAL_UINT(1, count_id(id_of(1, NSM_CMD_ESTOP)));
+    TEST_ASSERT_EQUAL_UINT(1, count_id(id_of(2, NSM_CMD_ESTOP)));
+    TEST_ASSERT_EQUAL_UINT8(0, find_id(id_of(2, NSM_CMD_ESTOP))->dlc);
+    run(20);
+    TEST_ASSERT_EQUAL_UINT(1, drv[0].n_estop);
+    TEST_ASSERT_EQUAL_UINT(1, drv[1].n_estop);
+    TEST_ASSERT_EQUAL_INT(1, fake_hal_fault_output_level());
+    assert_fault(NSM_FAULT_ESTOP);
+}
+
+static void test_app_first_fault_stays_latched_but_estop_still_reaches_the_drives(void)
+{
+    to_tracking();
+    nsm_app_report_overrun(&app);
+    sim_tick();
+    assert_fault(NSM_FAULT_TICK_OVERRUN);
+    run(5);
+    nsm_can_health h = {0, 0, 1, 0};
+    fake_hal_set_health(&h);
+    nsm_app_request_estop(&app);
+    sim_tick();
+    sim_tick();
+    assert_fault(NSM_FAULT_TICK_OVERRUN);
+    TEST_ASSERT_EQUAL_UINT(1, drv[0].n_estop);
+    TEST_ASSERT_EQUAL_UINT(1, drv[1].n_estop);
+}
+
+static void test_app_fault_drops_a_queued_enable_request(void)
+{
+    run_until(NSM_APP_ENABLING, 20);
+    sim_tick(); /* controller mode out; closed loop queued for the next tick */
+    nsm_app_request_estop(&app);
+    run(30);
+    assert_fault(NSM_FAULT_ESTOP);
+    TEST_ASSERT_EQUAL_UINT(0, drv[0].n_closed + drv[1].n_closed);
+    TEST_ASSERT_EQUAL_INT(NSM_AXIS_STATE_IDLE, drv[0].state);
+}
+
+static void test_app_clear_faults_returns_to_wait_drives_and_reenables(void)
+{
+    to_tracking();
+    nsm_app_request_estop(&app);
+    nsm_app_clear_faults(&app); /* too early: honoured once the IDLE/Estop frames are out */
+    sim_tick();
+    assert_fault(NSM_FAULT_ESTOP);
+    sim_tick();
+    assert_fault(NSM_FAULT_ESTOP);
+    sim_tick(); /* Estop out on this tick */
+    assert_fault(NSM_FAULT_ESTOP);
+    sim_tick();
+    TEST_ASSERT_EQUAL_INT(NSM_APP_WAIT_DRIVES, nsm_app_get_state(&app));
+    TEST_ASSERT_EQUAL_INT(NSM_FAULT_NONE, nsm_app_get_fault(&app));
+    TEST_ASSERT_EQUAL_INT(0, fake_hal_fault_output_level());
+    TEST_ASSERT_EQUAL_UINT(1, drv[0].n_estop);
+    sim_tick(); /* Clear_Errors to both */
+    TEST_ASSERT_EQUAL_UINT(1, count_id(id_of(1, NSM_CMD_CLEAR_ERRORS)));
+    TEST_ASSERT_EQUAL_UINT(1, count_id(id_of(2, NSM_CMD_CLEAR_ERRORS)));
+    TEST_ASSERT_EQUAL_HEX32(0, drv[0].error | drv[1].error);
+    run_until(NSM_APP_TRACKING, 200);
+    TEST_ASSERT_EQUAL_UINT(2, drv[0].n_closed);
+}
+
+static void test_app_invalid_config_is_rejected_and_latched(void)
+{
+    nsm_app_config bad = cfg;
+    bad.feedback_hold_ticks = bad.feedback_timeout_ticks;
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_app_init(&app, &bad));
+    assert_fault(NSM_FAULT_CONFIG_INVALID);
+    sim_tick();
+    assert_zero_torque_both();
+    TEST_ASSERT_EQUAL_UINT32(NSM_AXIS_STATE_IDLE, axis_state_sent(1));
+    nsm_app_clear_faults(&app);
+    run(50);
+    assert_fault(NSM_FAULT_CONFIG_INVALID);
+    TEST_ASSERT_EQUAL_UINT(0, drv[0].n_closed);
+    bad = cfg;
+    bad.r_min_m = bad.r_max_m;
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_app_init(&app, &bad));
+    bad = cfg;
+    bad.ctrl.geom_est.l1_m = 0;
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_app_init(&app, &bad));
+    bad = cfg;
+    bad.laps = 1;
+    bad.path.duration_us = 0;
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_app_init(&app, &bad));
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_ARG, nsm_app_init(NULL, &cfg));
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_ARG, nsm_app_init(&app, NULL));
+}
+
+/* ---------------------------------------------------------------- status, telemetry, timing */
+
+static void test_app_status_frame_reports_state_and_fault(void)
+{
+    nsm_proto_status st = next_status();
+    TEST_ASSERT_EQUAL_UINT8(NSM_APP_WAIT_DRIVES, st.ctrl_state);
+    TEST_ASSERT_EQUAL_UINT8(NSM_FAULT_NONE, st.fault_code);
+    TEST_ASSERT_EQUAL_UINT8(cfg.ctrl.law, st.ctrl_law);
+    to_tracking();
+    st = next_status();
+    TEST_ASSERT_EQUAL_UINT8(NSM_APP_TRACKING, st.ctrl_state);
+    TEST_ASSERT_EQUAL_UINT8(3, st.drives_alive);
+    TEST_ASSERT_EQUAL_UINT8(nsm_app_last_output(&app)->flags & 3u, st.torque_saturated);
+    nsm_app_request_estop(&app);
+    st = next_status();
+    TEST_ASSERT_EQUAL_UINT8(NSM_APP_FAULT, st.ctrl_state);
+    TEST_ASSERT_EQUAL_UINT8(NSM_FAULT_ESTOP, st.fault_code);
+    drv[1].hb_on = 0;
+    run(60);
+    st = next_status();
+    TEST_ASSERT_EQUAL_UINT8(1, st.drives_alive);
+    nsm_can_health h = {17, 4, 0, 1};
+    fake_hal_set_health(&h);
+    st = next_status();
+    TEST_ASSERT_EQUAL_UINT32(17, st.can_tx_errors);
+    TEST_ASSERT_EQUAL_UINT32(4, st.can_rx_errors);
+}
+
+static void test_app_status_every_10_ticks_telemetry_every_2_never_together(void)
+{
+    to_tracking();
+    unsigned n_status = 0, n_tel = 0;
+    for (unsigned i = 0; i < 100; i++) {
+        sim_tick();
+        unsigned s = count_id(NSM_PROTO_BOARD_STATUS_ID), t = count_id(NSM_PROTO_BOARD_TELEMETRY_ID);
+        TEST_ASSERT_TRUE(s + t <= 1u);
+        n_status += s;
+        n_tel += t;
+    }
+    TEST_ASSERT_EQUAL_UINT(10, n_status);
+    TEST_ASSERT_EQUAL_UINT(50, n_tel);
+}
+
+static void test_app_telemetry_carries_sx_and_delta_x(void)
+{
+    to_tracking();
+    const nsm_can_frame *f = NULL;
+    for (unsigned i = 0; i < 3 && f == NULL; i++) {
+        sim_tick();
+        f = find_id(NSM_PROTO_BOARD_TELEMETRY_ID);
+    }
+    TEST_ASSERT_NOT_NULL(f);
+    nsm_proto_telemetry tm;
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_decode_telemetry(f, &tm));
+    const nsm_ctrl_out *o = nsm_app_last_output(&app);
+    for (unsigned k = 0; k < 2; k++) {
+        double sx = fmax(-3.2768, fmin(3.2767, tu_d(o->sx_m_s.v[k])));
+        double dx = fmax(-0.32768, fmin(0.32767, tu_d(o->dx_m.v[k])));
+        TEST_ASSERT_DOUBLE_WITHIN(1e-4, sx, tu_d(tm.sx_m_s[k]));
+        TEST_ASSERT_DOUBLE_WITHIN(3e-5, dx, tu_d(tm.err_m[k]));
+    }
+    TEST_ASSERT_TRUE(fabs(tu_d(o->dx_m.v[0])) + fabs(tu_d(o->dx_m.v[1])) > 1e-3); /* not vacuous */
+}
+
+static void test_app_refreshes_the_watchdog_once_per_tick_in_every_state(void)
+{
+    run(50);
+    TEST_ASSERT_EQUAL_UINT(50, fake_hal_watchdog_count());
+    nsm_app_request_estop(&app);
+    run(50);
+    TEST_ASSERT_EQUAL_UINT(100, fake_hal_watchdog_count());
+    TEST_ASSERT_EQUAL_UINT(100, fake_hal_fault_output_calls());
+}
+
+static void test_app_measures_tick_time_and_reports_the_maximum(void)
+{
+    fake_hal_set_time_autostep_us(37);
+    run(15);
+    TEST_ASSERT_EQUAL_UINT32(37, nsm_app_get_counters(&app)->tick_time_max_us);
+    fake_hal_set_time_autostep_us(5);
+    nsm_proto_status st = next_status();
+    TEST_ASSERT_EQUAL_UINT32(5, nsm_app_get_counters(&app)->tick_time_last_us);
+    TEST_ASSERT_EQUAL_UINT32(37000u, st.tick_time_max_ns);
+}
+
+static void test_app_retries_command_frames_the_hal_refused(void)
+{
+    run_until(NSM_APP_ENABLING, 20);
+    fake_hal_set_tx_room(0);
+    run(5);
+    TEST_ASSERT_EQUAL_UINT(0, drv[0].n_mode);
+    TEST_ASSERT_TRUE(nsm_app_get_counters(&app)->tx_failed > 0);
+    fake_hal_set_tx_room(-1);
+    run_until(NSM_APP_APPROACH, 40);
+    TEST_ASSERT_EQUAL_UINT(1, drv[0].n_mode);
+    TEST_ASSERT_EQUAL_UINT(1, drv[1].n_closed);
+}
+
+int main(void)
+{
+    UNITY_BEGIN();
+    RUN_TEST(test_app_boot_then_wait_drives_sends_no_drive_commands);
+    RUN_TEST(test_app_enables_only_after_both_heartbeats);
+    RUN_TEST(test_app_waits_for_both_encoder_streams);
+    RUN_TEST(test_app_does_not_enable_a_drive_reporting_an_error);
+    RUN_TEST(test_app_enable_timeout_faults_and_idles);
+    RUN_TEST(test_app_enabling_feeds_the_drive_watchdog_every_tick);
+    RUN_TEST(test_app_runs_approach_hold_tracking_with_one_step_per_tick);
+    RUN_TEST(test_app_approach_ends_at_the_path_start_plus_offset);
+    RUN_TEST(test_app_stops_after_the_laps_and_holds_the_end_point);
+    RUN_TEST(test_app_tracks_the_circle_on_the_arm_model);
+    RUN_TEST(test_app_holds_previous_torque_for_one_missing_sample);
+    RUN_TEST(test_app_sends_zero_torque_when_the_sample_is_two_ticks_old);
+    RUN_TEST(test_app_feedback_timeout_sends_zero_torque_then_idle);
+    RUN_TEST(test_app_heartbeat_timeout_faults);
+    RUN_TEST(test_app_ignores_and_counts_malformed_frames);
+    RUN_TEST(test_app_drains_at_most_32_frames_per_tick);
+    RUN_TEST(test_app_refuses_a_nan_measurement);
+    RUN_TEST(test_app_nan_stream_never_counts_as_present);
+    RUN_TEST(test_app_drive_error_faults);
+    RUN_TEST(test_app_drive_leaving_closed_loop_faults);
+    RUN_TEST(test_app_joint_limit_faults_before_any_torque);
+    RUN_TEST(test_app_workspace_limit_faults);
+    RUN_TEST(test_app_singular_configuration_faults);
+    RUN_TEST(test_app_bus_off_faults);
+    RUN_TEST(test_app_reported_overruns_fault_and_are_counted);
+    RUN_TEST(test_app_estop_sends_zero_torque_idle_and_estop);
+    RUN_TEST(test_app_first_fault_stays_latched_but_estop_still_reaches_the_drives);
+    RUN_TEST(test_app_fault_drops_a_queued_enable_request);
+    RUN_TEST(test_app_clear_faults_returns_to_wait_drives_and_reenables);
+    RUN_TEST(test_app_invalid_config_is_rejected_and_latched);
+    RUN_TEST(test_app_status_frame_reports_state_and_fault);
+    RUN_TEST(test_app_status_every_10_ticks_telemetry_every_2_never_together);
+    RUN_TEST(test_app_telemetry_carries_sx_and_delta_x);
+    RUN_TEST(test_app_refreshes_the_watchdog_once_per_tick_in_every_state);
+    RUN_TEST(test_app_measures_tick_time_and_reports_the_maximum);
+    RUN_TEST(test_app_retries_command_frames_the_hal_refused);
+    return UNITY_END();
+}
