@@ -36,7 +36,7 @@ ARM_M3  := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft -DNSM_FIXED=1
 STAMP_SETUP := $(BUILD)/.setup-done
 
 .SECONDARY:
-.PHONY: help setup venv unity test test-unity test-python core-host cross check-portable \
+.PHONY: help setup venv unity test test-unity test-python test-vcan core-host cross check-portable \
         tune clean lint
 
 help: ## List the documented targets
@@ -92,8 +92,12 @@ test-python: $(STAMP_SETUP) ## Run the pytest suite
 	@mkdir -p $(BUILD)/results
 	$(PY) -m pytest tests/python -q --junitxml=$(BUILD)/results/pytest.xml
 
+test-vcan: $(STAMP_SETUP) ## Run the SocketCAN (vcan0) tests; they fail instead of skipping when vcan0 is missing
+	NSM_REQUIRE_VCAN=1 $(PY) -m pytest tests/python -q -k vcan
+
 test: $(STAMP_SETUP) ## Set up if needed, run every test (Unity + pytest), print one summary line
-	@rc=0; $(MAKE) --no-print-directory test-unity || rc=1; \
+	@rc=0; $(MAKE) --no-print-directory check-portable cross || rc=1; \
+	$(MAKE) --no-print-directory test-unity || rc=1; \
 	$(MAKE) --no-print-directory test-python || rc=1; \
 	$(PY) scripts/test_summary.py $(BUILD)/results || rc=1; exit $$rc
 
@@ -123,3 +127,4 @@ clean: ## Remove build outputs (keeps the venv and Unity)
 -include firmware/ports/host.mk
 -include firmware/ports/stm32f405/port.mk
 -include host/host.mk
+-include tests/quality.mk

@@ -450,20 +450,27 @@ static void test_app_tracks_the_circle_on_the_arm_model(void)
     cfg.hold_us = 200000u;
     cfg.laps = 2;
     reinit();
-    run_until(NSM_APP_STOPPED, 8000);
+    run_until(NSM_APP_TRACKING, 1300);
+    run(2500); /* first lap: convergence */
     double worst = 0.0;
-    for (unsigned i = 0; i < 200; i++) {
+    for (unsigned i = 0; i < 2499; i++) { /* second lap, from the true plant */
+        double x[2];
         sim_tick();
-        const nsm_ctrl_out *o = nsm_app_last_output(&app);
-        worst = fmax(worst, hypot(tu_d(o->dx_m.v[0]), tu_d(o->dx_m.v[1])));
+        const nsm_traj_sample *r = nsm_app_last_reference(&app);
+        arm_model_fk(&plant, plant_state.q, x);
+        worst = fmax(worst, hypot(x[0] - nsm_acc_to_double(r->x_m.v[0]), x[1] - nsm_acc_to_double(r->x_m.v[1])));
     }
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
+    sim_tick();
+    TEST_ASSERT_EQUAL_INT(NSM_APP_STOPPED, nsm_app_get_state(&app));
+    run(1000);
     TEST_ASSERT_EQUAL_INT(NSM_APP_STOPPED, nsm_app_get_state(&app));
     TEST_ASSERT_EQUAL_HEX32(0, drv[0].error | drv[1].error);
-    TU_ASSERT_BELOW(worst, 5e-3);
+    TU_ASSERT_BELOW(worst, 1e-3); /* seen: 0.25 mm in both builds */
     double x[2];
     arm_model_fk(&plant, plant_state.q, x);
-    TEST_ASSERT_DOUBLE_WITHIN(5e-3, 0.6, x[0]);
-    TEST_ASSERT_DOUBLE_WITHIN(5e-3, 0.0, x[1]);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.6, x[0]);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.0, x[1]);
 }
 
 /* ---------------------------------------------------------------- stale and missing feedback */

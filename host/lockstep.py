@@ -1,0 +1,469 @@
+"""Deterministic lockstep software-in-the-loop: firmware library + plant, frames over python-can.
+
+One simulated millisecond ``i`` (``t_i = i * 1 ms``):
+
+1. ``plant.step_1ms()``: the drives act on the board's frames of tick
+   ``i - 1``, sample the encoders at ``q(t_i)`` and send Heartbeat /
+   Get_Encoder_Estimates on the plant-side bus; the arm advances to ``t_{i+1}``
+   with the drives' torques held;
+2. the harness takes every frame that reached the firmware-side bus (a second
+   python-can ``virtual`` bus object on the same, per-run unique channel) and
+   pushes it into the library (``nsm_sil_rx_push``);
+3. ``nsm_sil_set_time_us(t_i)``, ``nsm_sil_tick()``: the firmware tick
+   (drain, supervise, control, send);
+4. every frame the firmware queued (``nsm_sil_tx_pop``) goes out on the
+   firmware-side bus; the drives read it at step ``i + 1``.
+
+So all torque and encoder data crosses the bus as frames, with the one-sample
+transport delay of a real 1 kHz controller. Nothing reads a clock: the run is
+a pure function of the scenario (two runs give byte-identical traces).
+See docs/sil.md.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import math
+import time
+import uuid
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+import numpy.typing as npt
+
+from host import metrics as M
+from host.scenario import Scenario
+from host.sil_lib import FAULTS, STATE_FAULT, STATE_TRACKING, STATES, SilLib
+from host.trace import TRACE_CHANNEL, TraceWriter
+from sim.drive import DriveConfig
+from sim.model import ArmParams
+from sim.plant import Plant
+
+FloatArray = npt.NDArray[np.float64]
+REPO_ROOT = Path(__file__).resolve().parent.parent
+OUT_ROOT = REPO_ROOT / "out"
+
+#: Simulated time per tick [us].
+TICK_US = 1000
+
+
+# --------------------------------------------------------------------------- scenario -> plant
+
+
+def arm_params(scn: Scenario) -> ArmParams:
+    """Physical parameters of the plant: Table 1 with the scenario's payload, friction and plane."""
+    a = scn.values["arm"]
+    return ArmParams(
+        payload_kg=a["payload_kg"],
+        gravity=a["gravity"],
+        viscous_Nm_s_rad=tuple(a["viscous_Nm_s_rad"]),  # type: ignore[arg-type]
+        coulomb_Nm=tuple(a["coulomb_Nm"]),  # type: ignore[arg-type]
+        coulomb_eps_rad_s=a["coulomb_eps_rad_s"],
+    )
+
+
+def elbow_sign(scn: Scenario) -> int:
+    """+1 for elbow 'down' (q2 > 0), -1 for 'up'."""
+    return 1 if scn.values["arm"]["elbow"] == "down" else -1
+
+
+def start_pose(scn: Scenario, params: ArmParams | None = None) -> tuple[float, float]:
+    """Initial joint angles (at rest): ``arm.start_q_rad`` or the IK of circle start + ``arm.start_m``."""
+    a = scn.values["arm"]
+    if a["start_q_rad"] is not None:
+        return float(a["start_q_rad"][0]), float(a["start_q_rad"][1])
+    p = params or arm_params(scn)
+    sx, sy = M.PAPER_CIRCLE.start_m
+    q = M.inverse_kinematics([[sx + a["start_m"][0], sy + a["start_m"][1]]], p, elbow_sign(scn))[0]
+    return float(q[0]), float(q[1])
+
+
+def drive_configs(scn: Scenario) -> tuple[DriveConfig, DriveConfig]:
+    """The two drives' configuration from ``[drive]`` (0 = ideal encoder / no PLL / no watchdog)."""
+    d = scn.values["drive"]
+    cpr = d["cpr"] or None
+    bw = d["pll_bandwidth_rad_s"] or None
+    wd = d["watchdog_ms"] or None
+    return tuple(  # type: ignore[return-value]
+        DriveConfig(torque_limit_Nm=lim, watchdog_ms=wd, cpr=cpr, pll_bandwidth_rad_s=bw)
+        for lim in d["torque_limit_Nm"]
+    )
+
+
+def configure_library(lib: SilLib, scn: Scenario) -> list[tuple[str, float]]:
+    """Reset the library's parameters, apply the scenario's, init. Returns what was set."""
+    lib.params_reset()
+    params = scn.firmware_params()
+    for k, v in params:
+        lib.param_set(k, v)
+    lib.init()
+    return params
+
+
+# --------------------------------------------------------------------------- result
+
+
+@dataclass
+class LockstepResult:
+    """Arrays of one lockstep run, one row per tick ``i`` (time ``t_i``)."""
+
+    scenario: Scenario
+    variant: str
+    t_s: FloatArray  # (n,)
+    q_rad: FloatArray  # (n, 2) true joint angles at t_i (before the step)
+    qd_rad_s: FloatArray  # (n, 2)
+    tau_Nm: FloatArray  # (n, 2) torque the drives applied over [t_i, t_i+1)
+    state: npt.NDArray[np.int64]  # (n,) firmware state after tick i
+    tracking: npt.NDArray[np.bool_]  # (n,) tick i's control step used the tracking reference
+    xd_m: FloatArray  # (n, 2) desired position (NaN outside tracking)
+    fw_dx_m: FloatArray  # (n, 2) controller's Delta X after tick i (from the status)
+    final_state: str
+    final_fault: str
+    overruns: int
+    frame_dlcs: list[int]
+    trace_path: Path | None
+    wall_s: float
+    firmware_params: list[tuple[str, float]]
+    drive_counters: list[dict[str, int]] = field(default_factory=list)
+    timing_s: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.t_s.size) * TICK_US * 1e-6
+
+    @property
+    def speed_ratio(self) -> float:
+        """Simulated time over wall time."""
+        return self.duration_s / self.wall_s if self.wall_s > 0 else math.inf
+
+    def metrics(self) -> dict[str, Any]:
+        """:func:`host.metrics.tracking_metrics` of this run (true end-effector position)."""
+        scn = self.scenario
+        m = M.tracking_metrics(
+            self.t_s,
+            self.q_rad,
+            self.tau_Nm,
+            self.xd_m,
+            self.tracking,
+            params=arm_params(scn),
+            window_s=scn.values["run"]["window_s"],
+            elbow=elbow_sign(scn),
+            overruns=self.overruns,
+            frame_dlcs=self.frame_dlcs,
+            bus_duration_s=self.duration_s,
+        )
+        # the firmware's own view (nominal kinematics from the encoder data), for comparison
+        idx = np.nonzero(self.tracking)[0]
+        if idx.size:
+            win = (self.t_s[idx] - self.t_s[idx[0]]) >= scn.values["run"]["window_s"] - 1e-9
+            e = np.hypot(self.fw_dx_m[idx, 0], self.fw_dx_m[idx, 1])
+            m["fw_rms_window_mm"] = M.rms(e[win]) * 1e3 if win.any() else None
+        m["final_state"] = self.final_state
+        m["final_fault"] = self.final_fault
+        m["reached_tracking"] = bool(idx.size > 0)
+        return m
+
+
+# --------------------------------------------------------------------------- the loop
+
+
+ProgressFn = Callable[[float, float], None]  # (simulated s done, total s)
+
+
+def run_lockstep(
+    scn: Scenario,
+    variant: str = "float",
+    trace_path: Path | None = None,
+    lib: SilLib | None = None,
+    progress: ProgressFn | None = None,
+    profile: bool = False,
+) -> LockstepResult:
+    """Run ``scn`` in lockstep with the firmware library ``variant``; optionally write the trace.
+
+    :param profile: time the plant, bus and firmware parts of every tick
+        (``result.timing_s``; adds a little overhead).
+    """
+    lib = lib or SilLib(variant)
+    fw_params = configure_library(lib, scn)
+    params = arm_params(scn)
+    channel = f"nsm-sil-{uuid.uuid4().hex}"
+    fw_bus = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
+    plant_bus = can.Bus(interface="virtual", channel=channel, preserve_timestamps=True)
+    writer = TraceWriter(trace_path)
+    try:
+        plant = Plant(plant_bus, params, q0_rad=start_pose(scn, params), drive_configs=drive_configs(scn))
+        n = round(scn.values["run"]["duration_s"] * 1e6 / TICK_US)
+        res = _loop(lib, plant, fw_bus, plant_bus, writer, n, progress, profile)
+    finally:
+        writer.close()
+        fw_bus.shutdown()
+        plant_bus.shutdown()
+    (t_s, q, qd, tau, state, fw_dx, dlcs, wall, timing) = res
+    st = lib.status()
+    # tick i's control step used the state it had after tick i - 1
+    pre = np.concatenate(([0], state[:-1]))
+    tracking = pre == STATE_TRACKING
+    xd = np.full((t_s.size, 2), np.nan)
+    idx = np.nonzero(tracking)[0]
+    if idx.size:
+        xd[idx] = M.PAPER_CIRCLE.eval(t_s[idx] - t_s[idx[0]])[0]
+    return LockstepResult(
+        scenario=scn,
+        variant=lib.variant,
+        t_s=t_s,
+        q_rad=q,
+        qd_rad_s=qd,
+        tau_Nm=tau,
+        state=state,
+        tracking=tracking,
+        xd_m=xd,
+        fw_dx_m=fw_dx,
+        final_state=STATES.get(int(st.state), str(st.state)),
+        final_fault=FAULTS.get(int(st.fault), str(st.fault)),
+        overruns=int(st.overruns),
+        frame_dlcs=dlcs,
+        trace_path=trace_path,
+        wall_s=wall,
+        firmware_params=fw_params,
+        drive_counters=[dict(d.counters) for d in plant.drives.drives],
+        timing_s=timing,
+    )
+
+
+def _loop(
+    lib: SilLib,
+    plant: Plant,
+    fw_bus: can.BusABC,
+    plant_bus: can.BusABC,
+    writer: TraceWriter,
+    n: int,
+    progress: ProgressFn | None,
+    profile: bool,
+) -> tuple[Any, ...]:
+    arm_state = plant.arm.state
+    step = plant.step_1ms
+    recv = fw_bus.recv
+    send = fw_bus.send
+    rx_push = lib.rx_push
+    tick = lib.tick
+    set_time = lib.set_time_us
+    tx_pop = lib.tx_pop
+    get_status = lib.lib.nsm_sil_get_status
+    status = lib._status
+    status_ref = ctypes.byref(status)
+    fid, fdlc, fbuf = ctypes.c_uint32(), ctypes.c_uint8(), (ctypes.c_uint8 * 8)()
+    fid_ref, fdlc_ref = ctypes.byref(fid), ctypes.byref(fdlc)
+    buf_add = writer._buf.append
+    chunk = writer._chunk
+    flush = writer.flush
+    Message = can.Message
+    chan = TRACE_CHANNEL
+
+    states = np.empty(n, dtype=np.int64)
+    qs: list[tuple[float, float, float, float]] = []
+    taus: list[tuple[float, float]] = []
+    dxs: list[tuple[float, float]] = []
+    dlcs: list[int] = []
+    q_add, tau_add, dx_add, dlc_add = qs.append, taus.append, dxs.append, dlcs.append
+    pc = time.perf_counter
+    t_plant = t_bus = t_fw = 0.0
+    if profile:
+        # time python-can calls made by the drives separately from the plant's own work
+        bus_time = [0.0]
+        orig_send, orig_recv = plant_bus.send, plant_bus.recv
+
+        def timed_send(msg: can.Message, timeout: float | None = None) -> None:
+            a = pc()
+            orig_send(msg, timeout)
+            bus_time[0] += pc() - a
+
+        def timed_recv(timeout: float | None = None) -> can.Message | None:
+            a = pc()
+            m = orig_recv(timeout)
+            bus_time[0] += pc() - a
+            return m
+
+        plant_bus.send = timed_send  # type: ignore[method-assign]
+        plant_bus.recv = timed_recv  # type: ignore[method-assign]
+    progress_every = 500
+    wall0 = pc()
+    for i in range(n):
+        t = i * 1e-3
+        if profile:
+            a = pc()
+        q_add(arm_state())
+        step()
+        tau_add(plant.tau_Nm)
+        if profile:
+            b = pc()
+            t_plant += b - a
+        while True:
+            msg = recv(0.0)
+            if msg is None:
+                break
+            rx_push(msg.arbitration_id, msg.dlc, bytes(msg.data))
+            msg.timestamp = t
+            msg.channel = chan
+            buf_add(msg)
+            dlc_add(msg.dlc)
+        if profile:
+            c = pc()
+            t_bus += c - b
+        set_time(i * TICK_US)
+        tick()
+        out: list[can.Message] = []
+        while tx_pop(fid_ref, fdlc_ref, fbuf) == 1:
+            d = fdlc.value
+            out.append(
+                Message(
+                    timestamp=t,
+                    arbitration_id=fid.value,
+                    is_extended_id=False,
+                    dlc=d,
+                    data=bytes(fbuf[:d]),
+                    is_rx=False,
+                    channel=chan,
+                )
+            )
+        get_status(status_ref)
+        states[i] = status.state
+        dx_add((status.dx_m[0], status.dx_m[1]))
+        if profile:
+            e = pc()
+            t_fw += e - c
+        for m in out:
+            send(m)
+            buf_add(m)
+            dlc_add(m.dlc)
+        if profile:
+            t_bus += pc() - e
+        if len(writer._buf) >= chunk:
+            flush()
+        if progress is not None and i % progress_every == 0:
+            progress(t, n * 1e-3)
+    wall = pc() - wall0
+    if progress is not None:
+        progress(n * 1e-3, n * 1e-3)
+    timing: dict[str, float] = {}
+    if profile:
+        plant_bus.send, plant_bus.recv = orig_send, orig_recv  # type: ignore[method-assign]
+        tb = bus_time[0]
+        timing = {
+            "plant_s": t_plant - tb,
+            "bus_s": t_bus + tb,
+            "firmware_s": t_fw,
+            "other_s": wall - t_plant - t_bus - t_fw,
+            "wall_s": wall,
+            "ticks": float(n),
+        }
+    arr = np.array(qs, dtype=float).reshape(-1, 4)
+    t_s = np.arange(n, dtype=float) * 1e-3
+    return (
+        t_s,
+        arr[:, 0:2].copy(),
+        arr[:, 2:4].copy(),
+        np.array(taus, dtype=float).reshape(-1, 2),
+        states,
+        np.array(dxs, dtype=float).reshape(-1, 2),
+        dlcs,
+        wall,
+        timing,
+    )
+
+
+# --------------------------------------------------------------------------- outputs
+
+
+def check_thresholds(scn: Scenario, m: dict[str, Any]) -> list[dict[str, Any]]:
+    """Evaluate ``[thresholds]``: one ``{name, value, limit, ok}`` per configured check."""
+    th = scn.values["thresholds"]
+    checks: list[dict[str, Any]] = []
+
+    def add(name: str, value: Any, limit: Any, ok: bool) -> None:
+        checks.append({"name": name, "value": value, "limit": limit, "ok": bool(ok)})
+
+    if th["require_tracking"]:
+        add("reached_tracking", m["reached_tracking"], True, m["reached_tracking"])
+    if not th["allow_fault"]:
+        add("no_fault", m["final_fault"], "NONE", m["final_state"] != STATES[STATE_FAULT])
+    for key in ("rms_window_mm", "rms_track_mm", "max_window_mm", "settle_1mm_s"):
+        lim = th[key]
+        if lim is None:
+            continue
+        v = m.get(key)
+        add(key, v, lim, v is not None and v <= lim)
+    if th["peak_torque_Nm"] is not None:
+        v = m.get("peak_torque_Nm")
+        add("peak_torque_Nm", v, th["peak_torque_Nm"],
+            v is not None and all(a <= b for a, b in zip(v, th["peak_torque_Nm"], strict=True)))
+    if th["tv_ratio"] is not None:
+        v = m.get("tv_ratio")
+        add("tv_ratio", v, th["tv_ratio"], v is not None and all(x is not None and x <= th["tv_ratio"] for x in v))
+    return checks
+
+
+@dataclass
+class RunReport:
+    """What :func:`run_scenario` produced."""
+
+    result: LockstepResult
+    metrics: dict[str, Any]
+    checks: list[dict[str, Any]]
+    out_dir: Path
+    files: list[Path]
+
+    @property
+    def passed(self) -> bool:
+        return all(c["ok"] for c in self.checks)
+
+
+def run_scenario(
+    scn: Scenario,
+    variant: str = "float",
+    out_dir: Path | None = None,
+    plots: bool = True,
+    trace: bool = True,
+    progress: ProgressFn | None = None,
+    lib: SilLib | None = None,
+) -> RunReport:
+    """Run a scenario and write ``trace.log``, ``metrics.json`` and the PNG plots into ``out_dir``
+
+    (default ``out/<scenario>/`` for float, ``out/<scenario>-fixed/`` for fixed).
+    """
+    if out_dir is None:
+        out_dir = OUT_ROOT / (scn.name if variant == "float" else f"{scn.name}-{variant}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    trace_path = out_dir / "trace.log" if trace else None
+    res = run_lockstep(scn, variant, trace_path=trace_path, lib=lib, progress=progress)
+    m = res.metrics()
+    checks = check_thresholds(scn, m)
+    files: list[Path] = []
+    if trace_path is not None:
+        files.append(trace_path)
+    doc = {
+        "scenario": scn.as_dict(),
+        "variant": res.variant,
+        "library": str(lib.path if lib else ""),
+        "firmware_params": dict(res.firmware_params),
+        "start_q_rad": list(start_pose(scn)),
+        "duration_s": res.duration_s,
+        "wall_s": round(res.wall_s, 3),
+        "speed_ratio": round(res.speed_ratio, 2),
+        "metrics": m,
+        "checks": checks,
+        "passed": all(c["ok"] for c in checks),
+        "drive_counters": res.drive_counters,
+    }
+    mpath = out_dir / "metrics.json"
+    mpath.write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
+    files.append(mpath)
+    if plots:
+        from host import plots as PL
+
+        files.extend(PL.plot_run(res, out_dir))
+    return RunReport(result=res, metrics=m, checks=checks, out_dir=out_dir, files=files)
