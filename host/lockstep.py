@@ -129,6 +129,7 @@ class LockstepResult:
     trace_path: Path | None
     wall_s: float
     firmware_params: list[tuple[str, float]]
+    library: str = ""
     drive_counters: list[dict[str, int]] = field(default_factory=list)
     timing_s: dict[str, float] = field(default_factory=dict)
 
@@ -230,6 +231,7 @@ def run_lockstep(
         trace_path=trace_path,
         wall_s=wall,
         firmware_params=fw_params,
+        library=str(lib.path),
         drive_counters=[dict(d.counters) for d in plant.drives.drives],
         timing_s=timing,
     )
@@ -448,7 +450,7 @@ def run_scenario(
     doc = {
         "scenario": scn.as_dict(),
         "variant": res.variant,
-        "library": str(lib.path if lib else ""),
+        "library": res.library,
         "firmware_params": dict(res.firmware_params),
         "start_q_rad": list(start_pose(scn)),
         "duration_s": res.duration_s,

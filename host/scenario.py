@@ -127,17 +127,26 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
 }
 
-#: Known firmware parameters (firmware/ports/common/nsm_params.c) with sane ranges.
+#: Firmware parameters (firmware/ports/common/nsm_params.c, the keys of `nsm_linux --param`) with their
+#: accepted ranges, so a scenario is checked without loading the library; the library checks again.
 #: A key outside this table is accepted if the loaded SIL library knows it.
 FIRMWARE_KEYS: dict[str, tuple[float, float]] = {
-    "kd1": (0.0, 1e5), "kd2": (0.0, 1e5), "alpha1": (0.0, 1e4), "alpha2": (0.0, 1e4),
-    "ki1": (0.0, 1e4), "ki2": (0.0, 1e4), "kappa": (0.0, 1e4), "gamma": (0.0, 1e6),
-    "lambda": (0.0, 1e6), "sigma_smooth": (0, 1), "est_scale": (0.01, 10.0),
-    "l1_est": (0.01, 5.0), "l2_est": (0.01, 5.0), "tau_max1": (0.0, 1e4), "tau_max2": (0.0, 1e4),
-    "reset_weights": (0, 1), "feedback_timeout_ticks": (1, 1e6),
+    "kd1": (0.0, 1e4), "kd2": (0.0, 1e4), "alpha1": (0.0, 1e3), "alpha2": (0.0, 1e3),
+    "ki1": (0.0, 1e3), "ki2": (0.0, 1e3), "kappa": (0.0, 1e3), "gamma": (0.0, 1e4),
+    "lambda": (0.0, 1e4), "sigma_smooth": (0, 1), "est_scale": (0.0, 10.0),
+    "l1_est": (0.0, 10.0), "l2_est": (0.0, 10.0), "tau_max1": (0.0, 1000.0), "tau_max2": (0.0, 1000.0),
+    "sin_q2_min": (0.0, 0.99), "w_max": (0.0, 3e4), "sigma_max": (0.0, 3e4), "gamma_theta": (0.0, 1e4),
+    "theta_max": (0.0, 3e4), "kp_jt1": (0.0, 3e4), "kp_jt2": (0.0, 3e4), "kv_jt1": (0.0, 3e4),
+    "kv_jt2": (0.0, 3e4), "reset_weights": (0, 1), "feedback_timeout_ticks": (1, 1e6),
+    "feedback_hold_ticks": (0, 1e6), "heartbeat_timeout_ticks": (1, 1e6), "enable_timeout_ticks": (1, 1e6),
+    "status_period_ticks": (1, 1e6), "telemetry_period_ticks": (1, 1e6),
+    "q1_min": (-10.0, 10.0), "q1_max": (-10.0, 10.0), "q2_min": (-10.0, 10.0), "q2_max": (-10.0, 10.0),
+    "r_min": (0.0, 2.0), "r_max": (0.0, 2.0),
 }
 #: Firmware keys that the scenario sets from other sections (not allowed in [firmware]).
 DERIVED_FIRMWARE_KEYS = ("offset_x", "offset_y", "approach_s", "hold_s", "laps")
+#: Firmware keys a scenario may not set (the lockstep harness runs exactly 1 tick per simulated ms).
+FORBIDDEN_FIRMWARE_KEYS = {"tick_us": "the lockstep SIL ticks every 1000 us"}
 
 
 @dataclass
@@ -166,16 +175,16 @@ class Scenario:
         return 1.0 - u if j["direction"] == "minus" else 1.0 + u
 
     def firmware_params(self) -> list[tuple[str, float]]:
-        """Ordered ``(key, value)`` for nsm_sil_param_set: preset first, then law, the rest, derived keys."""
+        """Ordered ``(key, value)`` for nsm_sil_param_set: preset, law, est_scale, the rest, the [path] keys."""
         fw = dict(self.firmware)
         out: list[tuple[str, float]] = []
         for k in ("preset", "law"):
             if k in fw:
                 out.append((k, float(fw.pop(k))))
         fw.pop("est_scale", None)
+        out.append(("est_scale", self.est_scale))  # before l1_est / l2_est, which refine it
         out.extend((k, float(v)) for k, v in fw.items())
         p = self.values["path"]
-        out.append(("est_scale", self.est_scale))
         out.append(("offset_x", float(p["offset_m"][0])))
         out.append(("offset_y", float(p["offset_m"][1])))
         out.append(("approach_s", float(p["approach_s"])))
@@ -282,6 +291,12 @@ def apply_override(raw: dict[str, Any], text: str) -> None:
     raw.setdefault(sec, {})
     if not isinstance(raw[sec], dict):
         raise ScenarioError(f"bad --set {text!r}: {sec} is not a table in the scenario")
+    # the two ways of giving the Jacobian estimate: an override of one replaces the other
+    if sec == "firmware" and k == "est_scale" and isinstance(raw.get("jacobian"), dict):
+        raw["jacobian"].pop("uncertainty_pct", None)
+        raw["jacobian"].pop("direction", None)
+    if sec == "jacobian" and isinstance(raw.get("firmware"), dict):
+        raw["firmware"].pop("est_scale", None)
     raw[sec][k] = value
 
 
@@ -362,6 +377,8 @@ def _firmware_value(where: str, key: str, v: Any, firmware_names: set[str] | Non
     if key in DERIVED_FIRMWARE_KEYS:
         sec = "path.offset_m" if key.startswith("offset") else f"path.{key}"
         raise ScenarioError(f"{where}: set by the scenario's {sec}; put it there")
+    if key in FORBIDDEN_FIRMWARE_KEYS:
+        raise ScenarioError(f"{where}: cannot be set in a scenario ({FORBIDDEN_FIRMWARE_KEYS[key]})")
     if key not in FIRMWARE_KEYS and (firmware_names is None or key not in firmware_names):
         known = set(FIRMWARE_KEYS) | {"preset", "law"} | (firmware_names or set())
         raise _unknown("[firmware]", key, known - set(DERIVED_FIRMWARE_KEYS))

@@ -84,25 +84,31 @@ def library_path(variant: str) -> Path:
     return REPO_ROOT / "build" / f"sil-{variant}" / "libnsm_sil.so"
 
 
+_I = ctypes.c_int32
+_U = ctypes.c_uint32
+_D = ctypes.c_double
+#: Layout version of nsm_sil_status this mirror follows (NSM_SIL_STATUS_VERSION).
+STATUS_VERSION = 1
+
+
 class _Status(ctypes.Structure):
-    """Mirror of ``nsm_sil_status`` (firmware/ports/sil/nsm_sil.h); keep in step with the header."""
+    """Mirror of ``nsm_sil_status`` (firmware/ports/sil/nsm_sil.h, version 1); checked against
+    ``nsm_sil_status_size()`` and the version field when the library is loaded."""
 
     _fields_ = [
-        ("state", ctypes.c_uint32),
-        ("fault", ctypes.c_uint32),
-        ("fault_axis", ctypes.c_uint32),
-        ("law", ctypes.c_uint32),
-        ("tau_cmd_Nm", ctypes.c_double * 2),
-        ("x_m", ctypes.c_double * 2),
-        ("dx_m", ctypes.c_double * 2),
-        ("sx_m_s", ctypes.c_double * 2),
-        ("xd_ref_m", ctypes.c_double * 2),
-        ("ticks", ctypes.c_uint32),
-        ("ctrl_steps", ctypes.c_uint32),
-        ("overruns", ctypes.c_uint32),
-        ("rx_frames", ctypes.c_uint32),
-        ("tx_frames", ctypes.c_uint32),
-        ("tx_failed", ctypes.c_uint32),
+        ("version", _I), ("initialised", _I), ("config_ok", _I), ("state", _I), ("fault", _I),
+        ("fault_axis", _I), ("law", _I), ("flags", _I),
+        ("ticks", _U), ("rx_frames", _U), ("rx_malformed", _U), ("rx_unknown", _U), ("rx_ignored", _U),
+        ("rx_bad_value", _U), ("tx_frames", _U), ("tx_failed", _U), ("ctrl_steps", _U), ("torque_holds", _U),
+        ("torque_zeroed", _U), ("overruns", _U), ("tick_time_last_us", _U), ("tick_time_max_us", _U),
+        ("watchdog_refreshes", _U), ("fault_output_calls", _U), ("fault_output", _I), ("rx_pending", _U),
+        ("tx_pending", _U), ("hb_age_ticks", _U * 2), ("enc_age_ticks", _U * 2), ("drive_axis_state", _U * 2),
+        ("drive_axis_error", _U * 2), ("ctrl_started", _I),
+        ("time_s", _D), ("tau_cmd_Nm", _D * 2), ("tau_Nm", _D * 2), ("x_m", _D * 2), ("dx_m", _D * 2),
+        ("dxd_m_s", _D * 2), ("sx_m_s", _D * 2), ("se_m_s", _D * 2), ("xr_dot_m_s", _D * 2),
+        ("qr_dot_rad_s", _D * 2), ("sq_rad_s", _D * 2), ("qdd_cont_rad_s2", _D * 2), ("nn_Nm", _D * 2),
+        ("ref_x_m", _D * 2), ("ref_xd_m_s", _D * 2), ("ref_xdd_m_s2", _D * 2), ("w", (_D * 4) * 2),
+        ("sigma_s", _D * 2), ("sd_m_s", _D * 2), ("theta", _D * 5), ("q_rad", _D * 2), ("qd_rad_s", _D * 2),
     ]
 
 
@@ -135,7 +141,9 @@ class SilLib:
             _loaded[p] = lib
         self.path = p
         self.lib = lib
-        self.variant = lib.nsm_sil_variant().decode() if hasattr(lib, "nsm_sil_variant") else variant
+        #: "float" or "fixed" (the library says "fixed-q16")
+        self.variant_name = lib.nsm_sil_variant().decode()
+        self.variant = "fixed" if self.variant_name.startswith("fixed") else "float"
         self.rx_push = lib.nsm_sil_rx_push
         self.tx_pop = lib.nsm_sil_tx_pop
         self.tick = lib.nsm_sil_tick
@@ -192,6 +200,9 @@ class SilLib:
     def status(self) -> _Status:
         """Fresh status snapshot (the same object is refilled on every call)."""
         self.lib.nsm_sil_get_status(ctypes.byref(self._status))
+        if self._status.version != STATUS_VERSION:
+            raise SilLibraryError(f"nsm_sil_status version {self._status.version}, host/sil_lib.py knows "
+                                  f"{STATUS_VERSION}: update _Status")
         return self._status
 
     def pop_all(self) -> Iterator[tuple[int, bytes]]:
@@ -208,6 +219,12 @@ class SilLib:
 
     def report_overrun(self) -> None:
         self.lib.nsm_sil_report_overrun()
+
+    def set_health(self, tx_errors: int = 0, rx_errors: int = 0, bus_off: bool = False,
+                   error_passive: bool = False) -> None:
+        """What the firmware's CAN health reads from the next tick on."""
+        if self.lib.nsm_sil_set_health(tx_errors, rx_errors, int(bus_off), int(error_passive)) != 0:
+            raise SilLibraryError("nsm_sil_set_health: value out of range")
 
     def ctrl_step(self, q: Any, qd: Any, xd: Any, vd: Any, ad: Any) -> tuple[float, float]:
         """The bare control law on one sample (``nsm_sil_ctrl_step``), for unit tests."""
@@ -231,7 +248,7 @@ def _setup(lib: ctypes.CDLL) -> None:
         "nsm_sil_set_time_us": (None, [ctypes.c_uint64]),
         # c_char_p accepts a bytes object directly (no copy into a ctypes array)
         "nsm_sil_rx_push": (ctypes.c_int, [ctypes.c_uint32, ctypes.c_uint8, ctypes.c_char_p]),
-        "nsm_sil_tick": (None, []),
+        "nsm_sil_tick": (ctypes.c_int, []),
         "nsm_sil_tx_pop": (
             ctypes.c_int,
             [ctypes.POINTER(ctypes.c_uint32), ctypes.POINTER(ctypes.c_uint8), u8p],
@@ -241,6 +258,9 @@ def _setup(lib: ctypes.CDLL) -> None:
         "nsm_sil_clear_faults": (None, []),
         "nsm_sil_report_overrun": (None, []),
         "nsm_sil_variant": (ctypes.c_char_p, []),
+        "nsm_sil_status_size": (ctypes.c_uint32, []),
+        "nsm_sil_param_unit": (ctypes.c_char_p, [ctypes.c_int]),
+        "nsm_sil_set_health": (ctypes.c_int, [ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_int]),
     }
     missing = []
     for name, (res, args) in spec.items():
@@ -253,6 +273,12 @@ def _setup(lib: ctypes.CDLL) -> None:
         f.argtypes = args
     if missing:
         raise SilLibraryError(f"SIL library lacks {', '.join(missing)} (rebuild it: make ports-host)")
+    size = int(lib.nsm_sil_status_size())
+    if size != ctypes.sizeof(_Status):
+        raise SilLibraryError(
+            f"nsm_sil_status is {size} bytes in the library, {ctypes.sizeof(_Status)} in host/sil_lib.py: "
+            "the header changed (NSM_SIL_STATUS_VERSION); update _Status"
+        )
     if hasattr(lib, "nsm_sil_ctrl_step"):
         d2 = ctypes.c_double * 2
         lib.nsm_sil_ctrl_step.restype = ctypes.c_int

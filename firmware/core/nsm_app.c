@@ -30,10 +30,6 @@
 #include <stddef.h>
 #include <string.h>
 
-/* No dedicated fault code exists yet for a missing heartbeat: it is reported
- * as FEEDBACK_TIMEOUT (see the report to the lead / docs/protocol.md). */
-#define FAULT_HEARTBEAT_TIMEOUT NSM_FAULT_FEEDBACK_TIMEOUT
-
 #define AGE_MAX UINT32_MAX
 
 /* Queued command frames; bit order is send order. */
@@ -380,7 +376,7 @@ static int supervise_drives(nsm_app *app, int controlled)
     unsigned i;
     for (i = 0; i < 2u; i++) {
         const nsm_app_drive *d = &app->drive[i];
-        if (d->hb_age_ticks > app->cfg.heartbeat_timeout_ticks) fault_axis(app, FAULT_HEARTBEAT_TIMEOUT, i);
+        if (d->hb_age_ticks > app->cfg.heartbeat_timeout_ticks) fault_axis(app, NSM_FAULT_HEARTBEAT_TIMEOUT, i);
         else if (d->hb.axis_error != 0u) fault_axis(app, NSM_FAULT_DRIVE_ERROR, i);
         else if (controlled && d->hb.axis_state != NSM_AXIS_STATE_CLOSED_LOOP_CONTROL)
             fault_axis(app, NSM_FAULT_DRIVE_LEFT_CLOSED_LOOP, i);
@@ -412,7 +408,7 @@ static void controlled_tick(nsm_app *app)
     age = d1->enc_age_ticks > d2->enc_age_ticks ? d1->enc_age_ticks : d2->enc_age_ticks;
     if (age == 0u && d1->enc_fresh && d2->enc_fresh) {
         nsm_meas m;
-        nsm_ctrl_out out;
+        const nsm_ctrl_out *out = &app->out;
         nsm_can_frame f[2];
         nsm_real r2;
         unsigned i;
@@ -431,10 +427,9 @@ static void controlled_tick(nsm_app *app)
             }
         }
         nsm_traj_eval(&app->seg, app->seg_ticks * (uint64_t)app->cfg.tick_us, &app->ref);
-        rc = nsm_ctrl_step(&app->ctrl, &m, &app->ref, app->ticks_since_step * app->cfg.tick_us, &out);
+        rc = nsm_ctrl_step(&app->ctrl, &m, &app->ref, app->ticks_since_step * app->cfg.tick_us, &app->out);
         app->ticks_since_step = 0u;
         app->cnt.ctrl_steps++;
-        app->out = out;
         if (rc == NSM_ERR_SINGULAR) {
             enter_fault(app, NSM_FAULT_SINGULARITY);
             return;
@@ -443,20 +438,20 @@ static void controlled_tick(nsm_app *app)
             enter_fault(app, NSM_FAULT_ASSERT);
             return;
         }
-        r2 = nsm_add(nsm_mul(out.x_m.v[0], out.x_m.v[0]), nsm_mul(out.x_m.v[1], out.x_m.v[1]));
+        /* Encode both before sending either: a torque that fails its checks is never sent. */
+        if (!output_ok(app, &out->tau_Nm) || nsm_proto_encode_torque(1u, out->tau_Nm.v[0], &f[0]) != NSM_OK
+            || nsm_proto_encode_torque(2u, out->tau_Nm.v[1], &f[1]) != NSM_OK) {
+            enter_fault(app, NSM_FAULT_NONFINITE_OUTPUT);
+            return;
+        }
+        r2 = nsm_add(nsm_mul(out->x_m.v[0], out->x_m.v[0]), nsm_mul(out->x_m.v[1], out->x_m.v[1]));
         if (!(r2 >= app->r2_min && r2 <= app->r2_max)) {
             enter_fault(app, NSM_FAULT_WORKSPACE_LIMIT);
             return;
         }
-        /* Encode both before sending either: a torque that fails its checks is never sent. */
-        if (!output_ok(app, &out.tau_Nm) || nsm_proto_encode_torque(1u, out.tau_Nm.v[0], &f[0]) != NSM_OK
-            || nsm_proto_encode_torque(2u, out.tau_Nm.v[1], &f[1]) != NSM_OK) {
-            enter_fault(app, NSM_FAULT_NONFINITE_OUTPUT);
-            return;
-        }
         (void)send(app, &f[0]);
         (void)send(app, &f[1]);
-        app->tau_cmd_Nm = out.tau_Nm;
+        app->tau_cmd_Nm = out->tau_Nm;
     } else if (age <= app->cfg.feedback_hold_ticks) {
         nsm_can_frame f;
         uint8_t ax;

@@ -38,7 +38,8 @@ typedef enum {
     NSM_FAULT_CAN_ERROR_PASSIVE = 13,     /**< CAN controller error-passive */
     NSM_FAULT_ESTOP = 14,                 /**< estop requested */
     NSM_FAULT_ASSERT = 15,                /**< internal assertion failed */
-    NSM_FAULT_CONFIG_INVALID = 16         /**< configuration rejected at start */
+    NSM_FAULT_CONFIG_INVALID = 16,        /**< configuration rejected at start */
+    NSM_FAULT_HEARTBEAT_TIMEOUT = 17      /**< a drive's heartbeat missing for too long while enabled */
 } nsm_fault;
 
 #endif /* NSM_ERR_H */

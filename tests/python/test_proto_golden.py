@@ -25,7 +25,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "vectors"))
 
-import make_golden  # noqa: E402
+import make_golden
 
 CORE = ROOT / "firmware" / "core"
 
@@ -59,7 +59,9 @@ def test_vectors_cover_edges(doc: dict[str, Any]) -> None:
     assert any(s["Pos_Estimate"] == 1e6 for s in by_msg["Axis2_Get_Encoder_Estimates"])
 
 
-def test_a_cantools_encoding_matches_committed_bytes(db: cantools.database.can.Database, doc: dict[str, Any]) -> None:
+def test_a_cantools_encoding_matches_committed_bytes(
+    db: cantools.database.can.Database, doc: dict[str, Any]
+) -> None:
     for i, v in enumerate(doc["vectors"]):
         msg = db.get_message_by_name(v["message"])
         assert msg.frame_id == v["id"], f"vector {i}: id"
@@ -78,7 +80,9 @@ def test_b_decoding_gives_values_back(db: cantools.database.can.Database, doc: d
             sig = msg.get_signal_by_name(name)
             have = float(got[name])  # type: ignore[arg-type]
             if sig.is_float:
-                assert have == _f32(float(want)) or (math.copysign(1, have) == math.copysign(1, want) and have == 0)
+                assert have == _f32(float(want)) or (
+                    math.copysign(1, have) == math.copysign(1, want) and have == 0
+                )
             else:
                 assert math.isclose(have, float(want), rel_tol=0, abs_tol=float(sig.scale) * 1e-6), (
                     f"vector {i} {v['message']}.{name}: {have} != {want}"
@@ -105,7 +109,7 @@ def _c_enum(path: Path, prefix: str) -> dict[str, int]:
 
 
 def _dbc_choices(db: cantools.database.can.Database, msg: str, sig: str) -> dict[str, int]:
-    choices = db.get_message_by_name(msg).get_signal_by_name(sig).choices or {}
+    choices: dict[Any, Any] = dict(db.get_message_by_name(msg).get_signal_by_name(sig).choices or {})
     return {str(name): int(value) for value, name in choices.items()}
 
 
@@ -139,11 +143,13 @@ def test_d_drive_ids_and_values_match_dbc(db: cantools.database.can.Database) ->
     dbc_states = _dbc_choices(db, "Axis1_Heartbeat", "Axis_State")
     for name, value in states.items():
         assert dbc_states[name] == value, name
-    assert _dbc_choices(db, "Axis1_Set_Controller_Mode", "Control_Mode")["TORQUE_CONTROL"] == (
-        _c_enum(CORE / "nsm_proto.h", "NSM_CONTROL_MODE_")["TORQUE"]
+    assert (
+        _dbc_choices(db, "Axis1_Set_Controller_Mode", "Control_Mode")["TORQUE_CONTROL"]
+        == (_c_enum(CORE / "nsm_proto.h", "NSM_CONTROL_MODE_")["TORQUE"])
     )
-    assert _dbc_choices(db, "Axis1_Set_Controller_Mode", "Input_Mode")["PASSTHROUGH"] == (
-        _c_enum(CORE / "nsm_proto.h", "NSM_INPUT_MODE_")["PASSTHROUGH"]
+    assert (
+        _dbc_choices(db, "Axis1_Set_Controller_Mode", "Input_Mode")["PASSTHROUGH"]
+        == (_c_enum(CORE / "nsm_proto.h", "NSM_INPUT_MODE_")["PASSTHROUGH"])
     )
     errors = _c_enum(CORE / "nsm_proto.h", "NSM_AXIS_ERROR_")
     dbc_errors = _dbc_choices(db, "Axis1_Heartbeat", "Axis_Error")

@@ -78,7 +78,20 @@ void tearDown(void) {}
 
 static void reinit(void) { TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_app_init(&app, &cfg)); }
 
-static void push(const nsm_can_frame *f) { TEST_ASSERT_EQUAL_INT(0, fake_hal_push_rx(f)); }
+/* Worst-case bits of a classic CAN frame with an 11-bit id (docs/protocol.md, bus load budget). */
+static unsigned long frame_bits(const nsm_can_frame *f)
+{
+    unsigned long n = f->dlc;
+    return 47ul + 8ul * n + (34ul + 8ul * n - 1ul) / 4ul;
+}
+
+static unsigned long bits_from_drives, bits_from_board;
+
+static void push(const nsm_can_frame *f)
+{
+    TEST_ASSERT_EQUAL_INT(0, fake_hal_push_rx(f));
+    bits_from_drives += frame_bits(f);
+}
 
 static void drive_emit(unsigned i)
 {
@@ -164,6 +177,7 @@ static void sim_tick(void)
     TEST_ASSERT_TRUE(tick_tx_n <= TICK_FRAMES_MAX);
     for (size_t k = 0; k < tick_tx_n; k++) {
         tick_tx[k] = *fake_hal_tx(k);
+        bits_from_board += frame_bits(&tick_tx[k]);
         drive_consume(&tick_tx[k]);
     }
     fake_hal_tx_clear();
@@ -546,7 +560,7 @@ static void test_app_heartbeat_timeout_faults(void)
     unsigned n = run_until(NSM_APP_FAULT, 100);
     TEST_ASSERT_EQUAL_UINT(last_hb + cfg.heartbeat_timeout_ticks + 1u, tick_no - 1u);
     (void)n;
-    assert_fault(NSM_FAULT_FEEDBACK_TIMEOUT);
+    assert_fault(NSM_FAULT_HEARTBEAT_TIMEOUT);
     TEST_ASSERT_EQUAL_UINT8(1, nsm_app_get_fault_axis(&app));
     assert_zero_torque_both();
 }
@@ -844,6 +858,18 @@ static void test_app_status_every_10_ticks_telemetry_every_2_never_together(void
     TEST_ASSERT_EQUAL_UINT(50, n_tel);
 }
 
+static void test_app_bus_load_while_tracking_matches_the_budget(void)
+{
+    to_tracking();
+    bits_from_board = bits_from_drives = 0;
+    run(1000); /* one second */
+    /* 2 x 1000 torque (95 bits) + 500 telemetry + 100 status (135 bits) */
+    TEST_ASSERT_EQUAL_UINT32(271000ul, bits_from_board);
+    /* 2 x 1000 encoder estimates + 2 x 100 heartbeats (135 bits) */
+    TEST_ASSERT_EQUAL_UINT32(297000ul, bits_from_drives);
+    TEST_ASSERT_TRUE(bits_from_board + bits_from_drives <= 600000ul); /* <= 60 % of 1 Mbit/s */
+}
+
 static void test_app_telemetry_carries_sx_and_delta_x(void)
 {
     to_tracking();
@@ -934,6 +960,7 @@ int main(void)
     RUN_TEST(test_app_invalid_config_is_rejected_and_latched);
     RUN_TEST(test_app_status_frame_reports_state_and_fault);
     RUN_TEST(test_app_status_every_10_ticks_telemetry_every_2_never_together);
+    RUN_TEST(test_app_bus_load_while_tracking_matches_the_budget);
     RUN_TEST(test_app_telemetry_carries_sx_and_delta_x);
     RUN_TEST(test_app_refreshes_the_watchdog_once_per_tick_in_every_state);
     RUN_TEST(test_app_measures_tick_time_and_reports_the_maximum);

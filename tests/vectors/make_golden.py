@@ -87,14 +87,50 @@ VALUES: dict[str, list[dict[str, float | int]]] = {
     "estop": [{}],
     "clear_errors": [{"Identify": 0}, {"Identify": 1}],
     "status": [
-        {"Ctrl_State": 0, "Fault_Code": 0, "Ctrl_Law": 0, "Drives_Alive": 0, "Torque_Saturated": 0,
-         "Tick_Overruns": 0, "Tick_Time_Max": 0.0, "Can_Tx_Errors": 0, "Can_Rx_Errors": 0},
-        {"Ctrl_State": 4, "Fault_Code": 0, "Ctrl_Law": 0, "Drives_Alive": 3, "Torque_Saturated": 1,
-         "Tick_Overruns": 2, "Tick_Time_Max": 123.4, "Can_Tx_Errors": 0, "Can_Rx_Errors": 0},
-        {"Ctrl_State": 6, "Fault_Code": 1, "Ctrl_Law": 2, "Drives_Alive": 1, "Torque_Saturated": 2,
-         "Tick_Overruns": 0, "Tick_Time_Max": 87.6, "Can_Tx_Errors": 12, "Can_Rx_Errors": 3},
-        {"Ctrl_State": 255, "Fault_Code": 255, "Ctrl_Law": 15, "Drives_Alive": 3, "Torque_Saturated": 3,
-         "Tick_Overruns": 255, "Tick_Time_Max": 6553.5, "Can_Tx_Errors": 255, "Can_Rx_Errors": 255},
+        {
+            "Ctrl_State": 0,
+            "Fault_Code": 0,
+            "Ctrl_Law": 0,
+            "Drives_Alive": 0,
+            "Torque_Saturated": 0,
+            "Tick_Overruns": 0,
+            "Tick_Time_Max": 0.0,
+            "Can_Tx_Errors": 0,
+            "Can_Rx_Errors": 0,
+        },
+        {
+            "Ctrl_State": 4,
+            "Fault_Code": 0,
+            "Ctrl_Law": 0,
+            "Drives_Alive": 3,
+            "Torque_Saturated": 1,
+            "Tick_Overruns": 2,
+            "Tick_Time_Max": 123.4,
+            "Can_Tx_Errors": 0,
+            "Can_Rx_Errors": 0,
+        },
+        {
+            "Ctrl_State": 6,
+            "Fault_Code": 1,
+            "Ctrl_Law": 2,
+            "Drives_Alive": 1,
+            "Torque_Saturated": 2,
+            "Tick_Overruns": 0,
+            "Tick_Time_Max": 87.6,
+            "Can_Tx_Errors": 12,
+            "Can_Rx_Errors": 3,
+        },
+        {
+            "Ctrl_State": 255,
+            "Fault_Code": 255,
+            "Ctrl_Law": 15,
+            "Drives_Alive": 3,
+            "Torque_Saturated": 3,
+            "Tick_Overruns": 255,
+            "Tick_Time_Max": 6553.5,
+            "Can_Tx_Errors": 255,
+            "Can_Rx_Errors": 255,
+        },
     ],
     "telemetry": [
         {"Sx_X": 0.0, "Sx_Y": 0.0, "Err_X": 0.0, "Err_Y": 0.0},
@@ -119,7 +155,7 @@ def message_kind(name: str) -> tuple[str, int]:
         return BOARD_KINDS[name], 0
     prefix, _, suffix = name.partition("_")
     if prefix.startswith("Axis") and suffix in DRIVE_KINDS:
-        return DRIVE_KINDS[suffix], int(prefix[len("Axis"):])
+        return DRIVE_KINDS[suffix], int(prefix[len("Axis") :])
     raise ValueError(f"DBC message {name} has no golden-vector kind: add it to make_golden.py")
 
 
@@ -164,28 +200,53 @@ def render_json(doc: dict[str, Any]) -> str:
 
 #: Per kind: C struct fields (type, C name, signal name or None for derived fields).
 C_FIELDS: dict[str, list[tuple[str, str, str]]] = {
-    "heartbeat": [("uint32_t", "axis_error", "Axis_Error"), ("uint8_t", "axis_state", "Axis_State"),
-                  ("uint8_t", "procedure_result", "Procedure_Result"),
-                  ("uint8_t", "trajectory_done", "Trajectory_Done_Flag")],
+    "heartbeat": [
+        ("uint32_t", "axis_error", "Axis_Error"),
+        ("uint8_t", "axis_state", "Axis_State"),
+        ("uint8_t", "procedure_result", "Procedure_Result"),
+        ("uint8_t", "trajectory_done", "Trajectory_Done_Flag"),
+    ],
     "encoder": [("double", "pos_turns", "Pos_Estimate"), ("double", "vel_turns_s", "Vel_Estimate")],
     "torque": [("double", "torque_Nm", "Input_Torque")],
     "axis_state": [("uint32_t", "state", "Axis_Requested_State")],
-    "controller_mode": [("uint32_t", "control_mode", "Control_Mode"), ("uint32_t", "input_mode", "Input_Mode")],
+    "controller_mode": [
+        ("uint32_t", "control_mode", "Control_Mode"),
+        ("uint32_t", "input_mode", "Input_Mode"),
+    ],
     "estop": [],
     "clear_errors": [("uint8_t", "identify", "Identify")],
-    "status": [("uint8_t", "ctrl_state", "Ctrl_State"), ("uint8_t", "fault_code", "Fault_Code"),
-               ("uint8_t", "ctrl_law", "Ctrl_Law"), ("uint8_t", "drives_alive", "Drives_Alive"),
-               ("uint8_t", "torque_saturated", "Torque_Saturated"), ("uint32_t", "tick_overruns", "Tick_Overruns"),
-               ("uint32_t", "tick_time_max_ns", "Tick_Time_Max"), ("uint32_t", "can_tx_errors", "Can_Tx_Errors"),
-               ("uint32_t", "can_rx_errors", "Can_Rx_Errors")],
-    "telemetry": [("double", "sx_x_m_s", "Sx_X"), ("double", "sx_y_m_s", "Sx_Y"),
-                  ("double", "err_x_m", "Err_X"), ("double", "err_y_m", "Err_Y")],
+    "status": [
+        ("uint8_t", "ctrl_state", "Ctrl_State"),
+        ("uint8_t", "fault_code", "Fault_Code"),
+        ("uint8_t", "ctrl_law", "Ctrl_Law"),
+        ("uint8_t", "drives_alive", "Drives_Alive"),
+        ("uint8_t", "torque_saturated", "Torque_Saturated"),
+        ("uint32_t", "tick_overruns", "Tick_Overruns"),
+        ("uint32_t", "tick_time_max_ns", "Tick_Time_Max"),
+        ("uint32_t", "can_tx_errors", "Can_Tx_Errors"),
+        ("uint32_t", "can_rx_errors", "Can_Rx_Errors"),
+    ],
+    "telemetry": [
+        ("double", "sx_x_m_s", "Sx_X"),
+        ("double", "sx_y_m_s", "Sx_Y"),
+        ("double", "err_x_m", "Err_X"),
+        ("double", "err_y_m", "Err_Y"),
+    ],
 }
-KIND_ORDER: list[str] = ["heartbeat", "estop", "axis_state", "encoder", "controller_mode", "torque",
-                         "clear_errors", "status", "telemetry"]
+KIND_ORDER: list[str] = [
+    "heartbeat",
+    "estop",
+    "axis_state",
+    "encoder",
+    "controller_mode",
+    "torque",
+    "clear_errors",
+    "status",
+    "telemetry",
+]
 
 
-def c_value(ctype: str, cname: str, value: float | int) -> str:
+def c_value(ctype: str, cname: str, value: float) -> str:
     """C literal of one field."""
     if cname == "tick_time_max_ns":
         return f"{round(float(value) * 1000)}u"
@@ -234,7 +295,9 @@ def render_header(doc: dict[str, Any]) -> str:
             data = bytes.fromhex(v["data"]).ljust(8, b"\x00")
             data_c = ", ".join(f"0x{b:02X}" for b in data)
             vals = "".join(f", {c_value(t, n, v['signals'][s])}" for t, n, s in fields)
-            out.append(f"    {{{{0x{v['id']:03X}u, {v['dlc']}u, {{{data_c}}}}}, {v['axis']}u{vals}}}, /* {v['message']} */")
+            out.append(
+                f"    {{{{0x{v['id']:03X}u, {v['dlc']}u, {{{data_c}}}}}, {v['axis']}u{vals}}}, /* {v['message']} */"
+            )
         out.append("};")
         out.append("")
     out.append("#endif /* CAN_GOLDEN_H */")
@@ -250,14 +313,19 @@ def main(argv: list[str] | None = None) -> int:
     json_text = render_json(doc)
     header_text = render_header(doc)
     if args.check:
-        stale = [p for p, t in ((JSON_PATH, json_text), (HEADER_PATH, header_text))
-                 if not p.exists() or p.read_text() != t]
+        stale = [
+            p
+            for p, t in ((JSON_PATH, json_text), (HEADER_PATH, header_text))
+            if not p.exists() or p.read_text() != t
+        ]
         for p in stale:
             print(f"stale: {p.relative_to(ROOT)} (run tests/vectors/make_golden.py)", file=sys.stderr)
         return 1 if stale else 0
     JSON_PATH.write_text(json_text)
     HEADER_PATH.write_text(header_text)
-    print(f"wrote {len(doc['vectors'])} vectors to {JSON_PATH.relative_to(ROOT)} and {HEADER_PATH.relative_to(ROOT)}")
+    print(
+        f"wrote {len(doc['vectors'])} vectors to {JSON_PATH.relative_to(ROOT)} and {HEADER_PATH.relative_to(ROOT)}"
+    )
     return 0
 
 

@@ -22,7 +22,7 @@
 #   STM32_OPT=-Os          optimisation level
 #   FLASH_TOOL=openocd     openocd | pyocd | st-flash
 #   OPENOCD_CFG=-f interface/stlink.cfg -f target/stm32f4x.cfg
-#   PYOCD_TARGET=stm32f405rg
+#   PYOCD_TARGET=stm32f405rgtx (needs `pyocd pack install stm32f405rg` once)
 #   QEMU=qemu-system-arm   PY=build/venv/bin/python (stm32-test, stm32-bench)
 # Linked: the port's sources plus every firmware/core/*.c (the application is
 # firmware/core/nsm_app.c); --gc-sections drops what the image does not use.
@@ -40,7 +40,7 @@ STM32_DEFS ?=
 STM32_OPT ?= -Os
 FLASH_TOOL ?= openocd
 OPENOCD_CFG ?= -f interface/stlink.cfg -f target/stm32f4x.cfg
-PYOCD_TARGET ?= stm32f405rg
+PYOCD_TARGET ?= stm32f405rgtx
 
 STM32_PREFIX := $(patsubst %gcc,%,$(ARM_CC))
 STM32_SIZE := $(STM32_PREFIX)size
@@ -125,8 +125,8 @@ stm32-qemu: stm32-$(STM32_VARIANT) ## STM32F405: boot the image in QEMU (netduin
 	$(QEMU) -M netduinoplus2 -kernel $(BUILD)/stm32-$(STM32_VARIANT)/$(STM32_IMAGE).elf \
 	  -nographic -icount shift=0,sleep=off
 
-stm32-test: stm32 ## STM32F405: pytest of the register header (SVD) and the QEMU boot
-	$(PY) -m pytest -q tests/python/test_stm32_svd.py tests/python/test_stm32_qemu.py
+stm32-test: stm32 ## STM32F405: pytest of the register header (SVD), the images and the QEMU boot
+	$(PY) -m pytest -q tests/python/test_stm32_svd.py tests/python/test_stm32_build.py tests/python/test_stm32_qemu.py
 
 stm32-bench: ## STM32F405: instructions per control tick in unicorn (STM32_VARIANT)
 	$(PY) $(STM32_DIR)/bench_tick.py --variant $(STM32_VARIANT) --build $(BUILD)

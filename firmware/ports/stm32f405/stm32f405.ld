@@ -61,7 +61,10 @@ SECTIONS
     } > SRAM AT > FLASH
     _sidata = LOADADDR(.data);
 
-    .bss (NOLOAD) : ALIGN(4)
+    /* LMA = VMA: .bss gets its own segment instead of extending the .data
+     * segment, whose load address is in flash (an ELF loader such as QEMU's
+     * would zero-fill the flash after .data's image). */
+    .bss (NOLOAD) : AT(ADDR(.bss)) ALIGN(4)
     {
         _sbss = .;
         *(.bss .bss.*)

@@ -1,0 +1,390 @@
+/*
+ * nsm_linux: the board firmware (firmware/core/nsm_app.c, unmodified) as a
+ * Linux real-time process. A 1 kHz absolute CLOCK_MONOTONIC timerfd (the
+ * period is the tick_us parameter) drives the loop: per wake-up, take what
+ * the transport received, run one nsm_app_tick, hand the board's frames to
+ * the transport. Missed periods are reported to the app as overruns (which
+ * latches TICK_OVERRUN, as on the target); they are never caught up by
+ * running extra ticks. Usage: nsm_linux --help, docs/ports.md.
+ *
+ * This file uses only the C library: the OS-specific code is in rt.c
+ * (timer, scheduler, signals) and in one adapter file per transport.
+ */
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "../common/nsm_params.h"
+#include "jitter.h"
+#include "linux_hal.h"
+#include "nsm_app.h"
+#include "rt.h"
+#include "transport.h"
+
+#define EXIT_USAGE 2
+#define EXIT_RUNTIME 1
+/* Ticks run after a stop request: the fault tick (zero torque), IDLE to both drives, Estop to both,
+ * with margin for frames the transport refused. */
+#define SHUTDOWN_TICKS 10u
+#define DRAIN_MS 200u
+
+typedef struct {
+    const char *can;
+    double duration_s;
+    const char *stats_json;
+    int quiet;
+    int prio;
+    int mlock;
+} options;
+
+static nsm_app g_app;
+static nsm_params g_params;
+static jitter g_lat;
+static transport g_tr;
+static volatile sig_atomic_t g_signal;
+
+static void on_signal(int signo) { g_signal = signo; }
+
+static const char *fault_name(int f)
+{
+    static const char *const names[] = {"NONE", "FEEDBACK_TIMEOUT", "FEEDBACK_STALE", "BAD_MEASUREMENT",
+                                        "NONFINITE_OUTPUT", "DRIVE_ERROR", "DRIVE_LEFT_CLOSED_LOOP",
+                                        "ENABLE_TIMEOUT", "JOINT_LIMIT", "WORKSPACE_LIMIT", "SINGULARITY",
+                                        "TICK_OVERRUN", "CAN_BUS_OFF", "CAN_ERROR_PASSIVE", "ESTOP", "ASSERT",
+                                        "CONFIG_INVALID"};
+    return (f >= 0 && f < (int)(sizeof names / sizeof names[0])) ? names[f] : "?";
+}
+
+static void usage(FILE *out)
+{
+    fprintf(out,
+            "usage: nsm_linux --can TRANSPORT [options]\n"
+            "Runs the board firmware (" NSM_VARIANT_NAME " build) with a real-time 1 kHz tick.\n"
+            "\n"
+            "Transports (--can):\n"
+            "  socketcan:IFACE          raw SocketCAN socket on IFACE (e.g. vcan0, can0)\n"
+            "  slcan-pty                pose as a Lawicel SLCAN USB-CAN adapter on a new pseudo-terminal;\n"
+            "                           prints SLCAN_PTY=/dev/pts/N on stdout (python-can: interface='slcan',\n"
+            "                           channel=that path)\n"
+            "  slcan-tcp:127.0.0.1:PORT the same adapter on a TCP socket bound to loopback only (PORT 0: any\n"
+            "                           free port); prints SLCAN_TCP=socket://127.0.0.1:PORT on stdout\n"
+            "Options:\n"
+            "  --param KEY=VALUE        set a parameter (repeatable; applied in command-line order)\n"
+            "  --config FILE            load 'key = value' lines (# comments), in order with --param\n"
+            "  --duration SECONDS       stop after this time (0 = until SIGINT/SIGTERM; default 0)\n"
+            "  --stats-json FILE        write the timing statistics as JSON at exit\n"
+            "  --prio N                 SCHED_FIFO priority 1..99 (default 80; 0 = do not ask)\n"
+            "  --no-mlock               do not call mlockall\n"
+            "  --quiet                  no status line every second on stderr\n"
+            "  --help-params            list every parameter key with its default, unit and range\n"
+            "  --help                   this text\n"
+            "Stop: SIGINT/SIGTERM (or --duration) request an estop through the app; the zero-torque, IDLE\n"
+            "and Estop frames go out during %u more ticks, then the process exits with status 0.\n"
+            "Exit status: 0 ok, 1 runtime error (transport, timer), 2 bad arguments or parameters.\n",
+            SHUTDOWN_TICKS);
+}
+
+static void help_params(void)
+{
+    char line[320];
+    printf("# nsm_linux / libnsm_sil parameters (" NSM_VARIANT_NAME " build): key = default  # [unit] ...\n");
+    for (int i = 0; i < NSM_PARAMS_COUNT; i++) {
+        if (nsm_params_describe(&g_params, i, line, sizeof line) > 0) printf("%s\n", line);
+    }
+}
+
+static int bad(const char *fmt, const char *arg)
+{
+    fprintf(stderr, "nsm_linux: ");
+    fprintf(stderr, fmt, arg);
+    fprintf(stderr, " (see nsm_linux --help)\n");
+    return EXIT_USAGE;
+}
+
+/* "--opt value" or "--opt=value": returns the value (advancing *i) or NULL. */
+static const char *opt_value(int argc, char **argv, int *i, const char *name)
+{
+    size_t n = strlen(name);
+    if (strncmp(argv[*i], name, n) != 0) return NULL;
+    if (argv[*i][n] == '=') return argv[*i] + n + 1;
+    if (argv[*i][n] != '\0') return NULL;
+    if (*i + 1 >= argc) return "";
+    (*i)++;
+    return argv[*i];
+}
+
+/* Returns -1 to go on, or an exit status. */
+static int parse_args(int argc, char **argv, options *o)
+{
+    for (int i = 1; i < argc; i++) {
+        const char *a = argv[i];
+        const char *v;
+        char *end;
+        if (strcmp(a, "--help") == 0 || strcmp(a, "-h") == 0) {
+            usage(stdout);
+            return 0;
+        } else if (strcmp(a, "--help-params") == 0) {
+            help_params();
+            return 0;
+        } else if (strcmp(a, "--quiet") == 0) {
+            o->quiet = 1;
+        } else if (strcmp(a, "--no-mlock") == 0) {
+            o->mlock = 0;
+        } else if ((v = opt_value(argc, argv, &i, "--can")) != NULL) {
+            if (*v == '\0') return bad("--can needs a transport%s", "");
+            o->can = v;
+        } else if ((v = opt_value(argc, argv, &i, "--param")) != NULL) {
+            if (nsm_params_assign(&g_params, v) != NSM_PARAMS_OK) {
+                fprintf(stderr, "nsm_linux: --param %s: %s\n", v, nsm_params_error(&g_params));
+                return EXIT_USAGE;
+            }
+        } else if ((v = opt_value(argc, argv, &i, "--config")) != NULL) {
+            if (*v == '\0') return bad("--config needs a file%s", "");
+            if (nsm_params_load_file(&g_params, v) != NSM_PARAMS_OK) {
+                fprintf(stderr, "nsm_linux: --config: %s\n", nsm_params_error(&g_params));
+                return EXIT_USAGE;
+            }
+        } else if ((v = opt_value(argc, argv, &i, "--duration")) != NULL) {
+            o->duration_s = strtod(v, &end);
+            if (*v == '\0' || *end != '\0' || !isfinite(o->duration_s) || o->duration_s < 0.0
+                || o->duration_s > 1e7)
+                return bad("--duration '%s': give seconds >= 0", v);
+        } else if ((v = opt_value(argc, argv, &i, "--stats-json")) != NULL) {
+            if (*v == '\0') return bad("--stats-json needs a file%s", "");
+            o->stats_json = v;
+        } else if ((v = opt_value(argc, argv, &i, "--prio")) != NULL) {
+            long p = strtol(v, &end, 10);
+            if (*v == '\0' || *end != '\0' || p < 0 || p > 99) return bad("--prio '%s': give 0..99", v);
+            o->prio = (int)p;
+        } else {
+            return bad("unknown argument '%s'", a);
+        }
+    }
+    if (o->can == NULL) return bad("missing --can TRANSPORT (socketcan:IFACE, slcan-pty, slcan-tcp:127.0.0.1:PORT)%s",
+                                   "");
+    return -1;
+}
+
+/* Returns 0, EXIT_USAGE for a malformed spec, or EXIT_RUNTIME if the transport cannot open. */
+static int open_transport(const char *spec, transport *t)
+{
+    char err[256];
+    int rc;
+    if (strncmp(spec, "socketcan:", 10) == 0) {
+        rc = transport_socketcan_open(t, spec + 10, err, sizeof err);
+    } else if (strcmp(spec, "slcan-pty") == 0) {
+        rc = transport_slcan_pty_open(t, err, sizeof err);
+    } else if (strncmp(spec, "slcan-tcp:", 10) == 0) {
+        const char *hp = spec + 10;
+        const char *colon = strrchr(hp, ':');
+        const char *port_s = colon != NULL ? colon + 1 : hp;
+        char *end;
+        long port;
+        if (colon != NULL) {
+            size_t hl = (size_t)(colon - hp);
+            if (!((hl == 9u && strncmp(hp, "127.0.0.1", 9) == 0) || (hl == 9u && strncmp(hp, "localhost", 9) == 0)))
+                return bad("--can '%s': slcan-tcp binds to loopback only: use slcan-tcp:127.0.0.1:PORT", spec);
+        }
+        port = strtol(port_s, &end, 10);
+        if (*port_s == '\0' || *end != '\0' || port < 0 || port > 65535)
+            return bad("--can '%s': bad TCP port (0..65535)", spec);
+        rc = transport_slcan_tcp_open(t, (unsigned)port, err, sizeof err);
+    } else {
+        return bad("--can '%s': unknown transport (socketcan:IFACE, slcan-pty, slcan-tcp:127.0.0.1:PORT)", spec);
+    }
+    if (rc != 0) {
+        fprintf(stderr, "nsm_linux: --can %s: %s\n", spec, err);
+        return EXIT_RUNTIME;
+    }
+    return 0;
+}
+
+typedef struct {
+    uint64_t ticks;
+    uint64_t wakeups;
+    uint64_t missed;
+    uint64_t work_max_ns;
+    double run_s;
+    const char *reason;
+    rt_setup_result rt;
+} run_stats;
+
+static void write_json(const char *path, const options *o, const run_stats *r)
+{
+    const nsm_app_counters *c = nsm_app_get_counters(&g_app);
+    const transport_stats *ts = &g_tr.stats;
+    FILE *f = fopen(path, "w");
+    if (f == NULL) {
+        fprintf(stderr, "nsm_linux: --stats-json %s: cannot write\n", path);
+        return;
+    }
+    fprintf(f, "{\n  \"program\": \"nsm_linux\",\n  \"variant\": \"%s\",\n", NSM_VARIANT_NAME);
+    fprintf(f, "  \"transport\": \"%s\",\n  \"can\": \"%s\",\n", g_tr.kind, o->can);
+    fprintf(f, "  \"tick_us\": %u,\n  \"run_s\": %.6f,\n  \"exit_reason\": \"%s\",\n", (unsigned)g_app.cfg.tick_us,
+            r->run_s, r->reason);
+    fprintf(f, "  \"sched_fifo\": %s,\n  \"prio\": %d,\n  \"mlockall\": %s,\n", r->rt.fifo_ok ? "true" : "false",
+            r->rt.prio, r->rt.mlock_ok ? "true" : "false");
+    fprintf(f, "  \"ticks\": %llu,\n  \"wakeups\": %llu,\n  \"missed_ticks\": %llu,\n", (unsigned long long)r->ticks,
+            (unsigned long long)r->wakeups, (unsigned long long)r->missed);
+    fprintf(f,
+            "  \"latency_us\": {\"count\": %llu, \"mean\": %.3f, \"min\": %.3f, \"max\": %.3f, \"p50\": %.1f, "
+            "\"p99\": %.1f, \"p99_9\": %.1f, \"bin_us\": 1},\n",
+            (unsigned long long)g_lat.count, jitter_mean_us(&g_lat),
+            g_lat.count ? (double)g_lat.min_ns / 1000.0 : 0.0, (double)g_lat.max_ns / 1000.0,
+            jitter_quantile_us(&g_lat, 0.5), jitter_quantile_us(&g_lat, 0.99), jitter_quantile_us(&g_lat, 0.999));
+    fprintf(f, "  \"work_max_us\": %.3f,\n  \"tick_time_max_us\": %u,\n", (double)r->work_max_ns / 1000.0,
+            (unsigned)c->tick_time_max_us);
+    fprintf(f,
+            "  \"app\": {\"state\": \"%s\", \"fault\": \"%s\", \"overruns\": %u, \"ticks\": %u, \"rx_frames\": %u, "
+            "\"rx_unknown\": %u, \"rx_malformed\": %u, \"tx_frames\": %u, \"tx_failed\": %u, \"ctrl_steps\": %u},\n",
+            nsm_app_state_name(nsm_app_get_state(&g_app)), fault_name((int)nsm_app_get_fault(&g_app)),
+            (unsigned)c->overruns, (unsigned)c->ticks, (unsigned)c->rx_frames, (unsigned)c->rx_unknown,
+            (unsigned)c->rx_malformed, (unsigned)c->tx_frames, (unsigned)c->tx_failed, (unsigned)c->ctrl_steps);
+    fprintf(f,
+            "  \"transport_stats\": {\"rx_frames\": %u, \"rx_dropped\": %u, \"rx_ignored\": %u, \"tx_frames\": %u, "
+            "\"tx_dropped\": %u, \"host_connects\": %u, \"host_commands\": %u, \"host_errors\": %u}\n}\n",
+            (unsigned)ts->rx_frames, (unsigned)ts->rx_dropped, (unsigned)ts->rx_ignored, (unsigned)ts->tx_frames,
+            (unsigned)ts->tx_dropped, (unsigned)ts->host_connects, (unsigned)ts->host_commands,
+            (unsigned)ts->host_errors);
+    if (fclose(f) != 0) fprintf(stderr, "nsm_linux: --stats-json %s: write error\n", path);
+}
+
+static void status_line(double t_s, const run_stats *r)
+{
+    const nsm_app_counters *c = nsm_app_get_counters(&g_app);
+    fprintf(stderr,
+            "nsm_linux: t=%.0fs state=%s fault=%s overruns=%u tick_max=%uus lat_max=%.0fus rx=%u tx=%u host=%u/%u\n",
+            t_s, nsm_app_state_name(nsm_app_get_state(&g_app)), fault_name((int)nsm_app_get_fault(&g_app)),
+            (unsigned)c->overruns, (unsigned)c->tick_time_max_us, (double)g_lat.max_ns / 1000.0,
+            (unsigned)c->rx_frames, (unsigned)c->tx_frames, (unsigned)g_tr.stats.tx_frames,
+            (unsigned)g_tr.stats.tx_dropped);
+    (void)r;
+}
+
+static int run(const options *o, run_stats *r)
+{
+    linux_hal *hal = linux_hal_get();
+    uint64_t period_ns = (uint64_t)g_app.cfg.tick_us * 1000u;
+    uint64_t ticks_per_s = 1000000u / g_app.cfg.tick_us;
+    uint64_t first_ns;
+    uint64_t expired = 0u;
+    uint64_t start_ns;
+    unsigned stop_left = 0u;
+    int stopping = 0;
+    char err[160];
+    if (rt_timer_start(period_ns, &first_ns, err, sizeof err) != 0) {
+        fprintf(stderr, "nsm_linux: %s\n", err);
+        return EXIT_RUNTIME;
+    }
+    start_ns = first_ns - period_ns;
+    for (;;) {
+        int64_t e = rt_timer_wait();
+        uint64_t now_ns;
+        uint64_t now_us;
+        uint64_t ideal_ns;
+        if (e < 0) {
+            fprintf(stderr, "nsm_linux: timer wait failed\n");
+            rt_timer_stop();
+            return EXIT_RUNTIME;
+        }
+        if (e == 0) continue; /* a signal: seen below on the next tick */
+        now_ns = rt_now_ns();
+        now_us = now_ns / 1000u;
+        expired += (uint64_t)e;
+        ideal_ns = first_ns + (expired - 1u) * period_ns;
+        jitter_add(&g_lat, (int64_t)(now_ns - ideal_ns));
+        r->wakeups++;
+        for (int64_t k = 1; k < e; k++) nsm_app_report_overrun(&g_app);
+        r->missed += (uint64_t)(e - 1);
+
+        if (g_tr.poll(&g_tr, &hal->rx, now_us) != 0) {
+            fprintf(stderr, "nsm_linux: %s\n", g_tr.err);
+            rt_timer_stop();
+            return EXIT_RUNTIME;
+        }
+        g_tr.health(&g_tr, &hal->health);
+        nsm_app_tick(&g_app);
+        r->ticks++;
+        if (g_tr.flush(&g_tr, &hal->tx, now_us) != 0) {
+            fprintf(stderr, "nsm_linux: %s\n", g_tr.err);
+            rt_timer_stop();
+            return EXIT_RUNTIME;
+        }
+        {
+            uint64_t work = rt_now_ns() - now_ns;
+            if (work > r->work_max_ns) r->work_max_ns = work;
+        }
+        if (stopping) {
+            if (--stop_left == 0u) break;
+        } else if (g_signal != 0 || (o->duration_s > 0.0 && (double)(now_ns - start_ns) * 1e-9 >= o->duration_s)) {
+            r->reason = g_signal == SIGINT ? "SIGINT" : g_signal == SIGTERM ? "SIGTERM" : "duration";
+            nsm_app_request_estop(&g_app);
+            stopping = 1;
+            stop_left = SHUTDOWN_TICKS;
+        }
+        if (!o->quiet && ticks_per_s > 0u && r->ticks % ticks_per_s == 0u)
+            status_line((double)(now_ns - start_ns) * 1e-9, r);
+    }
+    rt_timer_stop();
+    r->run_s = (double)(rt_now_ns() - start_ns) * 1e-9;
+    g_tr.drain(&g_tr, DRAIN_MS);
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    options o;
+    run_stats r;
+    nsm_app_config cfg;
+    int rc;
+    memset(&o, 0, sizeof o);
+    memset(&r, 0, sizeof r);
+    o.prio = 80;
+    o.mlock = 1;
+    r.reason = "?";
+    nsm_params_init(&g_params);
+    rc = parse_args(argc, argv, &o);
+    if (rc >= 0) return rc;
+    if (nsm_params_apply(&g_params, &cfg) != NSM_PARAMS_OK) {
+        fprintf(stderr, "nsm_linux: parameters rejected: %s\n", nsm_params_error(&g_params));
+        return EXIT_USAGE;
+    }
+    if (nsm_app_init(&g_app, &cfg) != NSM_OK) {
+        fprintf(stderr, "nsm_linux: nsm_app_init rejected the configuration\n");
+        return EXIT_USAGE;
+    }
+    linux_hal_init();
+    jitter_reset(&g_lat);
+    rc = open_transport(o.can, &g_tr);
+    if (rc != 0) return rc;
+    if (g_tr.announce[0] != '\0') {
+        printf("%s\n", g_tr.announce);
+        (void)fflush(stdout);
+    }
+    if (rt_install_signals(on_signal) != 0) fprintf(stderr, "nsm_linux: warning: cannot install signal handlers\n");
+    rt_realtime_setup(o.mlock, o.prio, &r.rt);
+    fprintf(stderr, "nsm_linux (%s): %s, tick %u us, %s; mlockall %s%s%s; SCHED_FIFO %s%s%s\n", NSM_VARIANT_NAME,
+            g_tr.describe, (unsigned)cfg.tick_us,
+            o.duration_s > 0.0 ? "timed run" : "until SIGINT/SIGTERM", r.rt.mlock_ok ? "yes" : "NO",
+            r.rt.mlock_ok ? "" : " - ", r.rt.mlock_msg, r.rt.fifo_ok ? "yes" : "NO", r.rt.fifo_ok ? "" : " - ",
+            r.rt.fifo_msg);
+    if (!r.rt.fifo_ok || !r.rt.mlock_ok)
+        fprintf(stderr, "nsm_linux: warning: running without full real-time guarantees (expect jitter and "
+                        "TICK_OVERRUN faults on a loaded machine)\n");
+    rc = run(&o, &r);
+    {
+        const nsm_app_counters *c = nsm_app_get_counters(&g_app);
+        fprintf(stderr,
+                "nsm_linux: stop (%s) after %.3f s: %llu ticks, %llu missed; wake-up latency us: mean %.1f p99 %.0f "
+                "p99.9 %.0f max %.1f (n=%llu); tick max %u us, loop work max %.1f us; state %s fault %s\n",
+                r.reason, r.run_s, (unsigned long long)r.ticks, (unsigned long long)r.missed, jitter_mean_us(&g_lat),
+                jitter_quantile_us(&g_lat, 0.99), jitter_quantile_us(&g_lat, 0.999), (double)g_lat.max_ns / 1000.0,
+                (unsigned long long)g_lat.count, (unsigned)c->tick_time_max_us, (double)r.work_max_ns / 1000.0,
+                nsm_app_state_name(nsm_app_get_state(&g_app)), fault_name((int)nsm_app_get_fault(&g_app)));
+    }
+    if (o.stats_json != NULL) write_json(o.stats_json, &o, &r);
+    g_tr.close(&g_tr);
+    return rc;
+}
