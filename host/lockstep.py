@@ -199,7 +199,8 @@ def run_lockstep(
     try:
         plant = Plant(plant_bus, params, q0_rad=start_pose(scn, params), drive_configs=drive_configs(scn))
         n = round(scn.values["run"]["duration_s"] * 1e6 / TICK_US)
-        res = _loop(lib, plant, fw_bus, plant_bus, writer, n, progress, profile)
+        delay_s = scn.values["run"]["transport_delay_ms"] * 1e-3
+        res = _loop(lib, plant, fw_bus, plant_bus, writer, n, progress, profile, delay_s)
     finally:
         writer.close()
         fw_bus.shutdown()
@@ -246,9 +247,12 @@ def _loop(
     n: int,
     progress: ProgressFn | None,
     profile: bool,
+    delay_s: float = 1e-3,
 ) -> tuple[Any, ...]:
     arm_state = plant.arm.state
     step = plant.step_1ms
+    split = delay_s < 1e-3 - 1e-12
+    drives, arm = plant.drives, plant.arm
     recv = fw_bus.recv
     send = fw_bus.send
     rx_push = lib.rx_push
@@ -273,7 +277,7 @@ def _loop(
     dlcs: list[int] = []
     q_add, tau_add, dx_add, dlc_add = qs.append, taus.append, dxs.append, dlcs.append
     pc = time.perf_counter
-    t_plant = t_bus = t_fw = 0.0
+    t_plant = t_bus = t_fw = t_trace = 0.0
     if profile:
         # time python-can calls made by the drives separately from the plant's own work
         bus_time = [0.0]
@@ -298,9 +302,17 @@ def _loop(
         t = i * 1e-3
         if profile:
             a = pc()
-        q_add(arm_state())
-        step()
-        tau_add(plant.tau_Nm)
+        st = arm_state()
+        q_add(st)
+        if split:
+            # diagnostic: drives at t (encoders out), arm to t + delay on the old torque; the new
+            # torque is taken after the firmware tick (below)
+            tau_old = drives.step((st[0], st[1]), (st[2], st[3]), t)
+            if delay_s > 0.0:
+                arm.step(tau_old, delay_s)
+        else:
+            step()
+            tau_add(plant.tau_Nm)
         if profile:
             b = pc()
             t_plant += b - a
@@ -344,10 +356,25 @@ def _loop(
             dlc_add(m.dlc)
         if profile:
             t_bus += pc() - e
+        if split:
+            drives.poll(t + delay_s)
+            tau_new = drives.torque_Nm
+            arm.step(tau_new, 1e-3 - delay_s)
+            plant.tau_Nm = tau_new
+            plant.steps += 1
+            tau_add(tau_new)
         if len(writer._buf) >= chunk:
-            flush()
+            if profile:
+                f0 = pc()
+                flush()
+                t_trace += pc() - f0
+            else:
+                flush()
         if progress is not None and i % progress_every == 0:
             progress(t, n * 1e-3)
+    f0 = pc()
+    flush()
+    t_trace += pc() - f0
     wall = pc() - wall0
     if progress is not None:
         progress(n * 1e-3, n * 1e-3)
@@ -359,7 +386,8 @@ def _loop(
             "plant_s": t_plant - tb,
             "bus_s": t_bus + tb,
             "firmware_s": t_fw,
-            "other_s": wall - t_plant - t_bus - t_fw,
+            "trace_s": t_trace,
+            "other_s": wall - t_plant - t_bus - t_fw - t_trace,
             "wall_s": wall,
             "ticks": float(n),
         }

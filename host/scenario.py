@@ -36,6 +36,7 @@ Format (every key, its type, range and default: :data:`SCHEMA`; docs/sil.md)::
     [run]
     duration_s = 6.0                    # simulated time from power-on
     window_s = 1.0                      # metric window: t >= this many seconds of tracking
+    transport_delay_ms = 1.0            # 1: the plant's own step; < 1: diagnostic split step
 
     [thresholds]                        # pass/fail; each one optional
     rms_window_mm = 0.5
@@ -114,6 +115,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "run": {
         "duration_s": Key("float", 6.0, "simulated time from power-on, s", 0.01, 3600.0),
         "window_s": Key("float", 1.0, "metric window: t >= this many seconds of tracking", 0.0, 3600.0),
+        "transport_delay_ms": Key("float", 1.0, "encoder sample to torque applied, ms: 1 = the plant's own "
+                                  "step (drives act at their next 1 ms step); below 1 the harness splits the "
+                                  "arm step (diagnostic; 0 = no delay, as an analytic loop)", 0.0, 1.0),
     },
     "thresholds": {
         "rms_window_mm": Key("float", None, "max RMS error over the window, mm", 0.0, _INF),
@@ -297,6 +301,8 @@ def apply_override(raw: dict[str, Any], text: str) -> None:
         raw["jacobian"].pop("direction", None)
     if sec == "jacobian" and isinstance(raw.get("firmware"), dict):
         raw["firmware"].pop("est_scale", None)
+    if sec == "arm" and k in ("start_m", "start_q_rad"):
+        raw["arm"].pop("start_q_rad" if k == "start_m" else "start_m", None)
     raw[sec][k] = value
 
 
@@ -381,7 +387,8 @@ def _firmware_value(where: str, key: str, v: Any, firmware_names: set[str] | Non
         raise ScenarioError(f"{where}: cannot be set in a scenario ({FORBIDDEN_FIRMWARE_KEYS[key]})")
     if key not in FIRMWARE_KEYS and (firmware_names is None or key not in firmware_names):
         known = set(FIRMWARE_KEYS) | {"preset", "law"} | (firmware_names or set())
-        raise _unknown("[firmware]", key, known - set(DERIVED_FIRMWARE_KEYS))
+        raise _unknown(f"{where.rsplit(':', 1)[0]} [firmware]", key,
+                       known - set(DERIVED_FIRMWARE_KEYS) - set(FORBIDDEN_FIRMWARE_KEYS))
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
         raise ScenarioError(f"{where}: expected a finite number, got {type(v).__name__} {v!r}")
     if key in FIRMWARE_KEYS:

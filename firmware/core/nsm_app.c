@@ -73,6 +73,7 @@ void nsm_app_default_config(nsm_app_config *cfg)
     cfg->enable_timeout_ticks = 500u;
     cfg->status_period_ticks = 10u;
     cfg->telemetry_period_ticks = 2u;
+    cfg->tx_frames_per_tick = 3u;
     cfg->q_min_rad[0] = NSM_R(-3.1);
     cfg->q_max_rad[0] = NSM_R(3.1);
     cfg->q_min_rad[1] = NSM_R(-3.0);
@@ -89,6 +90,7 @@ static int config_valid(const nsm_app_config *c)
         return 0;
     if (c->feedback_hold_ticks >= c->feedback_timeout_ticks) return 0;
     if (c->status_period_ticks == 0u || c->telemetry_period_ticks == 0u) return 0;
+    if (c->tx_frames_per_tick < 2u) return 0; /* both torque frames must fit in every tick */
     if (c->path.kind != NSM_TRAJ_HOLD && c->path.kind != NSM_TRAJ_MOVE && c->path.kind != NSM_TRAJ_CIRCLE) return 0;
     if (c->laps > 0u && c->path.duration_us == 0u) return 0;
     if (c->reset_weights_at_tracking != 0 && c->reset_weights_at_tracking != 1) return 0;
@@ -145,8 +147,16 @@ int nsm_app_init(nsm_app *app, const nsm_app_config *cfg)
 
 /* ---- sending ---- */
 
+/* Hand one frame to the HAL within the tick's budget. The callers' order is the
+ * priority: torque frames (at most 2 per tick) first, then queued commands,
+ * then the board's status and telemetry. */
 static int send(nsm_app *app, const nsm_can_frame *f)
 {
+    if (app->tx_left == 0u) {
+        app->cnt.tx_deferred++;
+        return -1;
+    }
+    app->tx_left--;
     if (nsm_hal_can_send(f) < 0) {
         app->cnt.tx_failed++;
         return -1;
@@ -566,6 +576,7 @@ void nsm_app_tick(nsm_app *app)
     uint32_t dt;
     unsigned i;
     uint32_t carried;
+    int flushed;
     nsm_app_state entry_state;
     if (app == NULL) return;
     t0 = nsm_hal_time_us();
@@ -580,9 +591,14 @@ void nsm_app_tick(nsm_app *app)
     nsm_hal_can_health(&app->health);
     carried = app->pending;
     entry_state = app->state;
+    app->tx_left = app->cfg.tx_frames_per_tick;
     /* Requests and bus faults first: a fault drops queued enable frames before they can go out. */
     handle_requests(app);
-    flush_pending(app, carried);
+    /* Without a controller output to protect (ENABLING, FAULT), queued commands
+     * (mode, closed loop, IDLE, Estop) go first; the zero-torque frames take what
+     * is left of the tick's budget. */
+    flushed = app->state == NSM_APP_ENABLING || app->state == NSM_APP_FAULT;
+    if (flushed) flush_pending(app, carried);
 
     switch (app->state) {
     case NSM_APP_BOOT:
@@ -615,6 +631,8 @@ void nsm_app_tick(nsm_app *app)
         break;
     }
 
+    /* otherwise after this tick's torque frames */
+    if (!flushed) flush_pending(app, carried);
     send_periodic(app);
     nsm_hal_fault_output(app->state == NSM_APP_FAULT ? 1 : 0);
     app->cnt.ticks++;

@@ -61,6 +61,8 @@ typedef struct {
                                           must be < feedback_timeout_ticks; older: zero torque) */
     uint32_t enable_timeout_ticks;   /**< closed loop not reached within this faults (default 500) */
     uint32_t status_period_ticks;    /**< Board_Status period (default 10) */
+    uint32_t tx_frames_per_tick;     /**< most frames handed to the HAL per tick (default 3: bxCAN's TX
+                                          mailboxes); torque first, then commands, then board frames */
     uint32_t telemetry_period_ticks; /**< Board_Telemetry period (default 2) */
     nsm_real q_min_rad[2];           /**< joint limits, rad (default q1 +-3.1, q2 +-3.0) */
     nsm_real q_max_rad[2];
@@ -92,6 +94,7 @@ typedef struct {
     uint32_t rx_bad_value;     /**< encoder sample NaN/Inf/out of range */
     uint32_t tx_frames;        /**< frames accepted by nsm_hal_can_send */
     uint32_t tx_failed;        /**< frames nsm_hal_can_send refused */
+    uint32_t tx_deferred;      /**< frames held back by the per-tick budget (commands: next tick; board frames: skipped) */
     uint32_t ctrl_steps;       /**< controller steps */
     uint32_t torque_holds;     /**< active ticks that re-sent the previous torque (sample 1 tick old) */
     uint32_t torque_zeroed;    /**< active ticks that sent zero torque (sample older than the hold) */
@@ -124,6 +127,7 @@ typedef struct {
     nsm_traj_sample ref;       /**< last reference sample */
     nsm_real r2_min, r2_max;   /**< squared workspace radii, m^2 */
     uint32_t pending;          /**< queued command frames (bit set, internal order) */
+    uint32_t tx_left;          /**< frames this tick may still hand to the HAL */
     uint32_t status_phase, telemetry_phase;
     /* Requests from other contexts: each has one writer (see nsm_app.c). */
     volatile uint32_t estop_requests, estop_seen;

@@ -29,15 +29,21 @@ pytestmark = pytest.mark.skipif(
 
 @pytest.fixture(scope="module")
 def images() -> dict[str, Path]:
-    subprocess.run(["make", "--no-print-directory", "-f", str(PORT / "port.mk"), "stm32", f"BUILD={BUILD}"],
-                   cwd=REPO, check=True, capture_output=True, text=True)
+    subprocess.run(
+        ["make", "--no-print-directory", "-f", str(PORT / "port.mk"), "stm32", f"BUILD={BUILD}"],
+        cwd=REPO,
+        check=True,
+        capture_output=True,
+        text=True,
+    )
     return {v: BUILD / f"stm32-{v}" / IMAGE for v in ("float", "fixed")}
 
 
 def sections(elf: Path) -> dict[str, int]:
-    out = subprocess.run(["arm-none-eabi-size", "-A", str(elf)], check=True, capture_output=True,
-                         text=True).stdout
-    return {m.group(1): int(m.group(2)) for m in re.finditer(r"^(\.\S+)\s+(\d+)\s+\d+", out, re.M)}
+    out = subprocess.run(
+        ["arm-none-eabi-size", "-A", str(elf)], check=True, capture_output=True, text=True
+    ).stdout
+    return {m.group(1): int(m.group(2)) for m in re.finditer(r"^(\.\S+)\s+(\d+)\s+\d+", out, re.MULTILINE)}
 
 
 @pytest.mark.parametrize("variant", ["float", "fixed"])
@@ -48,8 +54,9 @@ def test_image_fits_and_starts_with_its_vector_table(images: dict[str, Path], va
     assert flash < 256 * 1024, f"flash {flash} B: more than a quarter of the 1 MiB"
     assert ram < 64 * 1024, f"SRAM {ram} B: more than half of the 128 KiB"
     assert s[".isr_vector"] == 4 * (1 + 15 + 82)
-    head = subprocess.run(["arm-none-eabi-objdump", "-h", str(images[variant])], check=True,
-                          capture_output=True, text=True).stdout
+    head = subprocess.run(
+        ["arm-none-eabi-objdump", "-h", str(images[variant])], check=True, capture_output=True, text=True
+    ).stdout
     assert re.search(r"\.isr_vector\s+\S+\s+08000000", head), head
 
 
@@ -59,29 +66,43 @@ def test_fixed_image_has_no_floating_point(images: dict[str, Path]) -> None:
     names = {line.split()[-1] for line in nm.splitlines() if line.strip()}
     libm = {"sinf", "cosf", "tanf", "tanhf", "expf", "logf", "sqrtf", "atan2f", "powf", "sin", "cos", "exp"}
     soft = sorted(
-        n for n in names
+        n
+        for n in names
         if n.startswith(("__aeabi_f", "__aeabi_d", "__aeabi_i2f", "__aeabi_ui2f", "__aeabi_l2f"))
-        or re.fullmatch(r"__\w*[sd]f[23]", n) or n in libm
+        or re.fullmatch(r"__\w*[sd]f[23]", n)
+        or n in libm
     )
     assert not soft, f"the fixed-point image links floating-point code: {soft}"
-    dis = subprocess.run(["arm-none-eabi-objdump", "-d", str(elf)], check=True, capture_output=True,
-                         text=True).stdout
-    vfp = re.findall(r"^\s+[0-9a-f]+:\s+(?:[0-9a-f]{4}\s?){1,2}\s+(v[a-z]+)", dis, re.M)
+    dis = subprocess.run(
+        ["arm-none-eabi-objdump", "-d", str(elf)], check=True, capture_output=True, text=True
+    ).stdout
+    vfp = re.findall(r"^\s+[0-9a-f]+:\s+(?:[0-9a-f]{4}\s?){1,2}\s+(v[a-z]+)", dis, re.MULTILINE)
     assert not vfp, f"FPU instructions in the fixed image: {sorted(set(vfp))[:10]}"
 
 
 def test_float_image_uses_the_fpu(images: dict[str, Path]) -> None:
-    dis = subprocess.run(["arm-none-eabi-objdump", "-d", str(images["float"])], check=True,
-                         capture_output=True, text=True).stdout
+    dis = subprocess.run(
+        ["arm-none-eabi-objdump", "-d", str(images["float"])], check=True, capture_output=True, text=True
+    ).stdout
     assert re.search(r"\tvmul\.f32\t", dis)
 
 
 @pytest.mark.parametrize("variant", ["float", "fixed"])
 def test_interrupt_stack_is_bounded_and_fits(images: dict[str, Path], variant: str) -> None:
     res = subprocess.run(
-        [sys.executable, str(PORT / "stack_depth.py"), "--elf", str(images[variant]),
-         "--su-dir", str(BUILD / f"stm32-{variant}" / "obj"), "--variant", variant],
-        capture_output=True, text=True,
+        [
+            sys.executable,
+            str(PORT / "stack_depth.py"),
+            "--elf",
+            str(images[variant]),
+            "--su-dir",
+            str(BUILD / f"stm32-{variant}" / "obj"),
+            "--variant",
+            variant,
+        ],
+        check=False,
+        capture_output=True,
+        text=True,
     )
     print(res.stdout)
     assert res.returncode == 0, res.stdout + res.stderr

@@ -48,9 +48,18 @@ pytestmark = pytest.mark.skipif(
 
 def build_image(variant: str) -> Path:
     subprocess.run(
-        ["make", "--no-print-directory", "-f", "firmware/ports/stm32f405/port.mk", f"stm32-{variant}",
-         f"BUILD={BUILD}"],
-        cwd=REPO, check=True, capture_output=True, text=True,
+        [
+            "make",
+            "--no-print-directory",
+            "-f",
+            "firmware/ports/stm32f405/port.mk",
+            f"stm32-{variant}",
+            f"BUILD={BUILD}",
+        ],
+        cwd=REPO,
+        check=True,
+        capture_output=True,
+        text=True,
     )
     elf = BUILD / f"stm32-{variant}" / IMAGE
     assert elf.exists()
@@ -59,8 +68,22 @@ def build_image(variant: str) -> Path:
 
 def run_qemu(elf: Path, until_ms: int) -> list[str]:
     """Serial output lines until a status line with t_ms >= until_ms (or the wall timeout)."""
-    cmd = ["qemu-system-arm", "-M", "netduinoplus2", "-kernel", str(elf), "-display", "none",
-           "-monitor", "none", "-serial", "stdio", "-icount", "shift=0,sleep=off", "-no-reboot"]
+    cmd = [
+        "qemu-system-arm",
+        "-M",
+        "netduinoplus2",
+        "-kernel",
+        str(elf),
+        "-display",
+        "none",
+        "-monitor",
+        "none",
+        "-serial",
+        "stdio",
+        "-icount",
+        "shift=0,sleep=off",
+        "-no-reboot",
+    ]
     proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL)
     assert proc.stdout is not None
     lines: list[str] = []
@@ -85,8 +108,11 @@ def run_qemu(elf: Path, until_ms: int) -> list[str]:
                 if line.startswith("status") and m and int(m.group(1)) >= until_ms:
                     return lines
         err = proc.stderr.read().decode(errors="replace") if proc.poll() is not None and proc.stderr else ""
-        pytest.fail(f"no status line at t_ms >= {until_ms} within {WALL_TIMEOUT_S} s; output:\n"
-                    + "\n".join(lines[-20:]) + f"\nqemu stderr: {err[-2000:]}")
+        pytest.fail(
+            f"no status line at t_ms >= {until_ms} within {WALL_TIMEOUT_S} s; output:\n"
+            + "\n".join(lines[-20:])
+            + f"\nqemu stderr: {err[-2000:]}"
+        )
     finally:
         proc.kill()
         proc.wait(timeout=10)
@@ -112,11 +138,11 @@ def test_banner_reports_what_qemu_lacks(boot: tuple[str, list[str]]) -> None:
     text = "\n".join(lines)
     assert f"variant={'fixed-q16' if variant == 'fixed' else 'float'}" in text
     # No RCC model: the firmware says so instead of hanging on HSERDY/PLLRDY.
-    assert re.search(r"^clock: emulated", text, re.M), text
+    assert re.search(r"^clock: emulated", text, re.MULTILINE), text
     # No bxCAN model: bounded INAK wait, failure recorded.
-    assert re.search(r"^can: init-timeout", text, re.M), text
-    assert re.search(r"^app: init rc=0$", text, re.M), text
-    assert re.search(r"^watchdog: started", text, re.M), text
+    assert re.search(r"^can: init-timeout", text, re.MULTILINE), text
+    assert re.search(r"^app: init rc=0$", text, re.MULTILINE), text
+    assert re.search(r"^watchdog: started", text, re.MULTILINE), text
 
 
 def test_tick_rate_matches_virtual_time(boot: tuple[str, list[str]]) -> None:

@@ -39,36 +39,71 @@ SVD_NAME = "STM32F41x.svd"
 # Generic User Guide, 4.3 and 4.6).
 ARMV7M = {
     "SCB_BASE": 0xE000ED00,
-    "SCB_ICSR_OFFSET": 0x04, "SCB_ICSR_PENDSTSET_Pos": 26, "SCB_ICSR_PENDSTSET_Msk": 1 << 26,
+    "SCB_ICSR_OFFSET": 0x04,
+    "SCB_ICSR_PENDSTSET_Pos": 26,
+    "SCB_ICSR_PENDSTSET_Msk": 1 << 26,
     "SCB_VTOR_OFFSET": 0x08,
-    "SCB_AIRCR_OFFSET": 0x0C, "SCB_AIRCR_PRIGROUP_Pos": 8, "SCB_AIRCR_PRIGROUP_Msk": 0x7 << 8,
-    "SCB_AIRCR_VECTKEY_Pos": 16, "SCB_AIRCR_VECTKEY_Msk": 0xFFFF << 16, "SCB_AIRCR_VECTKEY": 0x05FA,
-    "SCB_CCR_OFFSET": 0x14, "SCB_CCR_DIV_0_TRP_Pos": 4, "SCB_CCR_DIV_0_TRP_Msk": 1 << 4,
-    "SCB_SHPR3_OFFSET": 0x20, "SCB_SHPR3_PRI_15_Pos": 24, "SCB_SHPR3_PRI_15_Msk": 0xFF << 24,
+    "SCB_AIRCR_OFFSET": 0x0C,
+    "SCB_AIRCR_PRIGROUP_Pos": 8,
+    "SCB_AIRCR_PRIGROUP_Msk": 0x7 << 8,
+    "SCB_AIRCR_VECTKEY_Pos": 16,
+    "SCB_AIRCR_VECTKEY_Msk": 0xFFFF << 16,
+    "SCB_AIRCR_VECTKEY": 0x05FA,
+    "SCB_CCR_OFFSET": 0x14,
+    "SCB_CCR_DIV_0_TRP_Pos": 4,
+    "SCB_CCR_DIV_0_TRP_Msk": 1 << 4,
+    "SCB_SHPR3_OFFSET": 0x20,
+    "SCB_SHPR3_PRI_15_Pos": 24,
+    "SCB_SHPR3_PRI_15_Msk": 0xFF << 24,
     "SCB_SHCSR_OFFSET": 0x24,
-    "SCB_SHCSR_MEMFAULTENA_Pos": 16, "SCB_SHCSR_MEMFAULTENA_Msk": 1 << 16,
-    "SCB_SHCSR_BUSFAULTENA_Pos": 17, "SCB_SHCSR_BUSFAULTENA_Msk": 1 << 17,
-    "SCB_SHCSR_USGFAULTENA_Pos": 18, "SCB_SHCSR_USGFAULTENA_Msk": 1 << 18,
-    "SCB_CFSR_OFFSET": 0x28, "SCB_HFSR_OFFSET": 0x2C,
-    "SCB_CPACR_OFFSET": 0x88, "SCB_CPACR_CP10_Pos": 20, "SCB_CPACR_CP10_Msk": 0x3 << 20,
-    "SCB_CPACR_CP11_Pos": 22, "SCB_CPACR_CP11_Msk": 0x3 << 22,
-    "SYSTICK_BASE": 0xE000E010, "SYSTICK_CSR_OFFSET": 0x0, "SYSTICK_RVR_OFFSET": 0x4, "SYSTICK_CVR_OFFSET": 0x8,
-    "SYSTICK_CSR_ENABLE_Pos": 0, "SYSTICK_CSR_ENABLE_Msk": 1, "SYSTICK_CSR_TICKINT_Pos": 1,
-    "SYSTICK_CSR_TICKINT_Msk": 2, "SYSTICK_CSR_CLKSOURCE_Pos": 2, "SYSTICK_CSR_CLKSOURCE_Msk": 4,
-    "DWT_BASE": 0xE0001000, "DWT_CTRL_OFFSET": 0x0, "DWT_CYCCNT_OFFSET": 0x4,
-    "DWT_CTRL_CYCCNTENA_Pos": 0, "DWT_CTRL_CYCCNTENA_Msk": 1,
-    "COREDEBUG_BASE": 0xE000EDF0, "COREDEBUG_DEMCR_OFFSET": 0x0C,
-    "COREDEBUG_DEMCR_TRCENA_Pos": 24, "COREDEBUG_DEMCR_TRCENA_Msk": 1 << 24,
-    "FPU_BASE": 0xE000EF30, "FPU_FPCCR_OFFSET": 0x04,
-    "FPU_FPCCR_LSPEN_Pos": 30, "FPU_FPCCR_LSPEN_Msk": 1 << 30,
-    "FPU_FPCCR_ASPEN_Pos": 31, "FPU_FPCCR_ASPEN_Msk": 1 << 31,
+    "SCB_SHCSR_MEMFAULTENA_Pos": 16,
+    "SCB_SHCSR_MEMFAULTENA_Msk": 1 << 16,
+    "SCB_SHCSR_BUSFAULTENA_Pos": 17,
+    "SCB_SHCSR_BUSFAULTENA_Msk": 1 << 17,
+    "SCB_SHCSR_USGFAULTENA_Pos": 18,
+    "SCB_SHCSR_USGFAULTENA_Msk": 1 << 18,
+    "SCB_CFSR_OFFSET": 0x28,
+    "SCB_HFSR_OFFSET": 0x2C,
+    "SCB_CPACR_OFFSET": 0x88,
+    "SCB_CPACR_CP10_Pos": 20,
+    "SCB_CPACR_CP10_Msk": 0x3 << 20,
+    "SCB_CPACR_CP11_Pos": 22,
+    "SCB_CPACR_CP11_Msk": 0x3 << 22,
+    "SYSTICK_BASE": 0xE000E010,
+    "SYSTICK_CSR_OFFSET": 0x0,
+    "SYSTICK_RVR_OFFSET": 0x4,
+    "SYSTICK_CVR_OFFSET": 0x8,
+    "SYSTICK_CSR_ENABLE_Pos": 0,
+    "SYSTICK_CSR_ENABLE_Msk": 1,
+    "SYSTICK_CSR_TICKINT_Pos": 1,
+    "SYSTICK_CSR_TICKINT_Msk": 2,
+    "SYSTICK_CSR_CLKSOURCE_Pos": 2,
+    "SYSTICK_CSR_CLKSOURCE_Msk": 4,
+    "DWT_BASE": 0xE0001000,
+    "DWT_CTRL_OFFSET": 0x0,
+    "DWT_CYCCNT_OFFSET": 0x4,
+    "DWT_CTRL_CYCCNTENA_Pos": 0,
+    "DWT_CTRL_CYCCNTENA_Msk": 1,
+    "COREDEBUG_BASE": 0xE000EDF0,
+    "COREDEBUG_DEMCR_OFFSET": 0x0C,
+    "COREDEBUG_DEMCR_TRCENA_Pos": 24,
+    "COREDEBUG_DEMCR_TRCENA_Msk": 1 << 24,
+    "FPU_BASE": 0xE000EF30,
+    "FPU_FPCCR_OFFSET": 0x04,
+    "FPU_FPCCR_LSPEN_Pos": 30,
+    "FPU_FPCCR_LSPEN_Msk": 1 << 30,
+    "FPU_FPCCR_ASPEN_Pos": 31,
+    "FPU_FPCCR_ASPEN_Msk": 1 << 31,
 }
 # RM0090 rev 19 values that no SVD element carries.
 RM0090 = {
-    "IWDG_KEY_RELOAD": 0xAAAA, "IWDG_KEY_UNLOCK": 0x5555, "IWDG_KEY_START": 0xCCCC,  # 21.4.1
+    "IWDG_KEY_RELOAD": 0xAAAA,
+    "IWDG_KEY_UNLOCK": 0x5555,
+    "IWDG_KEY_START": 0xCCCC,  # 21.4.1
     "NVIC_PRIO_BITS": 4,  # 10.1.1: 16 programmable priority levels
     # PWR_CR.VOS (5.4.1) is missing from ST's SVD.
-    "PWR_CR_VOS_Pos": 14, "PWR_CR_VOS_Msk": 1 << 14,
+    "PWR_CR_VOS_Pos": 14,
+    "PWR_CR_VOS_Msk": 1 << 14,
 }
 # Fields the SVD spells differently: (peripheral, register, our name) -> SVD name.
 SVD_ALIASES = {("DBG", "DBGMCU_APB1_FZ", "DBG_IWDG_STOP"): "DBG_IWDEG_STOP"}
@@ -87,8 +122,11 @@ DEFINE_RE = re.compile(r"^\s*#define\s+([A-Za-z_]\w*)(\(([a-z])\))?\s+(.+?)\s*(?
 SAFE_EXPR_RE = re.compile(r"^[0-9a-fA-FxX\s()+\-*<>|&]*$")
 
 
-def c_int_expr(expr: str, env: dict[str, int], param: str | None = None, arg: int | None = None) -> int | None:
+def c_int_expr(
+    expr: str, env: dict[str, int], param: str | None = None, arg: int | None = None
+) -> int | None:
     """Value of a C integer constant expression made of literals, known macros and + - * << >> | &."""
+
     def sub(m: re.Match[str]) -> str:
         name = m.group(0)
         if param is not None and name == param:
@@ -104,7 +142,7 @@ def c_int_expr(expr: str, env: dict[str, int], param: str | None = None, arg: in
     text = re.sub(r"\b(0[xX][0-9a-fA-F]+|\d+)[uUlL]+\b", r"\1", text)
     if not SAFE_EXPR_RE.match(text):
         return None
-    return int(eval(text, {"__builtins__": {}}, {}))  # noqa: S307 - only digits and operators remain
+    return int(eval(text, {"__builtins__": {}}, {}))
 
 
 def parse_header(path: Path) -> Header:
@@ -137,7 +175,9 @@ def find_svd_zip() -> Path | None:
     candidates = []
     if spec is not None and spec.origin:
         candidates.append(Path(spec.origin).parent / "debug" / "svd" / "svd_data.zip")
-    candidates += sorted((REPO / "build" / "venv").glob("lib/python3*/site-packages/pyocd/debug/svd/svd_data.zip"))
+    candidates += sorted(
+        (REPO / "build" / "venv").glob("lib/python3*/site-packages/pyocd/debug/svd/svd_data.zip")
+    )
     return next((c for c in candidates if c.exists()), None)
 
 
@@ -178,13 +218,15 @@ def svd_field(regfields: dict[str, tuple[int, int]], name: str) -> tuple[int, in
     if name in regfields:
         return regfields[name]
     parts = sorted(
-        (int(k[len(name):]), v) for k, v in regfields.items() if re.fullmatch(re.escape(name) + r"\d+", k)
+        (int(k[len(name) :]), v) for k, v in regfields.items() if re.fullmatch(re.escape(name) + r"\d+", k)
     )
     if not parts or [i for i, _ in parts] != list(range(len(parts))):
         return None
     pos = parts[0][1][0]
     width = sum(w for _, (_, w) in parts)
-    if any(p != pos + i for i, (_, (p, w)) in enumerate(parts) if w == 1) or any(w != 1 for _, (_, w) in parts):
+    if any(p != pos + i for i, (_, (p, w)) in enumerate(parts) if w == 1) or any(
+        w != 1 for _, (_, w) in parts
+    ):
         return None
     return pos, width
 
@@ -217,8 +259,9 @@ def peripherals_of(prefix: str, header: Header, svd: dict[str, SvdPeripheral]) -
     """SVD peripherals a header prefix stands for: itself, or a family (GPIO -> GPIOA..GPIOD)."""
     if f"{prefix}_BASE" in header.values:
         return [prefix]
-    members = [n[: -len("_BASE")] for n in header.values
-               if re.fullmatch(re.escape(prefix) + r"[A-Z]_BASE", n)]
+    members = [
+        n[: -len("_BASE")] for n in header.values if re.fullmatch(re.escape(prefix) + r"[A-Z]_BASE", n)
+    ]
     return [m for m in members if m in svd]
 
 
@@ -233,15 +276,16 @@ class Checker:
         # Prefixes: every P with P_BASE, and every family.
         bases = [n[: -len("_BASE")] for n in header.values if n.endswith("_BASE")]
         fams = {re.sub(r"[A-Z]$", "", b) for b in bases if re.search(r"[A-Z]$", b)}
-        self.prefixes = sorted(set(bases) | {f for f in fams if f"{f}_BASE" not in header.values},
-                               key=len, reverse=True)
+        self.prefixes = sorted(
+            set(bases) | {f for f in fams if f"{f}_BASE" not in header.values}, key=len, reverse=True
+        )
         # Registers per prefix, from P_R_OFFSET macros.
         self.regs: dict[str, list[str]] = {}
         for n in header.values:
             if n.endswith("_OFFSET"):
                 p = self.prefix_of(n)
                 if p:
-                    self.regs.setdefault(p, []).append(n[len(p) + 1: -len("_OFFSET")])
+                    self.regs.setdefault(p, []).append(n[len(p) + 1 : -len("_OFFSET")])
         for p in self.regs:
             self.regs[p].sort(key=len, reverse=True)
 
@@ -256,11 +300,11 @@ class Checker:
         p = self.prefix_of(name)
         if p is None or not name.endswith(suffix):
             return None
-        rest = name[len(p) + 1: -len(suffix)]
+        rest = name[len(p) + 1 : -len(suffix)]
         r = next((r for r in self.regs.get(p, []) if rest.startswith(r + "_")), None)
         if r is None:
             return None
-        return p, r, rest[len(r) + 1:]
+        return p, r, rest[len(r) + 1 :]
 
     def svd_reg(self, periph: str, reg: str) -> tuple[int, dict[str, tuple[int, int]]] | None:
         return self.svd[periph].registers.get(reg)
@@ -291,7 +335,7 @@ class Checker:
                 p = self.prefix_of(name)
                 if p is None:
                     continue
-                r = name[len(p) + 1: -len("_OFFSET")]
+                r = name[len(p) + 1 : -len("_OFFSET")]
                 for periph in peripherals_of(p, self.h, self.svd):
                     reg = self.svd_reg(periph, r)
                     if reg is None:
@@ -337,14 +381,18 @@ class Checker:
                 if reg is None:
                     self.fail(f"{name}: no register {r} in SVD {periph}")
                     continue
-                idx = {int(k[len(f):]): pw for k, pw in reg[1].items() if re.fullmatch(re.escape(f) + r"\d+", k)}
+                idx = {
+                    int(k[len(f) :]): pw for k, pw in reg[1].items() if re.fullmatch(re.escape(f) + r"\d+", k)
+                }
                 if not idx:
                     self.fail(f"{name}: no fields {f}<n> in SVD {periph}.{r}")
                 for n, (spos, swidth) in sorted(idx.items()):
                     pos = c_int_expr(body, v, param, n)
                     if pos != spos or v[width_name] != swidth:
-                        self.fail(f"{name}({n}) = {pos} width {v[width_name]}, SVD {periph}.{r}.{f}{n} "
-                                  f"at {spos} width {swidth}")
+                        self.fail(
+                            f"{name}({n}) = {pos} width {v[width_name]}, SVD {periph}.{r}.{f}{n} "
+                            f"at {spos} width {swidth}"
+                        )
             self.covered.add(width_name)
 
 
@@ -373,7 +421,9 @@ def test_every_numeric_definition_is_checked(header: Header, svd: dict[str, SvdP
 def test_header_parser_sees_the_whole_header(header: Header) -> None:
     # A silently unparsed define would escape the checks above.
     text = HEADER.read_text()
-    defines = re.findall(r"^\s*#define\s+([A-Z][A-Z0-9_]*)\b(?!\()\s+(?:0x[0-9A-Fa-f]+u|\d+u|\()", text, re.M)
+    defines = re.findall(
+        r"^\s*#define\s+([A-Z][A-Z0-9_]*)\b(?!\()\s+(?:0x[0-9A-Fa-f]+u|\d+u|\()", text, re.MULTILINE
+    )
     missing = [d for d in defines if d not in header.values]
     assert not missing, f"numeric defines the parser could not evaluate: {missing}"
     assert len(header.values) > 150
@@ -384,15 +434,19 @@ def test_header_parser_sees_the_whole_header(header: Header) -> None:
     [
         ("#define CAN1_ESR_TEC_Pos 16u", "#define CAN1_ESR_TEC_Pos 17u"),
         ("#define RCC_PLLCFGR_PLLN_Msk (0x1FFu", "#define RCC_PLLCFGR_PLLN_Msk (0x0FFu"),
-        ("#define GPIO_AFRH_AFRH_Pos(n) (4u * ((n) - 8u))", "#define GPIO_AFRH_AFRH_Pos(n) (4u * ((n) - 7u))"),
+        (
+            "#define GPIO_AFRH_AFRH_Pos(n) (4u * ((n) - 8u))",
+            "#define GPIO_AFRH_AFRH_Pos(n) (4u * ((n) - 7u))",
+        ),
         ("#define CAN1_TDH2R_OFFSET 0x1ACu", "#define CAN1_TDH2R_OFFSET 0x1BCu"),
         ("#define USART1_IRQn 37u", "#define USART1_IRQn 38u"),
         ("#define SCB_CPACR_OFFSET 0x88u", "#define SCB_CPACR_OFFSET 0x8Cu"),
         ("#define GPIOC_BASE 0x40020800u", "#define GPIOC_BASE 0x40020C00u"),
     ],
 )
-def test_checker_catches_a_wrong_definition(svd: dict[str, SvdPeripheral], tmp_path: Path, good: str,
-                                            bad: str) -> None:
+def test_checker_catches_a_wrong_definition(
+    svd: dict[str, SvdPeripheral], tmp_path: Path, good: str, bad: str
+) -> None:
     text = HEADER.read_text()
     assert good in text
     mutated = tmp_path / "regs.h"

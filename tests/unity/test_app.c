@@ -250,10 +250,19 @@ static double torque_sent(uint8_t axis)
     return tu_d(tau);
 }
 
+/* Every torque frame of the last tick is zero, and each drive got one unless
+ * the tick's frame budget (cfg.tx_frames_per_tick) was taken by commands. */
 static void assert_zero_torque_both(void)
 {
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, torque_sent(1));
-    TEST_ASSERT_EQUAL_DOUBLE(0.0, torque_sent(2));
+    for (uint8_t ax = 1; ax <= 2; ax++) {
+        uint32_t id = id_of(ax, NSM_CMD_SET_INPUT_TORQUE);
+        if (count_id(id) == 0u) {
+            TEST_ASSERT_EQUAL_UINT_MESSAGE(cfg.tx_frames_per_tick, tick_tx_n, "torque frame missing without a full tick");
+            TEST_ASSERT_TRUE_MESSAGE(tick_tx[0].id != id_of(ax, NSM_CMD_SET_INPUT_TORQUE), "order");
+            continue;
+        }
+        TEST_ASSERT_EQUAL_DOUBLE(0.0, torque_sent(ax));
+    }
 }
 
 static uint32_t axis_state_sent(uint8_t axis)
@@ -550,6 +559,28 @@ static void test_app_feedback_timeout_sends_zero_torque_then_idle(void)
     assert_fault(NSM_FAULT_FEEDBACK_TIMEOUT); /* latched */
     TEST_ASSERT_EQUAL_UINT(1, drv[0].n_idle);
     TEST_ASSERT_EQUAL_UINT(1, drv[1].n_idle);
+}
+
+static void test_app_never_exceeds_the_tx_budget_and_always_sends_both_torques_when_controlled(void)
+{
+    unsigned ticks = 0;
+    for (; ticks < 3000u; ticks++) {
+        sim_tick();
+        TEST_ASSERT_TRUE(tick_tx_n <= cfg.tx_frames_per_tick);
+        nsm_app_state st = nsm_app_get_state(&app);
+        if (st == NSM_APP_APPROACH || st == NSM_APP_HOLD || st == NSM_APP_TRACKING) {
+            TEST_ASSERT_EQUAL_UINT(1, count_id(id_of(1, NSM_CMD_SET_INPUT_TORQUE)));
+            TEST_ASSERT_EQUAL_UINT(1, count_id(id_of(2, NSM_CMD_SET_INPUT_TORQUE)));
+        }
+    }
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
+    nsm_app_request_estop(&app); /* the fault sequence stays within the budget too */
+    for (unsigned k = 0; k < 10u; k++) {
+        sim_tick();
+        TEST_ASSERT_TRUE(tick_tx_n <= cfg.tx_frames_per_tick);
+    }
+    TEST_ASSERT_EQUAL_UINT(1, drv[0].n_estop);
+    TEST_ASSERT_EQUAL_UINT(1, drv[1].n_estop);
 }
 
 static void test_app_heartbeat_timeout_faults(void)
@@ -941,6 +972,7 @@ int main(void)
     RUN_TEST(test_app_holds_previous_torque_for_one_missing_sample);
     RUN_TEST(test_app_sends_zero_torque_when_the_sample_is_two_ticks_old);
     RUN_TEST(test_app_feedback_timeout_sends_zero_torque_then_idle);
+    RUN_TEST(test_app_never_exceeds_the_tx_budget_and_always_sends_both_torques_when_controlled);
     RUN_TEST(test_app_heartbeat_timeout_faults);
     RUN_TEST(test_app_ignores_and_counts_malformed_frames);
     RUN_TEST(test_app_drains_at_most_32_frames_per_tick);

@@ -116,11 +116,25 @@ static int find(const char *name)
 
 static void *field(nsm_app_config *cfg, const key *k) { return (char *)cfg + k->off; }
 
+/* The shortest decimal that converts back to the same nsm_real: defaults read as 0.9, not 0.899994
+ * (Q15.16) or 0.899999976 (float), and re-applying them changes nothing. */
+static double nice_real(nsm_real raw)
+{
+    char buf[40];
+    for (int prec = 1; prec <= 17; prec++) {
+        double d;
+        (void)snprintf(buf, sizeof buf, "%.*g", prec, (double)nsm_to_float(raw));
+        d = strtod(buf, NULL);
+        if (nsm_from_float((float)d) == raw) return d;
+    }
+    return (double)nsm_to_float(raw);
+}
+
 static double read_field(const nsm_app_config *cfg, const key *k)
 {
     const char *base = (const char *)cfg + k->off;
     switch (k->k) {
-    case K_REAL: return (double)nsm_to_float(*(const nsm_real *)(const void *)base);
+    case K_REAL: return nice_real(*(const nsm_real *)(const void *)base);
     case K_U32: return (double)*(const uint32_t *)(const void *)base / k->scale;
     case K_INT: return (double)*(const int *)(const void *)base;
     case K_LAW: return (double)*(const nsm_law *)(const void *)base;
@@ -212,8 +226,8 @@ int nsm_params_set(nsm_params *p, const char *key_name, double value)
     } else if (keys[i].k == K_EST_SCALE) {
         nsm_app_config cfg;
         nsm_app_default_config(&cfg);
-        p->v[find("l1_est")] = value * (double)nsm_to_float(cfg.ctrl.geom_nominal.l1_m);
-        p->v[find("l2_est")] = value * (double)nsm_to_float(cfg.ctrl.geom_nominal.l2_m);
+        p->v[find("l1_est")] = value * nice_real(cfg.ctrl.geom_nominal.l1_m);
+        p->v[find("l2_est")] = value * nice_real(cfg.ctrl.geom_nominal.l2_m);
     }
     p->v[i] = value;
     p->err[0] = '\0';
@@ -315,7 +329,7 @@ int nsm_params_assign(nsm_params *p, const char *assignment)
         set_err(p, "assignment missing or too long (max %zu characters)", sizeof buf - 1u);
         return NSM_PARAMS_ERR_SYNTAX;
     }
-    strcpy(buf, assignment);
+    memcpy(buf, assignment, strlen(assignment) + 1u);
     if (assign_line(p, buf, &rc)) {
         set_err(p, "expected key=value, got '%s'", assignment);
         return NSM_PARAMS_ERR_SYNTAX;

@@ -33,15 +33,15 @@ static void error_frame(const struct can_frame *cf)
 #ifdef CAN_ERR_CRTL_ACTIVE
         if (cf->data[1] & CAN_ERR_CRTL_ACTIVE) s.health.error_passive = 0u;
 #endif
-    }
-#ifdef CAN_ERR_CNT
-    if (cls & (CAN_ERR_CNT | CAN_ERR_CRTL)) {
-#else
-    if (cls & CAN_ERR_CRTL) {
-#endif
         s.health.tx_errors = cf->data[6];
         s.health.rx_errors = cf->data[7];
     }
+#ifdef CAN_ERR_CNT
+    if (cls & CAN_ERR_CNT) { /* counters in data[6..7] (kernels >= 6.x flag them explicitly) */
+        s.health.tx_errors = cf->data[6];
+        s.health.rx_errors = cf->data[7];
+    }
+#endif
 }
 
 static int sc_poll(transport *t, frame_queue *rx, uint64_t now_us)

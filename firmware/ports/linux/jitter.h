@@ -23,7 +23,8 @@ typedef struct {
 
 /** Clear all statistics. */
 void jitter_reset(jitter *j);
-/** Add one latency (wake-up time minus ideal tick time), ns; negative values count as 0. */
+/** Add one latency, ns: wake-up time minus the ideal time of the oldest timer expiration not yet served
+ *  (so a wake-up that missed a period counts as > 1 period); negative values count as 0. */
 void jitter_add(jitter *j, int64_t latency_ns);
 /** Mean latency, us (0 without samples). */
 double jitter_mean_us(const jitter *j);

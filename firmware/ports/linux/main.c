@@ -53,7 +53,7 @@ static const char *fault_name(int f)
                                         "NONFINITE_OUTPUT", "DRIVE_ERROR", "DRIVE_LEFT_CLOSED_LOOP",
                                         "ENABLE_TIMEOUT", "JOINT_LIMIT", "WORKSPACE_LIMIT", "SINGULARITY",
                                         "TICK_OVERRUN", "CAN_BUS_OFF", "CAN_ERROR_PASSIVE", "ESTOP", "ASSERT",
-                                        "CONFIG_INVALID"};
+                                        "CONFIG_INVALID", "HEARTBEAT_TIMEOUT"};
     return (f >= 0 && f < (int)(sizeof names / sizeof names[0])) ? names[f] : "?";
 }
 
@@ -107,7 +107,7 @@ static int bad(const char *fmt, const char *arg)
 static const char *opt_value(int argc, char **argv, int *i, const char *name)
 {
     size_t n = strlen(name);
-    if (strncmp(argv[*i], name, n) != 0) return NULL;
+    if (argv[*i] == NULL || strncmp(argv[*i], name, n) != 0) return NULL;
     if (argv[*i][n] == '=') return argv[*i] + n + 1;
     if (argv[*i][n] != '\0') return NULL;
     if (*i + 1 >= argc) return "";
@@ -206,6 +206,9 @@ typedef struct {
     uint64_t wakeups;
     uint64_t missed;
     uint64_t work_max_ns;
+    uint64_t poll_max_ns;   /* transport receive + SLCAN parsing */
+    uint64_t flush_max_ns;  /* transport send */
+    uint64_t late_work;     /* wake-ups whose work ended after the next period began */
     double run_s;
     const char *reason;
     rt_setup_result rt;
@@ -234,8 +237,11 @@ static void write_json(const char *path, const options *o, const run_stats *r)
             (unsigned long long)g_lat.count, jitter_mean_us(&g_lat),
             g_lat.count ? (double)g_lat.min_ns / 1000.0 : 0.0, (double)g_lat.max_ns / 1000.0,
             jitter_quantile_us(&g_lat, 0.5), jitter_quantile_us(&g_lat, 0.99), jitter_quantile_us(&g_lat, 0.999));
-    fprintf(f, "  \"work_max_us\": %.3f,\n  \"tick_time_max_us\": %u,\n", (double)r->work_max_ns / 1000.0,
-            (unsigned)c->tick_time_max_us);
+    fprintf(f,
+            "  \"work_max_us\": %.3f,\n  \"poll_max_us\": %.3f,\n  \"flush_max_us\": %.3f,\n  \"late_work\": %llu,\n"
+            "  \"tick_time_max_us\": %u,\n",
+            (double)r->work_max_ns / 1000.0, (double)r->poll_max_ns / 1000.0, (double)r->flush_max_ns / 1000.0,
+            (unsigned long long)r->late_work, (unsigned)c->tick_time_max_us);
     fprintf(f,
             "  \"app\": {\"state\": \"%s\", \"fault\": \"%s\", \"overruns\": %u, \"ticks\": %u, \"rx_frames\": %u, "
             "\"rx_unknown\": %u, \"rx_malformed\": %u, \"tx_frames\": %u, \"tx_failed\": %u, \"ctrl_steps\": %u},\n",
@@ -284,6 +290,7 @@ static int run(const options *o, run_stats *r)
         uint64_t now_ns;
         uint64_t now_us;
         uint64_t ideal_ns;
+        uint64_t t_poll, t_tick, t_done;
         if (e < 0) {
             fprintf(stderr, "nsm_linux: timer wait failed\n");
             rt_timer_stop();
@@ -292,8 +299,9 @@ static int run(const options *o, run_stats *r)
         if (e == 0) continue; /* a signal: seen below on the next tick */
         now_ns = rt_now_ns();
         now_us = now_ns / 1000u;
+        /* Latency from the oldest expiration not yet served: a missed period shows as > period_ns. */
+        ideal_ns = first_ns + expired * period_ns;
         expired += (uint64_t)e;
-        ideal_ns = first_ns + (expired - 1u) * period_ns;
         jitter_add(&g_lat, (int64_t)(now_ns - ideal_ns));
         r->wakeups++;
         for (int64_t k = 1; k < e; k++) nsm_app_report_overrun(&g_app);
@@ -304,18 +312,21 @@ static int run(const options *o, run_stats *r)
             rt_timer_stop();
             return EXIT_RUNTIME;
         }
+        t_poll = rt_now_ns();
         g_tr.health(&g_tr, &hal->health);
         nsm_app_tick(&g_app);
         r->ticks++;
+        t_tick = rt_now_ns();
         if (g_tr.flush(&g_tr, &hal->tx, now_us) != 0) {
             fprintf(stderr, "nsm_linux: %s\n", g_tr.err);
             rt_timer_stop();
             return EXIT_RUNTIME;
         }
-        {
-            uint64_t work = rt_now_ns() - now_ns;
-            if (work > r->work_max_ns) r->work_max_ns = work;
-        }
+        t_done = rt_now_ns();
+        if (t_poll - now_ns > r->poll_max_ns) r->poll_max_ns = t_poll - now_ns;
+        if (t_done - t_tick > r->flush_max_ns) r->flush_max_ns = t_done - t_tick;
+        if (t_done - now_ns > r->work_max_ns) r->work_max_ns = t_done - now_ns;
+        if (t_done > first_ns + expired * period_ns) r->late_work++;
         if (stopping) {
             if (--stop_left == 0u) break;
         } else if (g_signal != 0 || (o->duration_s > 0.0 && (double)(now_ns - start_ns) * 1e-9 >= o->duration_s)) {

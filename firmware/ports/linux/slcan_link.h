@@ -23,8 +23,9 @@
 #include "../common/slcan.h"
 #include "transport.h"
 
-/** Bytes of output buffered towards the host. */
-#define SLCAN_LINK_OUT_CAP 65536u
+/** Bytes of output buffered towards the host (about 70 ms of the board's traffic; like the small FIFO of a
+ *  USB adapter: a host that does not read loses frames rather than getting them late). */
+#define SLCAN_LINK_OUT_CAP 4096u
 
 /** One host session. */
 typedef struct {

@@ -5,6 +5,9 @@
  * (SLCAN adapter emulation on a pseudo-terminal), can_slcan_tcp.c (the same on
  * a TCP socket bound to 127.0.0.1). Every call is non-blocking except
  * drain() (shut-down only). One instance of each transport per process.
+ * The pty transport serves the pty from its own normal-priority I/O thread
+ * and meets the tick through lock-free rings (see can_slcan_pty.c for why);
+ * the other two do their non-blocking socket calls in the tick thread.
  */
 #ifndef TRANSPORT_H
 #define TRANSPORT_H

@@ -118,9 +118,14 @@ static uint32_t can_btr(uint32_t pclk)
             return 0u;
         }
     }
-    return ((sjw - 1u) << CAN1_BTR_SJW_Pos) | ((bs2 - 1u) << CAN1_BTR_TS2_Pos) |
-           ((bs1 - 1u) << CAN1_BTR_TS1_Pos) | ((brp - 1u) << CAN1_BTR_BRP_Pos) |
-           (NSM_STM32_CAN_LOOPBACK ? (CAN1_BTR_LBKM_Msk | CAN1_BTR_SILM_Msk) : 0u);
+    uint32_t btr = (brp - 1u) << CAN1_BTR_BRP_Pos;
+    btr |= (bs1 - 1u) << CAN1_BTR_TS1_Pos;
+    btr |= (bs2 - 1u) << CAN1_BTR_TS2_Pos;
+    btr |= (sjw - 1u) << CAN1_BTR_SJW_Pos;
+#if NSM_STM32_CAN_LOOPBACK
+    btr |= CAN1_BTR_LBKM_Msk | CAN1_BTR_SILM_Msk;
+#endif
+    return btr;
 }
 
 static void filter_node(uint32_t bank, uint32_t node)
@@ -158,11 +163,13 @@ board_can_status board_can_init(uint32_t pclk1_hz)
     if (!wait_msr(CAN1_MSR_INAK_Msk | CAN1_MSR_SLAK_Msk, CAN1_MSR_INAK_Msk)) {
         return BOARD_CAN_INIT_TIMEOUT;
     }
-    /* Automatic bus-off recovery; TX mailboxes sent in the order the core
-     * queued them (not by id); no auto wake-up, no TTCM;
-     * automatic retransmission within the tick; FIFO not locked (a newer
+    /* Automatic bus-off recovery (ABOM); TXFP = 0: of the pending mailboxes
+     * the lowest id goes first, as on the bus (docs/protocol.md: drive 1,
+     * drive 2, then the board's frames, which are the ones that wait); no
+     * auto wake-up, no time-triggered mode; automatic retransmission within
+     * the tick (the next tick aborts what is left); FIFO not locked (a newer
      * frame replaces the last on overrun); frozen while a debugger halts. */
-    CAN1_MCR = CAN1_MCR_INRQ_Msk | CAN1_MCR_ABOM_Msk | CAN1_MCR_TXFP_Msk | CAN1_MCR_DBF_Msk;
+    CAN1_MCR = CAN1_MCR_INRQ_Msk | CAN1_MCR_ABOM_Msk | CAN1_MCR_DBF_Msk;
     CAN1_BTR = btr;
 
     CAN1_FMR |= CAN1_FMR_FINIT_Msk;

@@ -68,7 +68,7 @@ static uint32_t ppre_bits(uint32_t div)
 static uint32_t ppre_div(uint32_t bits) { return (bits & 0x4u) ? (2u << (bits & 0x3u)) : 1u; }
 
 /** Spin until (reg & mask) == want, at most `loops` times; 1 when reached. */
-static int wait_bits(volatile uint32_t *reg, uint32_t mask, uint32_t want, uint32_t loops)
+static int wait_bits(const volatile uint32_t *reg, uint32_t mask, uint32_t want, uint32_t loops)
 {
     for (uint32_t i = 0; i < loops; i++) {
         if ((*reg & mask) == want) {
@@ -134,21 +134,29 @@ void board_clock_init(board_clocks *c)
      * the PLL on): HSI on, SYSCLK = HSI, PLL off. */
     RCC_CR |= RCC_CR_HSION_Msk;
     (void)wait_bits(&RCC_CR, RCC_CR_HSIRDY_Msk, RCC_CR_HSIRDY_Msk, NSM_STM32_PLL_TIMEOUT_LOOPS);
-    RCC_CFGR = (RCC_CFGR & ~RCC_CFGR_SW_Msk) | (0u << RCC_CFGR_SW_Pos);
-    (void)wait_bits(&RCC_CFGR, RCC_CFGR_SWS_Msk, 0u << RCC_CFGR_SWS_Pos, NSM_STM32_PLL_TIMEOUT_LOOPS);
+    RCC_CFGR &= ~RCC_CFGR_SW_Msk; /* SW = 0: HSI */
+    (void)wait_bits(&RCC_CFGR, RCC_CFGR_SWS_Msk, 0u, NSM_STM32_PLL_TIMEOUT_LOOPS);
     RCC_CR &= ~(RCC_CR_PLLON_Msk | RCC_CR_CSSON_Msk);
     (void)wait_bits(&RCC_CR, RCC_CR_PLLRDY_Msk, 0u, NSM_STM32_PLL_TIMEOUT_LOOPS);
 
     /* HSE, bounded: a missing or dead crystal must not stop the board. */
-    RCC_CR |= (NSM_STM32_HSE_BYPASS ? RCC_CR_HSEBYP_Msk : 0u) | RCC_CR_HSEON_Msk;
+    uint32_t hse_on = RCC_CR_HSEON_Msk;
+#if NSM_STM32_HSE_BYPASS
+    hse_on |= RCC_CR_HSEBYP_Msk;
+#endif
+    RCC_CR |= hse_on;
     int hse = wait_bits(&RCC_CR, RCC_CR_HSERDY_Msk, RCC_CR_HSERDY_Msk, NSM_STM32_HSE_TIMEOUT_LOOPS);
     if (!hse) {
         RCC_CR &= ~(RCC_CR_HSEON_Msk | RCC_CR_HSEBYP_Msk);
     }
     uint32_t m = hse ? NSM_STM32_PLL_M : NSM_STM32_PLL_M_HSI;
-    RCC_PLLCFGR = (m << RCC_PLLCFGR_PLLM_Pos) | (NSM_STM32_PLL_N << RCC_PLLCFGR_PLLN_Pos) |
-                  (((NSM_STM32_PLL_P / 2u) - 1u) << RCC_PLLCFGR_PLLP_Pos) |
-                  (hse ? RCC_PLLCFGR_PLLSRC_Msk : 0u) | (NSM_STM32_PLL_Q << RCC_PLLCFGR_PLLQ_Pos);
+    uint32_t pllcfgr = (m << RCC_PLLCFGR_PLLM_Pos) | (NSM_STM32_PLL_N << RCC_PLLCFGR_PLLN_Pos);
+    pllcfgr |= ((NSM_STM32_PLL_P / 2u) - 1u) << RCC_PLLCFGR_PLLP_Pos; /* 0 for P = 2 */
+    pllcfgr |= NSM_STM32_PLL_Q << RCC_PLLCFGR_PLLQ_Pos;
+    if (hse) {
+        pllcfgr |= RCC_PLLCFGR_PLLSRC_Msk;
+    }
+    RCC_PLLCFGR = pllcfgr;
     RCC_CR |= RCC_CR_PLLON_Msk;
     int pll = wait_bits(&RCC_CR, RCC_CR_PLLRDY_Msk, RCC_CR_PLLRDY_Msk, NSM_STM32_PLL_TIMEOUT_LOOPS);
 
@@ -298,6 +306,7 @@ uint32_t board_measure_tim2_hz(void)
     uint32_t t1 = TIM2_CNT;
     TIM2_CR1 = 0u;
     uint32_t counts = (t1 - t0) & 0xFFFFu;
+    // cppcheck-suppress knownConditionTrueFalse ; two reads of a running (volatile) counter
     if (counts == 0u || c1 == c0) {
         return 0u;
     }

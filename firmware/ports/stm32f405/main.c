@@ -108,27 +108,30 @@ static uint32_t tim2_check(void)
     return n;
 }
 
-static void tick_start(uint32_t tim_hz)
+/** Program TIM2 and check its period (before the IWDG runs: the check takes 10 ms). */
+static void tick_prepare(uint32_t tim_hz)
 {
     tim2_program(tim_hz);
     s_tim2_check_updates = tim2_check();
     NVIC_IPR_BYTE(TIM2_IRQn) = (uint8_t)(NSM_STM32_PRIO_TICK << (8u - NVIC_PRIO_BITS));
-    if (s_tim2_check_updates < 9u || s_tim2_check_updates > 11u) {
-        /* TIM2 does not keep its period (QEMU 7.2's model re-arms it late):
-         * let SysTick, which the emulator models exactly, pend the same
-         * interrupt at the tick rate. The handler is the same trampoline. */
+    /* TIM2 that does not keep its period (QEMU 7.2's model re-arms it late)
+     * is replaced by SysTick, which the emulator models exactly, pending the
+     * same interrupt at the tick rate: the handler is the same trampoline. */
+    s_tick_from_systick = s_tim2_check_updates < 9u || s_tim2_check_updates > 11u;
+    if (s_tick_from_systick) {
         TIM2_CR1 = 0u;
         TIM2_DIER = 0u;
-        TIM2_SR = 0u;
-        s_tick_from_systick = 1;
-        NVIC_ICPR(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn);
-        NVIC_ISER(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn);
-        board_time_drive_tick(NSM_STM32_TICK_HZ, TIM2_IRQn);
-        return;
     }
+}
+
+static void tick_enable(void)
+{
     TIM2_SR = 0u;
     NVIC_ICPR(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn);
     NVIC_ISER(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn);
+    if (s_tick_from_systick) {
+        board_time_drive_tick(NSM_STM32_TICK_HZ, TIM2_IRQn);
+    }
 }
 
 static const char *clk_name(board_clk_source s)
@@ -269,8 +272,10 @@ int main(void)
      * fault on CAN and keeps the drives disabled. */
 
     s_cycles_per_us = board_hclk_hz() / 1000000u;
+    tick_prepare(tim_hz);
+    /* From here on only completed ticks (nsm_hal_watchdog_refresh) keep the board alive. */
     board_watchdog_start();
-    tick_start(tim_hz);
+    tick_enable();
     board_log_str("tick: source=");
     board_log_str(s_tick_from_systick ? "systick (TIM2 failed its period check)" : "tim2");
     log_kv("tim2_updates_in_10_periods", s_tim2_check_updates);

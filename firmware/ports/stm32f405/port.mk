@@ -11,8 +11,9 @@
 #   stm32-stack      worst-case stack of the interrupt paths (.su files + call graph)
 #   stm32-flash      program a board: FLASH_TOOL=openocd (default) | pyocd | st-flash
 #   stm32-qemu       run STM32_VARIANT in qemu-system-arm -M netduinoplus2 (Ctrl-A X quits)
-#   stm32-test       the STM32 pytest files (SVD check, QEMU boot)
-#   stm32-bench      instructions per tick in unicorn (bench_tick.py)
+#   stm32-test       the STM32 pytest files (SVD, images, SPSC ring, QEMU boot, tick cost)
+#   stm32-bench      instructions per tick in unicorn (bench_tick.py; image: build/stm32-<v>/bench/)
+#   stm32-bench-elf-<v>  just the benchmark image of variant <v>
 #   stm32-clean      remove build/stm32-*
 # Variables (override on the command line):
 #   BUILD=build            output root (build/stm32-<variant>/)
@@ -68,7 +69,7 @@ STM32_CFLAGS = $(STM32_WARN) $(STM32_OPT) -g3 -ffunction-sections -fdata-section
 STM32_LDFLAGS = --specs=nano.specs -nostartfiles -T$(STM32_DIR)/stm32f405.ld -Wl,--gc-sections \
                 -Wl,--no-warn-rwx-segments
 
-.PHONY: stm32 stm32-float stm32-fixed stm32-size stm32-stack stm32-flash stm32-qemu stm32-test \
+.PHONY: stm32 stm32-float stm32-fixed stm32-bench-elf-float stm32-bench-elf-fixed stm32-size stm32-stack stm32-flash stm32-qemu stm32-test \
         stm32-bench stm32-clean size stack flash
 
 stm32: $(foreach v,$(STM32_VARIANTS),stm32-$(v)) ## STM32F405: build the float and fixed images (ELF + .bin)
@@ -79,7 +80,7 @@ STM32_OUT_$(1) := $(BUILD)/stm32-$(1)
 STM32_OBJ_$(1) := $$(patsubst %.c,$(BUILD)/stm32-$(1)/obj/%.o,$(STM32_SRC))
 STM32_ELF_$(1) := $(BUILD)/stm32-$(1)/$(STM32_IMAGE).elf
 
-$(BUILD)/stm32-$(1)/obj/%.o: %.c $(MAKEFILE_LIST)
+$(BUILD)/stm32-$(1)/obj/%.o: %.c $(STM32_DIR)/port.mk
 	@mkdir -p $$(@D)
 	$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_VDEFS_$(1)) $$(STM32_CFLAGS) -c $$< -o $$@
 
@@ -91,6 +92,15 @@ $(BUILD)/stm32-$(1)/$(STM32_IMAGE).bin: $$(STM32_ELF_$(1))
 	$(STM32_OBJCOPY) -O binary $$< $$@
 
 stm32-$(1): $(BUILD)/stm32-$(1)/$(STM32_IMAGE).bin
+
+# Benchmark image: bench/bench_main.c + the same core objects as the board image.
+$(BUILD)/stm32-$(1)/bench/nsmc-bench.elf: $(BUILD)/stm32-$(1)/obj/$(STM32_DIR)/bench/bench_main.o \
+    $$(patsubst %.c,$(BUILD)/stm32-$(1)/obj/%.o,$(STM32_CORE_SRC)) $(STM32_DIR)/stm32f405.ld
+	@mkdir -p $$(@D)
+	$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_LDFLAGS) -Wl,-u,bench_tick -Wl,-u,bench_state -Wl,-u,bench_fault \
+	  $$(filter %.o,$$^) -lm -o $$@
+
+stm32-bench-elf-$(1): $(BUILD)/stm32-$(1)/bench/nsmc-bench.elf
 
 -include $$(STM32_OBJ_$(1):.o=.d)
 endef
@@ -125,11 +135,13 @@ stm32-qemu: stm32-$(STM32_VARIANT) ## STM32F405: boot the image in QEMU (netduin
 	$(QEMU) -M netduinoplus2 -kernel $(BUILD)/stm32-$(STM32_VARIANT)/$(STM32_IMAGE).elf \
 	  -nographic -icount shift=0,sleep=off
 
-stm32-test: stm32 ## STM32F405: pytest of the register header (SVD), the images and the QEMU boot
-	$(PY) -m pytest -q tests/python/test_stm32_svd.py tests/python/test_stm32_build.py tests/python/test_stm32_qemu.py
+stm32-test: stm32 ## STM32F405: pytest of the register header (SVD), the images, the QEMU boot, the tick cost
+	$(PY) -m pytest -q tests/python/test_stm32_svd.py tests/python/test_stm32_build.py tests/python/test_stm32_qemu.py \
+	  tests/python/test_stm32_spsc.py tests/python/test_stm32_bench.py
 
-stm32-bench: ## STM32F405: instructions per control tick in unicorn (STM32_VARIANT)
-	$(PY) $(STM32_DIR)/bench_tick.py --variant $(STM32_VARIANT) --build $(BUILD)
+stm32-bench: stm32-bench-elf-$(STM32_VARIANT) ## STM32F405: instructions per control tick in unicorn (STM32_VARIANT)
+	$(PY) $(STM32_DIR)/bench_tick.py --variant $(STM32_VARIANT) \
+	  --elf $(BUILD)/stm32-$(STM32_VARIANT)/bench/nsmc-bench.elf
 
 stm32-clean: ## STM32F405: remove build/stm32-*
 	rm -rf $(BUILD)/stm32-*

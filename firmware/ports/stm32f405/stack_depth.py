@@ -38,8 +38,16 @@ LEVELS: list[tuple[str, list[str]]] = [
     ("tick (6)", ["TIM2_IRQHandler"]),
     ("CAN RX (4)", ["CAN1_RX0_IRQHandler"]),
     ("SysTick (1)", ["SysTick_Handler"]),
-    ("faults (-1)", ["HardFault_Handler", "MemManage_Handler", "BusFault_Handler", "UsageFault_Handler",
-                     "Default_Handler"]),
+    (
+        "faults (-1)",
+        [
+            "HardFault_Handler",
+            "MemManage_Handler",
+            "BusFault_Handler",
+            "UsageFault_Handler",
+            "Default_Handler",
+        ],
+    ),
     ("NMI (-2)", ["NMI_Handler"]),
 ]
 #: Naked fault trampolines branch (b) into the reporter without a frame.
@@ -103,7 +111,7 @@ TARGET_RE = re.compile(r"<([^>+]+)(\+0x[0-9a-f]+)?>")
 
 def reglist_bytes(ops: str) -> int:
     """Bytes pushed by a register list like {r4, r5, lr} or {d8-d9} / {s16-s17}."""
-    inner = ops[ops.find("{") + 1: ops.find("}")]
+    inner = ops[ops.find("{") + 1 : ops.find("}")]
     total = 0
     for part in inner.split(","):
         part = part.strip()
@@ -120,8 +128,9 @@ def reglist_bytes(ops: str) -> int:
 
 def parse_objdump(objdump: str, elf: pathlib.Path) -> dict[str, Func]:
     """Frames and calls of every function in the ELF, from its disassembly."""
-    out = subprocess.run([objdump, "-d", "--no-show-raw-insn", str(elf)], check=True,
-                         capture_output=True, text=True).stdout
+    out = subprocess.run(
+        [objdump, "-d", "--no-show-raw-insn", str(elf)], check=True, capture_output=True, text=True
+    ).stdout
     funcs: dict[str, Func] = {}
     cur: Func | None = None
     for line in out.splitlines():
@@ -250,7 +259,9 @@ def main(argv: list[str] | None = None) -> int:
 
     main_depth, main_chain = g.worst("Reset_Handler")
     total = main_depth
-    print(f"thread (Reset_Handler -> main): {main_depth} B via {' -> '.join(s.split(' [')[0] for s in main_chain)}")
+    print(
+        f"thread (Reset_Handler -> main): {main_depth} B via {' -> '.join(s.split(' [')[0] for s in main_chain)}"
+    )
     for level, handlers in LEVELS:
         best = max(((g.worst(h)[0], h) for h in handlers), default=(0, "-"))
         total += best[0] + frame

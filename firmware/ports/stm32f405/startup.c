@@ -13,7 +13,7 @@ int main(void);
 extern uint32_t _sidata, _sdata, _edata;   /* .data: load address, start, end */
 extern uint32_t _sbss, _ebss;              /* .bss in SRAM */
 extern uint32_t _sccm_bss, _eccm_bss;      /* .ccm_bss in CCM (zeroed) */
-extern uint32_t _sstack, _estack;          /* main stack in CCM */
+extern uint32_t _sstack, _estack;          /* main stack, bottom of SRAM */
 
 /** Pattern painted over the unused stack at reset (high-water mark). */
 #define BOARD_STACK_PAINT 0xA5A5A5A5u
@@ -96,14 +96,16 @@ __attribute__((optimize("no-tree-loop-distribute-patterns"))) void Reset_Handler
      * an interrupt that uses the FPU preserves the interrupted FP registers. */
     FPU_FPCCR |= FPU_FPCCR_ASPEN_Msk | FPU_FPCCR_LSPEN_Msk;
 #endif
-    for (uint32_t *src = &_sidata, *dst = &_sdata; dst < &_edata;) {
-        *dst++ = *src++;
+    /* Bounds as addresses: the linker symbols are distinct objects to C. */
+    const uint32_t *src = &_sidata;
+    for (uintptr_t a = (uintptr_t)&_sdata; a < (uintptr_t)&_edata; a += 4u) {
+        *(uint32_t *)a = *src++;
     }
-    for (uint32_t *dst = &_sbss; dst < &_ebss;) {
-        *dst++ = 0u;
+    for (uintptr_t a = (uintptr_t)&_sbss; a < (uintptr_t)&_ebss; a += 4u) {
+        *(uint32_t *)a = 0u;
     }
-    for (uint32_t *dst = &_sccm_bss; dst < &_eccm_bss;) {
-        *dst++ = 0u;
+    for (uintptr_t a = (uintptr_t)&_sccm_bss; a < (uintptr_t)&_eccm_bss; a += 4u) {
+        *(uint32_t *)a = 0u;
     }
     /* Paint the stack below the current frame (keep 64 bytes of margin). */
     {
@@ -122,11 +124,11 @@ __attribute__((optimize("no-tree-loop-distribute-patterns"))) void Reset_Handler
 /** Deepest stack use so far, bytes (from the paint pattern). */
 uint32_t board_stack_high_water(void)
 {
-    const uint32_t *p = &_sstack;
-    while (p < &_estack && *p == BOARD_STACK_PAINT) {
-        p++;
+    uintptr_t a = (uintptr_t)&_sstack;
+    while (a < (uintptr_t)&_estack && *(const uint32_t *)a == BOARD_STACK_PAINT) {
+        a += 4u;
     }
-    return (uint32_t)((uintptr_t)&_estack - (uintptr_t)p);
+    return (uint32_t)((uintptr_t)&_estack - a);
 }
 
 /** Size of the main stack reserved by the linker script, bytes. */

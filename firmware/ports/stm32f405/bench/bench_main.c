@@ -1,0 +1,100 @@
+/*
+ * Instruction-count benchmark image (firmware/ports/stm32f405/bench_tick.py).
+ * The real application (firmware/core) over a HAL of plain arrays: the
+ * harness running this image in unicorn writes the drives' frames into
+ * bench_rx[], sets bench_time_us, calls bench_tick() and reads bench_tx[].
+ * No peripheral is touched, so the count is the core's tick alone.
+ */
+#include <stdint.h>
+
+#include "nsm_app.h"
+#include "nsm_err.h"
+#include "nsm_hal.h"
+
+#define BENCH_FRAMES 32u
+
+nsm_can_frame bench_rx[BENCH_FRAMES];
+volatile uint32_t bench_rx_count;
+volatile uint32_t bench_rx_pos;
+nsm_can_frame bench_tx[BENCH_FRAMES];
+volatile uint32_t bench_tx_count;
+volatile uint64_t bench_time_us;
+volatile uint32_t bench_refreshes;
+volatile int bench_fault_led;
+volatile int bench_init_rc;
+nsm_app bench_app;
+static nsm_app_config s_cfg;
+
+int nsm_hal_can_recv(nsm_can_frame *f)
+{
+    if (bench_rx_pos >= bench_rx_count) {
+        return 0;
+    }
+    *f = bench_rx[bench_rx_pos];
+    bench_rx_pos = bench_rx_pos + 1u;
+    return 1;
+}
+
+int nsm_hal_can_send(const nsm_can_frame *f)
+{
+    if (bench_tx_count >= BENCH_FRAMES) {
+        return NSM_ERR_FULL;
+    }
+    bench_tx[bench_tx_count] = *f;
+    bench_tx_count = bench_tx_count + 1u;
+    return NSM_OK;
+}
+
+void nsm_hal_can_health(nsm_can_health *h)
+{
+    h->tx_errors = 0u;
+    h->rx_errors = 0u;
+    h->bus_off = 0u;
+    h->error_passive = 0u;
+}
+
+uint64_t nsm_hal_time_us(void) { return bench_time_us; }
+
+void nsm_hal_fault_output(int on) { bench_fault_led = on; }
+
+void nsm_hal_watchdog_refresh(void) { bench_refreshes = bench_refreshes + 1u; }
+
+/** One control tick (the harness counts the instructions of this call). */
+void bench_tick(void) { nsm_app_tick(&bench_app); }
+
+/** Current state (DBC Ctrl_State value) and fault. */
+int bench_state(void) { return (int)nsm_app_get_state(&bench_app); }
+int bench_fault(void) { return (int)nsm_app_get_fault(&bench_app); }
+
+/* ---- startup: the harness runs Reset_Handler up to its final bkpt. */
+extern uint32_t _sidata, _sdata, _edata, _sbss, _ebss, _estack;
+void Reset_Handler(void);
+
+typedef void (*bench_vector)(void);
+typedef struct {
+    uint32_t *sp;
+    bench_vector reset;
+} bench_vectors;
+
+__attribute__((section(".isr_vector"), used)) const bench_vectors g_bench_vectors = {&_estack, Reset_Handler};
+
+__attribute__((optimize("no-tree-loop-distribute-patterns"))) void Reset_Handler(void)
+{
+#if defined(__ARM_FP)
+    /* CPACR: full access to CP10/CP11 (the FPU), as on the board. */
+    *(volatile uint32_t *)0xE000ED88u |= 0xFu << 20;
+    __asm__ volatile("dsb\n\tisb" ::: "memory");
+#endif
+    const uint32_t *src = &_sidata;
+    for (uintptr_t a = (uintptr_t)&_sdata; a < (uintptr_t)&_edata; a += 4u) {
+        *(uint32_t *)a = *src++;
+    }
+    for (uintptr_t a = (uintptr_t)&_sbss; a < (uintptr_t)&_ebss; a += 4u) {
+        *(uint32_t *)a = 0u;
+    }
+    nsm_app_default_config(&s_cfg);
+    bench_init_rc = nsm_app_init(&bench_app, &s_cfg);
+    for (;;) {
+        __asm__ volatile("bkpt #0");
+    }
+}

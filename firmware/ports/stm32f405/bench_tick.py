@@ -1,0 +1,344 @@
+#!/usr/bin/env python3
+"""Instructions per control tick of the real application on a Cortex-M4, in unicorn.
+
+Runs with the project's venv (unicorn, pyelftools, python-can, numpy)::
+
+    build/venv/bin/python firmware/ports/stm32f405/bench_tick.py --variant float
+    make -f firmware/ports/stm32f405/port.mk stm32-bench STM32_VARIANT=fixed
+
+The benchmark image (``bench/bench_main.c`` linked with the same
+``firmware/core`` objects as the board image, by ``port.mk``) puts the core
+behind a HAL of plain arrays. This script loads that ELF into unicorn
+(``UC_MODE_THUMB | UC_MODE_MCLASS``, Cortex-M4), runs its ``Reset_Handler``
+(which enables the FPU through CPACR, copies .data, zeroes .bss and calls
+``nsm_app_init``) up to its ``bkpt``, then closes the loop for ``--ticks``
+milliseconds: the emulated drives and arm of ``sim.plant`` (python-can
+``virtual`` bus) produce the drive frames of each millisecond, the script
+writes them into ``bench_rx``, calls ``bench_tick()`` (= ``nsm_app_tick``) and
+hands the frames from ``bench_tx`` back to the drives. The app goes through
+WAIT_DRIVES, ENABLING, APPROACH, HOLD and TRACKING like on the bench.
+
+Counted: every Thumb instruction executed inside ``bench_tick``, from
+basic-block hooks (each block's instruction count is decoded once; checked
+against a per-instruction hook on the first ticks). unicorn is not cycle
+accurate: cycles depend on flash wait states (ART accelerator), load/store and
+divide latencies; the table brackets the time at 1.0 and 1.5 cycles per
+instruction at 168 MHz.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import struct
+import subprocess
+import sys
+import time
+import uuid
+from collections import defaultdict
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[3]
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))
+
+STATE_NAMES = ["BOOT", "WAIT_DRIVES", "ENABLING", "APPROACH", "TRACKING", "HOLD", "FAULT", "STOPPED"]
+FRAME = struct.Struct("<IB8s3x")  # nsm_can_frame: uint32 id, uint8 dlc, uint8 data[8], padding
+MAGIC_RETURN = 0x080FFFF0  # in mapped flash, never code: emu_start's stop address
+HCLK_HZ = 168_000_000
+
+
+class Target:
+    """The benchmark ELF in unicorn."""
+
+    def __init__(self, elf_path: Path) -> None:
+        from elftools.elf.elffile import ELFFile
+        from unicorn import UC_ARCH_ARM, UC_HOOK_BLOCK, UC_MODE_MCLASS, UC_MODE_THUMB, Uc, UcError
+        from unicorn.arm_const import (
+            UC_ARM_REG_LR,
+            UC_ARM_REG_PC,
+            UC_ARM_REG_R0,
+            UC_ARM_REG_SP,
+            UC_CPU_ARM_CORTEX_M4,
+        )
+
+        self.UcError = UcError
+        self.R = {"LR": UC_ARM_REG_LR, "PC": UC_ARM_REG_PC, "R0": UC_ARM_REG_R0, "SP": UC_ARM_REG_SP}
+        with open(elf_path, "rb") as fh:
+            elf = ELFFile(fh)
+            self.sym = {
+                s.name: (s["st_value"], s["st_size"])
+                for s in elf.get_section_by_name(".symtab").iter_symbols()
+            }
+            segs = [
+                (seg["p_paddr"], seg.data())
+                for seg in elf.iter_segments()
+                if seg["p_type"] == "PT_LOAD" and seg["p_filesz"]
+            ]
+        uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB | UC_MODE_MCLASS)
+        uc.ctl_set_cpu_model(UC_CPU_ARM_CORTEX_M4)
+        uc.mem_map(0x08000000, 1 << 20)  # flash
+        uc.mem_map(0x20000000, 128 << 10)  # SRAM
+        uc.mem_map(0xE000E000, 0x1000)  # system control space (CPACR at 0xE000ED88)
+        for addr, data in segs:
+            uc.mem_write(addr, data)
+        self.uc = uc
+        self.flash = bytes(uc.mem_read(0x08000000, 1 << 20))
+        self.block_insns: dict[tuple[int, int], int] = {}
+        self.it_covered: set[int] = set()
+        self.coproc: set[int] = set()
+        self.per_addr: dict[int, int] | None = None
+        self.count = 0
+        uc.hook_add(UC_HOOK_BLOCK, self._on_block)
+        self.counting = False
+        sp, reset = struct.unpack_from("<II", self.flash, 0)
+        self.sp = sp
+        uc.reg_write(self.R["SP"], sp)
+        try:
+            uc.emu_start(reset, 0, count=50_000_000)
+        except UcError:
+            pass  # the startup ends on bkpt
+        pc = uc.reg_read(self.R["PC"])
+        if struct.unpack_from("<H", self.flash, pc - 0x08000000)[0] != 0xBE00:
+            raise RuntimeError(f"startup did not reach its bkpt (pc {pc:#x})")
+        if self.i32("bench_init_rc") != 0:
+            raise RuntimeError(f"nsm_app_init returned {self.i32('bench_init_rc')}")
+
+    def addr(self, name: str) -> int:
+        return self.sym[name][0]
+
+    def i32(self, name: str) -> int:
+        return struct.unpack("<i", self.uc.mem_read(self.addr(name), 4))[0]
+
+    def w32(self, name: str, v: int) -> None:
+        self.uc.mem_write(self.addr(name), struct.pack("<I", v & 0xFFFFFFFF))
+
+    def w64(self, name: str, v: int) -> None:
+        self.uc.mem_write(self.addr(name), struct.pack("<Q", v))
+
+    def _decode(self, addr: int, size: int) -> list[int]:
+        """Addresses of the Thumb instructions in [addr, addr + size); notes IT-covered ones."""
+        out, off, end = [], addr, addr + size
+        it_left = 0
+        while off < end:
+            hw = self.flash[off - 0x08000000] | (self.flash[off - 0x08000000 + 1] << 8)
+            out.append(off)
+            if (hw & 0xEC00) == 0xEC00:  # coprocessor space: the FPU's instructions
+                self.coproc.add(off)
+            if it_left:
+                self.it_covered.add(off)
+                it_left -= 1
+            if (hw & 0xFF00) == 0xBF00 and (hw & 0xF) != 0:  # IT{x{y{z}}}: 4 - ctz(mask) instructions
+                mask = hw & 0xF
+                it_left = 4 - ((mask & -mask).bit_length() - 1)
+            off += 4 if (hw >> 11) in (0b11101, 0b11110, 0b11111) else 2
+        return out
+
+    def _on_block(self, uc: object, addr: int, size: int, _ud: object) -> None:
+        if self.counting:
+            key = (addr, size)
+            n = self.block_insns.get(key)
+            if n is None:
+                n = self.block_insns[key] = len(self._decode(addr, size))
+            self.count += n
+            if self.per_addr is not None:
+                for a in self._decode(addr, size):
+                    self.per_addr[a] = self.per_addr.get(a, 0) + 1
+
+    def call(self, name: str, arg: int | None = None) -> tuple[int, int]:
+        """Call function `name`; returns (r0, instructions executed)."""
+        uc = self.uc
+        uc.reg_write(self.R["SP"], self.sp)
+        uc.reg_write(self.R["LR"], MAGIC_RETURN | 1)
+        if arg is not None:
+            uc.reg_write(self.R["R0"], arg)
+        self.count = 0
+        self.counting = True
+        try:
+            uc.emu_start(self.addr(name) | 1, MAGIC_RETURN, count=20_000_000)
+        finally:
+            self.counting = False
+        if uc.reg_read(self.R["PC"]) != MAGIC_RETURN:
+            raise RuntimeError(f"{name} did not return (pc {uc.reg_read(self.R['PC']):#x})")
+        return uc.reg_read(self.R["R0"]), self.count
+
+    def verify_call(self, name: str) -> tuple[int, int, int]:
+        """Count one call both ways (block hook, per-instruction hook).
+
+        unicorn's per-instruction hook skips instructions whose IT condition
+        fails (the M4 still issues them, one cycle each) and is not called for
+        FPU (coprocessor) instructions at all, so the block count is the one
+        reported. Returns (block count, hook count, instructions the hook
+        missed); raises if the counts differ anywhere else.
+        """
+        from unicorn import UC_HOOK_CODE
+
+        hooked: dict[int, int] = {}
+
+        def on_insn(_uc: object, a: int, _s: int, _u: object) -> None:
+            hooked[a] = hooked.get(a, 0) + 1
+
+        self.per_addr = {}
+        h = self.uc.hook_add(UC_HOOK_CODE, on_insn)
+        self.uc.ctl_flush_tb()  # blocks translated before the hook existed would not call it
+        try:
+            _, n = self.call(name)
+        finally:
+            self.uc.hook_del(h)
+            self.uc.ctl_flush_tb()
+            blocks, self.per_addr = self.per_addr, None
+        skipped = 0
+        for a in set(blocks) | set(hooked):
+            d = blocks.get(a, 0) - hooked.get(a, 0)
+            if d < 0 or (d > 0 and a not in self.it_covered and a not in self.coproc):
+                raise RuntimeError(
+                    f"instruction counts differ at {a:#x}: blocks {blocks.get(a, 0)}, "
+                    f"per-instruction {hooked.get(a, 0)}"
+                )
+            skipped += d
+        return n, sum(hooked.values()), skipped
+
+    def put_rx(self, frames: list[tuple[int, bytes]]) -> None:
+        cap = self.sym["bench_rx"][1] // FRAME.size
+        frames = frames[:cap]
+        blob = b"".join(FRAME.pack(fid, len(d), d.ljust(8, b"\0")) for fid, d in frames)
+        if blob:
+            self.uc.mem_write(self.addr("bench_rx"), blob)
+        self.w32("bench_rx_count", len(frames))
+        self.w32("bench_rx_pos", 0)
+        self.w32("bench_tx_count", 0)
+
+    def get_tx(self) -> list[tuple[int, bytes]]:
+        n = self.i32("bench_tx_count")
+        raw = bytes(self.uc.mem_read(self.addr("bench_tx"), n * FRAME.size))
+        out = []
+        for i in range(n):
+            fid, dlc, data = FRAME.unpack_from(raw, i * FRAME.size)
+            out.append((fid, data[:dlc]))
+        return out
+
+
+def build_bench(variant: str, build: Path) -> Path:
+    subprocess.run(
+        [
+            "make",
+            "--no-print-directory",
+            "-f",
+            str(REPO / "firmware/ports/stm32f405/port.mk"),
+            f"stm32-bench-elf-{variant}",
+            f"BUILD={build}",
+        ],
+        cwd=REPO,
+        check=True,
+    )
+    return build / f"stm32-{variant}" / "bench" / "nsmc-bench.elf"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--variant", choices=["float", "fixed"], default="float")
+    ap.add_argument("--build", type=Path, default=REPO / "build")
+    ap.add_argument("--elf", type=Path, help="use this benchmark ELF instead of building it")
+    ap.add_argument("--ticks", type=int, default=5000, help="control ticks (ms) to run")
+    ap.add_argument(
+        "--q0",
+        type=float,
+        nargs=2,
+        default=(0.3, 1.2),
+        metavar=("Q1", "Q2"),
+        help="initial joint angles, rad",
+    )
+    ap.add_argument("--verify", type=int, default=3, help="ticks checked with a per-instruction hook")
+    args = ap.parse_args(argv)
+
+    import can
+
+    from sim import protocol
+    from sim.plant import Plant
+
+    telemetry = protocol.load_db().get_message_by_name("Board_Telemetry")
+    err_m: list[float] = []
+
+    elf = args.elf or build_bench(args.variant, args.build)
+    t = Target(elf)
+    channel = f"bench-{uuid.uuid4().hex}"
+    board_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    plant_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
+    plant = Plant(plant_bus, q0_rad=tuple(args.q0))
+
+    per_state: dict[str, list[int]] = defaultdict(list)
+    verified = []
+    tx: list[tuple[int, bytes]] = []
+    wall0 = time.perf_counter()
+    worst = (0, 0, "")
+    try:
+        for k in range(args.ticks):
+            for fid, data in tx:
+                board_bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
+            plant.step_1ms()
+            rx = []
+            while (m := board_bus.recv(0.0)) is not None:
+                rx.append((m.arbitration_id, bytes(m.data)))
+            t.put_rx(rx)
+            t.w64("bench_time_us", k * 1000)
+            state = STATE_NAMES[t.call("bench_state")[0]]
+            if k < args.verify:
+                n, hooked, skipped = t.verify_call("bench_tick")
+                verified.append((n, hooked, skipped))
+            else:
+                _, n = t.call("bench_tick")
+            per_state[state].append(n)
+            if n > worst[0]:
+                worst = (n, k, state)
+            tx = t.get_tx()
+            if state == "TRACKING":
+                for fid, data in tx:
+                    if fid == telemetry.frame_id:
+                        sig = telemetry.decode(data)
+                        err_m.append((sig["Err_X"] ** 2 + sig["Err_Y"] ** 2) ** 0.5)
+    finally:
+        board_bus.shutdown()
+        plant_bus.shutdown()
+    wall = time.perf_counter() - wall0
+    final_state = STATE_NAMES[t.call("bench_state")[0]]
+    fault = t.call("bench_fault")[0]
+
+    print(
+        f"bench: {elf.relative_to(REPO) if elf.is_relative_to(REPO) else elf} ({args.variant}), "
+        f"{args.ticks} ticks, q0 = {tuple(args.q0)} rad, {wall:.1f} s wall"
+    )
+    skipped = sum(v[2] for v in verified)
+    print(
+        f"  block counting checked against a per-instruction hook on {len(verified)} ticks "
+        f"(the hook missed {skipped}: condition-failed IT and FPU instructions)"
+    )
+    print(f"  {'state':<12}{'ticks':>7}{'min':>8}{'mean':>8}{'max':>8}   max us @168 MHz, 1.0..1.5 cyc/insn")
+    for name in STATE_NAMES:
+        v = per_state.get(name)
+        if not v:
+            continue
+        mx = max(v)
+        print(
+            f"  {name:<12}{len(v):>7}{min(v):>8}{statistics.fmean(v):>8.0f}{mx:>8}   "
+            f"{mx / HCLK_HZ * 1e6:6.1f} .. {1.5 * mx / HCLK_HZ * 1e6:6.1f}"
+        )
+    print(
+        f"  worst tick: {worst[0]} instructions at tick {worst[1]} ({worst[2]}); "
+        f"final state {final_state}, fault {fault}"
+    )
+    if err_m:
+        last = err_m[len(err_m) // 2 :]
+        print(
+            f"  tracking |X - X_d| from Board_Telemetry: max {1e3 * max(err_m):.2f} mm, "
+            f"second half max {1e3 * max(last):.2f} mm (sanity check of the emulated arithmetic)"
+        )
+    if fault != 0 or final_state not in ("TRACKING", "STOPPED"):
+        print(
+            "  the closed loop did not reach TRACKING without a fault: the counts above do not cover tracking"
+        )
+        return 1
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,351 @@
+"""Analyse a recorded CAN trace: the SIL's tracking metrics, the measured bus load, the gaps.
+
+``python -m host.analyze TRACE [--json] [--scenario NAME] [--window S]`` (console script
+``nsm-analyze``). TRACE is a candump ``.log``, ``.asc``, ``.blf``, ``.trc`` or
+``.csv`` (optionally ``.gz``); other formats: ``python -m can.logconvert IN OUT.log``.
+
+- Metrics: :func:`host.metrics.tracking_metrics` (the one definition the SIL
+  uses) on the trace's arrays (:func:`host.trace.metric_arrays`): ``X`` from
+  the encoder frames (nominal forward kinematics), ``X_d`` the circle from the
+  tracking start found in Board_Status / Board_Telemetry, torques the
+  Set_Input_Torque commands in force. Plus the board's own view
+  (``fw_rms_window_mm``: RMS of Board_Telemetry's ``|Err|`` over the window).
+  The physical parameters (perfect-tracker torque) and the window come from
+  ``--scenario``, else from a ``metrics.json`` next to the trace (a SIL or
+  HIL output folder), else from the scenario defaults (horizontal plane, no
+  payload, window 1 s).
+- Bus load per id and in total, worst-case bit stuffing
+  (:func:`host.metrics.frame_bits`), over the whole trace and over the
+  tracking phase (the steady state the 60 % budget of docs/protocol.md is
+  about), and the busiest millisecond.
+- Gaps (:func:`host.trace.find_gaps`), unknown ids and malformed frames.
+
+Exit status: 0; 1 if the load exceeds the budget or a scenario threshold fails
+(``--scenario`` / metrics.json with thresholds); 2 for an unusable trace.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from host import metrics as M
+from host import trace as T
+from sim import protocol as P
+from sim.model import ArmParams
+
+#: Bus-load budget (docs/protocol.md).
+BUDGET: float = 0.60
+#: Messages the metrics need.
+REQUIRED = ("Axis1_Get_Encoder_Estimates", "Axis2_Get_Encoder_Estimates", "Board_Status")
+
+
+def _clean(o: Any) -> Any:
+    """JSON-ready: NaN / inf -> None, numpy scalars -> Python."""
+    if isinstance(o, dict):
+        return {str(k): _clean(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_clean(v) for v in o]
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, float | np.floating):
+        f = float(o)
+        return f if math.isfinite(f) else None
+    return o
+
+
+# --------------------------------------------------------------------------- scenario / parameters
+
+
+def default_scenario() -> Any:
+    """The scenario defaults (host.scenario's SCHEMA): horizontal plane, no payload, window 1 s."""
+    from host import scenario as S
+
+    return S.validate({"description": "scenario defaults (no scenario given)"}, name="defaults")
+
+
+def scenario_for_trace(trace_path: Path, name: str | None = None) -> tuple[Any, str]:
+    """The scenario to analyse ``trace_path`` with, and where it came from.
+
+    ``name`` (a scenario name or .toml) wins; else ``metrics.json`` beside the
+    trace (its ``scenario.source`` / ``name`` and ``overrides``); else the defaults.
+    """
+    from host import scenario as S
+
+    if name:
+        return S.load(name), f"--scenario {name}"
+    mj = trace_path.parent / "metrics.json"
+    if mj.is_file():
+        try:
+            doc = json.loads(mj.read_text())
+            sc = doc.get("scenario") or {}
+            src = sc.get("source") or sc.get("name")
+            if src:
+                return S.load(src, sc.get("overrides") or []), f"{mj} ({sc.get('name')})"
+        except (ValueError, OSError, S.ScenarioError) as e:
+            return default_scenario(), f"defaults ({mj} unusable: {e})"
+    return default_scenario(), "defaults"
+
+
+# --------------------------------------------------------------------------- bus load
+
+
+def bus_load_table(
+    ids: Sequence[int] | np.ndarray,
+    dlcs: Sequence[int] | np.ndarray,
+    duration_s: float,
+    bitrate_bit_s: float = M.BITRATE_BIT_S,
+) -> dict[str, Any]:
+    """Per-id and total load of frames seen over ``duration_s``: frames/s, worst-case bits/s, share.
+
+    Bits per frame: :func:`host.metrics.frame_bits` (``47 + 8 n + floor((34 + 8 n - 1) / 4)``).
+    """
+    ida = np.asarray(ids, dtype=np.int64)
+    dla = np.asarray(dlcs, dtype=np.int64)
+    db = P.load_db()
+    names = {m.frame_id: m.name for m in db.messages}
+    rows: list[dict[str, Any]] = []
+    total_frames = 0
+    total_bits = 0
+    if duration_s <= 0 or ida.size == 0:
+        return {"duration_s": duration_s, "rows": [], "frames": 0, "frames_per_s": 0.0, "bits_per_s": 0.0,
+                "load": 0.0, "load_pct": 0.0}
+    bits = M.frame_bits(dla)
+    for fid in np.unique(ida):
+        sel = ida == fid
+        n = int(sel.sum())
+        b = int(np.sum(bits[sel]))
+        dl = np.unique(dla[sel])
+        total_frames += n
+        total_bits += b
+        rows.append({
+            "id": f"0x{int(fid):03x}",
+            "name": names.get(int(fid), "(unknown)"),
+            "frames": n,
+            "dlc": int(dl[0]) if dl.size == 1 else [int(x) for x in dl],
+            "frames_per_s": n / duration_s,
+            "bits_per_frame": int(b // n) if dl.size == 1 else b / n,
+            "bits_per_s": b / duration_s,
+            "load_pct": 100.0 * b / duration_s / bitrate_bit_s,
+        })
+    return {
+        "duration_s": duration_s,
+        "rows": rows,
+        "frames": total_frames,
+        "frames_per_s": total_frames / duration_s,
+        "bits_per_s": total_bits / duration_s,
+        "load": total_bits / duration_s / bitrate_bit_s,
+        "load_pct": 100.0 * total_bits / duration_s / bitrate_bit_s,
+    }
+
+
+def peak_ms_bits(t_s: np.ndarray, dlcs: np.ndarray, window_s: float = 1e-3) -> tuple[int, float]:
+    """Largest worst-case bit count in one ``window_s`` bin (bins from the first frame): ``(bits, t_bin)``."""
+    if t_s.size == 0:
+        return 0, 0.0
+    k = np.floor((t_s - t_s[0]) / window_s + 1e-6).astype(np.int64)
+    per = np.bincount(k, weights=M.frame_bits(dlcs).astype(float))
+    i = int(np.argmax(per))
+    return int(per[i]), float(t_s[0] + i * window_s)
+
+
+# --------------------------------------------------------------------------- metrics
+
+
+def trace_metrics(
+    td: T.TraceData,
+    params: ArmParams,
+    window_s: float = M.WINDOW_S,
+    elbow: int | None = None,
+    path: M.CirclePath = M.PAPER_CIRCLE,
+) -> tuple[dict[str, Any], T.TrackingPhase | None]:
+    """:func:`host.metrics.tracking_metrics` of a trace, plus the SIL's extra keys
+    (``fw_rms_window_mm``, ``final_state``, ``final_fault``, ``reached_tracking``)."""
+    phase = T.tracking_phase(td, path)
+    t, q, tau, xd, mask = T.metric_arrays(td, phase, path)
+    dur = td.duration_s + td.encoder_period_s() if td.enc_t_s[0].size else td.duration_s
+    overruns = int(td.status_overruns.max()) if td.status_overruns.size else 0
+    m = M.tracking_metrics(t, q, tau, xd, mask, params=params, path=path, window_s=window_s, elbow=elbow,
+                           overruns=overruns, frame_dlcs=td.all_dlc, bus_duration_s=dur)
+    m["fw_rms_window_mm"] = None
+    if phase is not None and td.telem_t_s.size:
+        sel = phase.mask(td.telem_t_s) & (td.telem_t_s - phase.start_s >= window_s - 1e-9)
+        if sel.any():
+            m["fw_rms_window_mm"] = M.rms(np.hypot(td.err_m[sel, 0], td.err_m[sel, 1])) * 1e3
+    st, fault = td.final_state()
+    m["final_state"] = st
+    m["final_fault"] = fault
+    m["reached_tracking"] = bool(mask.any())
+    if mask.any() and np.isnan(tau[mask]).any():
+        m["torque_gaps_in_tracking"] = int(np.isnan(tau[mask]).any(axis=1).sum())
+    return m, phase
+
+
+def analyze(
+    td: T.TraceData,
+    scn: Any = None,
+    window_s: float | None = None,
+    scenario_source: str = "",
+) -> dict[str, Any]:
+    """Everything ``nsm-analyze`` prints, as one JSON-ready dict."""
+    from host import lockstep as L
+
+    td.require(REQUIRED, "the tracking metrics")
+    scn = scn if scn is not None else default_scenario()
+    params = L.arm_params(scn)
+    w = float(window_s if window_s is not None else scn.values["run"]["window_s"])
+    m, phase = trace_metrics(td, params, w, L.elbow_sign(scn))
+    dur = td.duration_s + td.encoder_period_s()
+    whole = bus_load_table(td.all_id, td.all_dlc, dur)
+    steady = None
+    if phase is not None:
+        sel = phase.mask(td.all_t_s, tol_s=0.0)
+        span = min(phase.end_s, td.all_t_s[-1] + td.encoder_period_s()) - phase.start_s
+        if span > 0.05:
+            steady = bus_load_table(td.all_id[sel], td.all_dlc[sel], span)
+            steady["window"] = "tracking"
+    peak_bits, peak_t = peak_ms_bits(td.all_t_s, td.all_dlc)
+    ref = steady if steady is not None else whole
+    checks = []
+    if scn is not None and scn.name != "defaults":
+        checks = L.check_thresholds(scn, m)
+    checks.append({"name": "bus_load", "value": ref["load"], "limit": BUDGET, "ok": ref["load"] <= BUDGET})
+    doc = {
+        "trace": td.source,
+        "t0_s": td.t0_s,
+        "duration_s": td.duration_s,
+        "scenario": scn.name,
+        "scenario_source": scenario_source,
+        "frames": T.summary(td),
+        "tracking_phase": phase.as_dict() if phase is not None else None,
+        "metrics": m,
+        "bus": {
+            "bitrate_bit_s": M.BITRATE_BIT_S,
+            "budget": BUDGET,
+            "whole_trace": whole,
+            "tracking": steady,
+            "peak_1ms_bits": peak_bits,
+            "peak_1ms_at_s": peak_t,
+            "within_budget": ref["load"] <= BUDGET,
+        },
+        "gaps": [g.as_dict() for g in td.gaps],
+        "unknown_ids": {f"0x{k & 0x1FFFFFFF:x}": v for k, v in sorted(td.unknown_ids.items())},
+        "malformed": dict(td.malformed),
+        "checks": checks,
+        "passed": all(c["ok"] for c in checks),
+    }
+    return _clean(doc)
+
+
+# --------------------------------------------------------------------------- text output
+
+
+def _fmt(v: Any, nd: int = 3) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return str(v)
+    if isinstance(v, float):
+        return f"{v:.{nd}f}"
+    if isinstance(v, list):
+        return "[" + ", ".join(_fmt(x, nd) for x in v) + "]"
+    return str(v)
+
+
+def format_report(doc: dict[str, Any]) -> str:
+    """Human-readable report of :func:`analyze`'s dict."""
+    lines = []
+    fr = doc["frames"]
+    lines.append(f"trace     {doc['trace']}  ({fr['frames']} frames, {doc['duration_s']:.3f} s)")
+    lines.append(f"scenario  {doc['scenario']}  ({doc['scenario_source'] or 'given'})")
+    ph = doc["tracking_phase"]
+    if ph:
+        lines.append(f"tracking  from {ph['start_s']:.4f} s ({ph['source']}) to {ph['end_s']:.4f} s"
+                     f" ({ph['end_state'] or 'end of trace'})")
+    else:
+        lines.append("tracking  never (no Board_Status with state TRACKING)")
+    m = doc["metrics"]
+    lines.append("metrics (host/metrics.py; X from the encoder frames, nominal kinematics):")
+    for k in ("rms_track_mm", "rms_window_mm", "max_window_mm", "settle_1mm_s", "fw_rms_window_mm",
+              "peak_torque_Nm", "tv_per_s_Nm_s", "tv_perfect_per_s_Nm_s", "tv_ratio", "overruns",
+              "final_state", "final_fault", "reached_tracking", "torque_gaps_in_tracking"):
+        if k in m:
+            lines.append(f"  {k:24s} {_fmt(m[k])}")
+    bus = doc["bus"]
+    for key, title in (("whole_trace", "whole trace"), ("tracking", "tracking phase")):
+        b = bus[key]
+        if not b:
+            continue
+        lines.append(f"bus load, {title} ({b['duration_s']:.3f} s), worst-case stuffing, "
+                     f"{bus['bitrate_bit_s'] / 1e6:g} Mbit/s:")
+        lines.append(f"  {'id':6s} {'message':28s} {'frames':>8s} {'dlc':>3s} {'frames/s':>9s} {'bits':>5s}"
+                     f" {'bits/s':>9s} {'load':>7s}")
+        for r in b["rows"]:
+            lines.append(f"  {r['id']:6s} {r['name']:28s} {r['frames']:8d} {_fmt(r['dlc']):>3s} "
+                         f"{r['frames_per_s']:9.1f} {_fmt(r['bits_per_frame'], 0):>5s} {r['bits_per_s']:9.0f} "
+                         f"{r['load_pct']:6.2f}%")
+        lines.append(f"  {'total':35s} {b['frames']:8d}     {b['frames_per_s']:9.1f}       "
+                     f"{b['bits_per_s']:9.0f} {b['load_pct']:6.2f}%")
+    verdict = "within" if bus["within_budget"] else "OVER"
+    lines.append(f"  budget {bus['budget'] * 100:.0f} %: {verdict} "
+                 f"({'tracking phase' if bus['tracking'] else 'whole trace'}); busiest 1 ms: "
+                 f"{bus['peak_1ms_bits']} bits at {bus['peak_1ms_at_s']:.3f} s")
+    gaps = doc["gaps"]
+    lines.append(f"gaps (a stream missing > {T.GAP_FACTOR:g} periods): {len(gaps) or 'none'}")
+    for g in gaps[:20]:
+        lines.append(f"  {g['stream']}: {g['kind']} {g['start_s']:.4f} .. {g['end_s']:.4f} s "
+                     f"({g['duration_s'] * 1e3:.1f} ms, ~{g['missing_frames']} frames)")
+    if len(gaps) > 20:
+        lines.append(f"  ... {len(gaps) - 20} more (--json lists all)")
+    if doc["unknown_ids"]:
+        lines.append(f"unknown ids (skipped): {doc['unknown_ids']}")
+    if doc["malformed"]:
+        lines.append(f"malformed frames (DLC not the DBC's; skipped): {doc['malformed']}")
+    for c in doc["checks"]:
+        lines.append(f"check {c['name']:18s} {'ok  ' if c['ok'] else 'FAIL'} value {_fmt(c['value'])} "
+                     f"limit {_fmt(c['limit'])}")
+    return "\n".join(lines)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="nsm-analyze",
+        description="Tracking metrics (as the SIL computes them), measured bus load per id and gaps of a "
+        "recorded CAN trace. Formats: " + ", ".join(T.SUPPORTED_FORMATS) + " (also .gz); convert others "
+        "with `python -m can.logconvert IN OUT.log`.",
+    )
+    ap.add_argument("trace", help="trace file (candump .log, .asc, .blf, ...)")
+    ap.add_argument("--json", action="store_true", help="print the report as JSON (diffable between runs)")
+    ap.add_argument("--scenario", help="scenario name or .toml for the arm parameters, window and thresholds "
+                    "(default: metrics.json next to the trace, else the scenario defaults)")
+    ap.add_argument("--window", type=float, help="metric window start, s of tracking (default: the scenario's)")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
+    from host import scenario as S
+
+    try:
+        td = T.read_trace(a.trace)
+        scn, src = scenario_for_trace(Path(a.trace), a.scenario)
+        doc = analyze(td, scn, a.window, src)
+    except (T.TraceError, S.ScenarioError) as e:
+        print(f"nsm-analyze: error: {e}", file=sys.stderr)
+        return 2
+    if a.json:
+        print(json.dumps(doc, indent=2))
+    else:
+        print(format_report(doc))
+    return 0 if doc["passed"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

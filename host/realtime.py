@@ -1,0 +1,366 @@
+"""Two-process real-time SIL: the Linux firmware executable and the plant, over a real transport.
+
+``nsm_linux`` (firmware/ports/linux, ``make ports-host``) runs the unmodified
+firmware application on a 1 kHz POSIX timer and talks CAN through
+
+- ``slcan-pty``: it poses as a Lawicel SLCAN USB-CAN adapter on a new
+  pseudo-terminal and prints ``SLCAN_PTY=/dev/pts/N``; the plant's drives use
+  python-can's ``slcan`` interface on that path (works on this kernel);
+- ``vcan``: a raw SocketCAN socket on ``vcan0``; the drives use python-can's
+  ``socketcan`` interface (needs a kernel with CAN: ``modprobe vcan``).
+
+The plant (:class:`sim.plant.Plant`) runs in real time at 1 kHz
+(:func:`sim.plant.run_realtime`) in this process. Both sides keep their own
+clocks, so, unlike the lockstep SIL, a run is not reproducible: it shows the
+system under wall-clock timing (jitter, late ticks). After the run the
+executable is stopped with SIGINT (it estops the drives and exits), and its
+``--stats-json`` gives the tick wake-up latency (p99.9) and missed ticks.
+
+The tracking error: the firmware's tracking start is known only from its
+Board_Status frames (every 10 ms), so the start of the desired path is fitted
+to the controller's own Delta X (Board_Telemetry): ``X_d = X_true - Delta X``
+has the circle's phase ``omega (t - t0)``; ``t0`` is the circular mean.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import select
+import signal
+import socket
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+
+from host import metrics as M
+from host.lockstep import OUT_ROOT, REPO_ROOT, arm_params, drive_configs, elbow_sign, start_pose
+from host.scenario import Scenario
+from host.sil_lib import FAULTS, STATE_TRACKING, STATES
+from host.trace import TRACE_CHANNEL, TraceWriter, decode_frames
+from sim.plant import Plant, RealtimeStats, run_realtime as plant_run_realtime
+
+TRANSPORTS = ("slcan-pty", "vcan")
+#: Faults that come from wall-clock timing (a loaded machine), not from the control loop.
+TIMING_FAULTS = ("TICK_OVERRUN", "FEEDBACK_TIMEOUT")
+
+
+class RealtimeError(RuntimeError):
+    """The executable is missing, did not start, or the transport is unavailable."""
+
+
+def vcan_available(iface: str = "vcan0") -> tuple[bool, str]:
+    """(True, "") if SocketCAN works and ``iface`` exists, else (False, reason)."""
+    af_can = getattr(socket, "AF_CAN", None)
+    if af_can is None:
+        return False, "Python has no socket.AF_CAN"
+    try:
+        s = socket.socket(af_can, socket.SOCK_RAW, socket.CAN_RAW)
+        s.close()
+    except OSError as e:
+        return False, f"kernel without SocketCAN (AF_CAN): {e.strerror or e}"
+    if not Path(f"/sys/class/net/{iface}").exists():
+        return False, (f"{iface} does not exist (sudo modprobe vcan && sudo ip link add dev {iface} type vcan "
+                       f"&& sudo ip link set up {iface})")
+    return True, ""
+
+
+def executable(variant: str, exe: str | None = None) -> Path:
+    """Path of ``nsm_linux`` for ``variant``; raises :class:`RealtimeError` if missing."""
+    p = Path(exe) if exe else REPO_ROOT / "build" / f"linux-{variant}" / "nsm_linux"
+    if not p.exists():
+        raise RealtimeError(f"{p} not found: build it with `make ports-host`")
+    return p
+
+
+class TapBus:
+    """Wraps a python-can bus for the drives: records every frame they read or send (the trace)."""
+
+    def __init__(self, bus: can.BusABC, writer: TraceWriter, clock: Any) -> None:
+        self.bus = bus
+        self.writer = writer
+        self.clock = clock  # () -> simulated time of the plant [s]
+        self.board_frames: list[tuple[float, can.Message]] = []
+        #: the pyserial port under python-can's slcan bus (None for other interfaces)
+        self.serial = getattr(bus, "serialPortOrig", None)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        m = self.bus.recv(timeout)
+        if m is None and self.serial is not None:
+            # python-can's slcan returns None for the adapter's transmit acknowledgements ("z\r"), so
+            # a poll loop "until None" would stop early and let frames pile up: read past them.
+            for _ in range(64):
+                if not self.serial.in_waiting:
+                    break
+                m = self.bus.recv(0.0)
+                if m is not None:
+                    break
+        if m is not None:
+            t_sim = self.clock()
+            self.board_frames.append((t_sim, m))
+            m.channel = TRACE_CHANNEL
+            self.writer._buf.append(m)
+        return m
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.bus.send(msg, timeout)
+        c = can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id, is_extended_id=False,
+                        dlc=msg.dlc, data=msg.data, is_rx=False, channel=TRACE_CHANNEL,
+                        is_remote_frame=msg.is_remote_frame)
+        self.writer._buf.append(c)
+
+
+@dataclass
+class RealtimeReport:
+    """Outcome of :func:`run_realtime`."""
+
+    scenario: Scenario
+    variant: str
+    transport: str
+    duration_s: float
+    exit_code: int | None
+    stats: dict[str, Any]
+    plant_stats: RealtimeStats
+    metrics: dict[str, Any]
+    checks: list[dict[str, Any]]
+    out_dir: Path
+    files: list[Path] = field(default_factory=list)
+    stderr: str = ""
+
+    @property
+    def passed(self) -> bool:
+        return all(c["ok"] for c in self.checks)
+
+
+def _start(cmd: list[str], key: str, timeout_s: float = 5.0) -> tuple[subprocess.Popen[str], str]:
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert proc.stdout is not None
+    if not key:
+        return proc, ""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        r, _, _ = select.select([proc.stdout], [], [], 0.1)
+        if r:
+            line = proc.stdout.readline().strip()
+            if line.startswith(key):
+                return proc, line[len(key):]
+            if not line and proc.poll() is not None:
+                break
+        elif proc.poll() is not None:
+            break
+    proc.kill()
+    _, err = proc.communicate(timeout=5)
+    raise RealtimeError(f"{cmd[0]} did not announce {key}... (exit {proc.returncode}): {err.strip()}")
+
+
+def _stop(proc: subprocess.Popen[str], timeout_s: float = 5.0) -> tuple[int | None, str]:
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        _, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        _, err = proc.communicate(timeout=5)
+    return proc.returncode, err
+
+
+def fit_tracking_start(t_s: np.ndarray, x_true_m: np.ndarray, err_m: np.ndarray, t_first: float,
+                       path: M.CirclePath = M.PAPER_CIRCLE) -> float:
+    """Start time of the desired circle from the controller's Delta X: circular mean of ``t - phase/omega``.
+
+    ``t_s``, ``x_true_m`` (n, 2), ``err_m`` (n, 2): telemetry samples in the tracking phase; the result
+    is the candidate nearest to ``t_first`` (the first Board_Status in TRACKING).
+    """
+    xd = x_true_m - err_m
+    ph = np.arctan2(xd[:, 1] - path.centre_m[1], xd[:, 0] - path.centre_m[0]) - path.phase0_rad
+    w = 2.0 * math.pi / path.period_s
+    t0 = t_s - ph / w  # each modulo the period
+    ang = 2.0 * math.pi * t0 / path.period_s
+    mean = math.atan2(float(np.mean(np.sin(ang))), float(np.mean(np.cos(ang))))
+    base = mean / (2.0 * math.pi) * path.period_s
+    k = round((t_first - base) / path.period_s)
+    return base + k * path.period_s
+
+
+def run_realtime(
+    scn: Scenario,
+    variant: str = "float",
+    transport: str = "slcan-pty",
+    duration_s: float = 10.0,
+    out_dir: Path | None = None,
+    exe: str | None = None,
+    trace: bool = True,
+    rms_limit_mm: float = 5.0,
+    allow_timing_faults: bool = False,
+) -> RealtimeReport:
+    """Run ``scn`` in real time for ``duration_s`` (plant time) against ``nsm_linux``.
+
+    Checks (generous: wall-clock timing on a shared machine): TRACKING reached, no fault before the
+    stop, true RMS error over the window <= ``rms_limit_mm``, clean exit of the executable.
+    With ``allow_timing_faults`` a fault of :data:`TIMING_FAULTS` (the machine was too loaded to keep
+    1 kHz) after TRACKING was reached is accepted; the error is then taken until the fault.
+    """
+    if transport not in TRANSPORTS:
+        raise RealtimeError(f"unknown transport {transport!r} ({', '.join(TRANSPORTS)})")
+    exe_path = executable(variant, exe)
+    if transport == "vcan":
+        ok, why = vcan_available()
+        if not ok:
+            raise RealtimeError(f"vcan0 not available: {why}")
+    if out_dir is None:
+        out_dir = OUT_ROOT / f"{scn.name}-realtime{'' if variant == 'float' else '-' + variant}"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    stats_path = out_dir / "nsm_linux-stats.json"
+    if stats_path.exists():
+        stats_path.unlink()
+    cmd = [str(exe_path), "--can", "slcan-pty" if transport == "slcan-pty" else "socketcan:vcan0",
+           "--stats-json", str(stats_path), "--quiet", "--duration", f"{duration_s + 30.0:g}"]
+    for k, v in scn.firmware_params():
+        cmd += ["--param", f"{k}={v!r}"]
+    key = "SLCAN_PTY=" if transport == "slcan-pty" else ""
+    proc, channel = _start(cmd, key)
+    bus: can.BusABC | None = None
+    writer = TraceWriter(out_dir / "trace.log" if trace else None, chunk=10**9)
+    try:
+        if transport == "slcan-pty":
+            # timeout=0: non-blocking reads (python-can's default 1 ms would stall every drive poll)
+            bus = can.Bus(interface="slcan", channel=channel, bitrate=1_000_000, sleep_after_open=0, timeout=0)
+        else:
+            bus = can.Bus(interface="socketcan", channel="vcan0", receive_own_messages=False)
+        params = arm_params(scn)
+        plant_box: list[Plant] = []
+        tap = TapBus(bus, writer, lambda: plant_box[0].t_s)
+        plant = Plant(tap, params, q0_rad=start_pose(scn, params), drive_configs=drive_configs(scn))  # type: ignore[arg-type]
+        plant_box.append(plant)
+        rows: list[tuple[float, float, float, float, float, float, float]] = []
+        tau = plant.drives.torque_Nm
+
+        def on_tick(p: Plant) -> None:
+            # state after the step (time t_s) and the torque applied during it
+            q1, q2, w1, w2 = p.arm.state()
+            rows.append((p.t_s, q1, q2, w1, w2, p.tau_Nm[0], p.tau_Nm[1]))
+
+        q1, q2, w1, w2 = plant.arm.state()
+        rows.append((0.0, q1, q2, w1, w2, tau[0], tau[1]))
+        pstats = plant_run_realtime(plant, duration_s, on_tick=on_tick)
+    finally:
+        code, err = _stop(proc)
+        if bus is not None:
+            try:
+                bus.shutdown()
+            except (can.CanError, OSError):
+                pass  # the pty vanished with the executable
+        writer.close()
+    stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
+    m = _metrics(scn, rows, tap.board_frames, duration_s)
+    m["plant_late_ticks"] = pstats.late_ticks
+    m["plant_resyncs"] = pstats.resyncs
+    m["plant_p99_lateness_us"] = pstats.p99_lateness_s * 1e6
+    lat = stats.get("latency_us", {})
+    m["fw_jitter_p999_us"] = lat.get("p99_9")
+    m["fw_jitter_max_us"] = lat.get("max")
+    m["fw_missed_ticks"] = stats.get("missed_ticks")
+    m["fw_overruns"] = stats.get("app", {}).get("overruns")
+    m["fw_exit_code"] = code
+    th = {"rms_window_mm": rms_limit_mm}
+    checks = [
+        {"name": "reached_tracking", "value": m["reached_tracking"], "limit": True, "ok": m["reached_tracking"]},
+        {"name": "no_fault_before_stop", "value": m["fault_before_stop"],
+         "limit": "NONE" + (" (or a timing fault)" if allow_timing_faults else ""),
+         "ok": m["fault_before_stop"] == "NONE"
+         or (allow_timing_faults and m["fault_before_stop"] in TIMING_FAULTS and m["reached_tracking"])},
+        {"name": "rms_window_mm", "value": m.get("rms_window_mm"), "limit": th["rms_window_mm"],
+         "ok": m.get("rms_window_mm") is not None and m["rms_window_mm"] <= th["rms_window_mm"]},
+        {"name": "fw_exit_code", "value": code, "limit": 0, "ok": code == 0},
+    ]
+    rep = RealtimeReport(scenario=scn, variant=variant, transport=transport, duration_s=duration_s,
+                         exit_code=code, stats=stats, plant_stats=pstats, metrics=m, checks=checks,
+                         out_dir=out_dir, stderr=err)
+    doc = {"scenario": scn.as_dict(), "variant": variant, "transport": transport, "duration_s": duration_s,
+           "metrics": m, "checks": checks, "passed": rep.passed, "nsm_linux_stats": stats,
+           "command": cmd}
+    (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
+    rep.files = [out_dir / "metrics.json", stats_path] + ([out_dir / "trace.log"] if trace else [])
+    return rep
+
+
+def _metrics(scn: Scenario, rows: list[tuple[float, ...]], board: list[tuple[float, can.Message]],
+             duration_s: float) -> dict[str, Any]:
+    params = arm_params(scn)
+    arr = np.array(rows, dtype=float)
+    t, q, tau = arr[:, 0], arr[:, 1:3], arr[:, 5:7]
+    # the torque in row k was applied during the step that ended at t_k: shift to "applied from t_k"
+    tau_from = np.vstack((tau[1:], tau[-1:]))
+    td = decode_frames(m for _, m in board)
+    # simulated time at which the drives read each board frame
+    t_st = np.array([ts for ts, m in board if m.arbitration_id == 0x201 and m.dlc == 8])
+    t_tm = np.array([ts for ts, m in board if m.arbitration_id == 0x202 and m.dlc == 8])
+    out: dict[str, Any] = {}
+    states = td.status_state
+    tracking_idx = np.nonzero(states == STATE_TRACKING)[0]
+    fault_idx = np.nonzero(states == 6)[0]
+    out["states_seen"] = sorted({STATES.get(int(s), str(s)) for s in states})
+    out["fault_before_stop"] = FAULTS.get(int(td.status_fault[fault_idx[0]]), "?") if fault_idx.size else "NONE"
+    out["reached_tracking"] = bool(tracking_idx.size)
+    out["board_status_frames"] = int(states.size)
+    out["telemetry_frames"] = int(td.telem_t_s.size)
+    if not tracking_idx.size or t_tm.size == 0:
+        out.update(rms_window_mm=None, max_window_mm=None)
+        return out
+    t_first = float(t_st[tracking_idx[0]])
+    last_tr = float(t_st[tracking_idx[-1]])
+    sel = (t_tm >= t_first) & (t_tm <= last_tr)
+    if not sel.any():
+        out.update(rms_window_mm=None, max_window_mm=None)
+        return out
+    x_true = M.ee_position(np.column_stack([np.interp(t_tm[sel], t, q[:, j]) for j in range(2)]), params)
+    t0 = fit_tracking_start(t_tm[sel], x_true, td.err_m[sel], t_first)
+    out["tracking_start_fit_s"] = t0
+    out["tracking_start_status_s"] = t_first
+    mask = (t >= t0) & (t <= last_tr)
+    xd = np.full((t.size, 2), np.nan)
+    xd[mask] = M.PAPER_CIRCLE.eval(t[mask] - t0)[0]
+    m = M.tracking_metrics(t, q, tau_from, xd, mask, params=params, window_s=scn.values["run"]["window_s"],
+                           elbow=elbow_sign(scn), frame_dlcs=td.all_dlc, bus_duration_s=duration_s)
+    out.update(m)
+    tr = t_tm[sel] - t0
+    win = tr >= scn.values["run"]["window_s"]
+    e = np.hypot(td.err_m[sel][:, 0], td.err_m[sel][:, 1])
+    out["fw_rms_window_mm"] = M.rms(e[win]) * 1e3 if win.any() else None
+    return out
+
+
+def format_report(rep: RealtimeReport) -> str:
+    """A few lines for the terminal."""
+    m = rep.metrics
+
+    def f(v: Any, nd: int = 3) -> str:
+        if v is None:
+            return "-"
+        if isinstance(v, list):
+            return "/".join(f(x, nd) for x in v)
+        return f"{v:.{nd}f}" if isinstance(v, float) else str(v)
+
+    lines = [
+        f"{rep.scenario.name} real time over {rep.transport} ({rep.variant}), {rep.duration_s:g} s:",
+        f"  states {', '.join(m.get('states_seen', []))}; fault before stop {m.get('fault_before_stop')}",
+        f"  true error RMS t>=1s {f(m.get('rms_window_mm'))} mm, max {f(m.get('max_window_mm'))} mm "
+        f"(controller's own: {f(m.get('fw_rms_window_mm'))} mm); TV/s {f(m.get('tv_per_s_Nm_s'), 0)} N m/s",
+        f"  nsm_linux: tick wake-up jitter p99.9 {f(m.get('fw_jitter_p999_us'), 1)} us, max "
+        f"{f(m.get('fw_jitter_max_us'), 1)} us, missed ticks {m.get('fw_missed_ticks')}, overruns "
+        f"{m.get('fw_overruns')}, exit {rep.exit_code}",
+        f"  plant: late ticks (> 0.5 ms) {m.get('plant_late_ticks')}, p99 lateness "
+        f"{f(m.get('plant_p99_lateness_us'), 0)} us, resyncs {m.get('plant_resyncs')}",
+    ]
+    for c in rep.checks:
+        lines.append(f"  {'ok  ' if c['ok'] else 'FAIL'} {c['name']}: {f(c['value'])} (limit {c['limit']})")
+    lines.append(f"outputs in {rep.out_dir}/: " + ", ".join(p.name for p in rep.files))
+    lines.append("PASS" if rep.passed else "FAIL")
+    return "\n".join(lines)
+
+

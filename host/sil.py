@@ -1,0 +1,247 @@
+"""Command line of the software-in-the-loop: ``build/venv/bin/python -m host.sil`` (``nsm-sil``).
+
+Commands::
+
+    run SCENARIO [--variant float|fixed] [--set k=v ...] [--out DIR] [--no-plots] [--no-trace]
+    compare [--variant float|fixed|both] [--set k=v ...] [--no-plots] [--out DIR]
+    list
+    params [--variant float|fixed]
+    realtime SCENARIO [--transport slcan-pty|vcan] [--duration S] [--variant ...] [--set k=v ...] [--out DIR]
+
+Exit status: 0 all thresholds passed, 1 a threshold failed, 2 a usage, scenario or library error.
+See docs/sil.md.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from host import scenario as S
+from host.progress import Progress
+from host.sil_lib import SilLib, SilLibraryError
+
+#: The comparison of ``compare`` (the main job, ``make sil``): the paper's 90% experiment (5 cm off
+#: the path) under the tuned preset with NSMC and each baseline, and the paper's own Table 2 gains,
+#: in both directions of the uncertainty.
+COMPARE: tuple[tuple[str, str], ...] = (
+    ("NSMC tuned", "tuned-90-minus"),
+    ("adaptive (Thm 1) tuned", "tuned-90-minus-adaptive"),
+    ("PD tuned", "tuned-90-minus-pd"),
+    ("JT-PD tuned", "tuned-90-minus-jtpd"),
+    ("NSMC paper Table 2 B", "paper-90-B"),
+    ("NSMC tuned", "tuned-90-plus"),
+    ("adaptive (Thm 1) tuned", "tuned-90-plus-adaptive"),
+    ("PD tuned", "tuned-90-plus-pd"),
+    ("JT-PD tuned", "tuned-90-plus-jtpd"),
+    ("NSMC paper Table 2 B", "paper-90-B-plus"),
+)
+
+
+class CliError(Exception):
+    """A user-facing error: printed without a traceback, exit status 2."""
+
+
+def _lib(variant: str) -> SilLib:
+    try:
+        return SilLib(variant)
+    except SilLibraryError as e:
+        raise CliError(str(e)) from e
+
+
+def _load(name: str, overrides: Sequence[str], lib: SilLib | None) -> S.Scenario:
+    try:
+        return S.load(name, overrides, firmware_names=lib.param_names() if lib else None)
+    except S.ScenarioError as e:
+        raise CliError(str(e)) from e
+
+
+def _fmt(v: Any, nd: int = 3) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, list | tuple):
+        return "/".join(_fmt(x, nd) for x in v)
+    if isinstance(v, float):
+        if not math.isfinite(v):
+            return str(v)
+        if v != 0 and (abs(v) >= 10 ** (6 - nd) or abs(v) < 10 ** (-nd)):
+            return f"{v:.{nd - 1}g}" if abs(v) < 1 else f"{v:.0f}"
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+def _one_line(name: str, rep: Any) -> str:
+    m = rep.metrics
+    return (f"{name}: {m['final_state']}"
+            f"{'' if m['final_fault'] == 'NONE' else ' ' + m['final_fault']}, "
+            f"RMS t>=1s {_fmt(m['rms_window_mm'])} mm, max {_fmt(m['max_window_mm'])} mm, "
+            f"t<1mm {_fmt(m['settle_1mm_s'])} s, peak {_fmt(m['peak_torque_Nm'], 1)} N m, "
+            f"TV/s {_fmt(m['tv_per_s_Nm_s'], 1)} (perfect {_fmt(m['tv_perfect_per_s_Nm_s'], 2)}) N m/s, "
+            f"{rep.result.speed_ratio:.1f}x real time")
+
+
+def cmd_run(a: argparse.Namespace) -> int:
+    from host.lockstep import run_scenario
+
+    lib = _lib(a.variant)
+    scn = _load(a.scenario, a.set, lib)
+    prog = Progress(f"{scn.name} ({a.variant})")
+    try:
+        rep = run_scenario(scn, a.variant, out_dir=Path(a.out) if a.out else None, plots=not a.no_plots,
+                           trace=not a.no_trace, progress=prog, lib=lib)
+    except SilLibraryError as e:
+        raise CliError(f"{scn.source}: {e}") from e
+    print(_one_line(f"{scn.name} ({rep.result.variant})", rep))
+    for c in rep.checks:
+        print(f"  {'ok  ' if c['ok'] else 'FAIL'} {c['name']}: {_fmt(c['value'])} (limit {_fmt(c['limit'])})")
+    print(f"outputs in {rep.out_dir}/:")
+    for f in rep.files:
+        print(f"  {f}")
+    print("PASS" if rep.passed else "FAIL")
+    return 0 if rep.passed else 1
+
+
+def cmd_compare(a: argparse.Namespace) -> int:
+    from host.lockstep import run_scenario
+
+    variants = ("float", "fixed") if a.variant == "both" else (a.variant,)
+    rows = []
+    ok = True
+    for v in variants:
+        lib = _lib(v)
+        for label, name in COMPARE:
+            scn = _load(name, a.set, lib)
+            out = Path(a.out) / (name if v == "float" else f"{name}-{v}") if a.out else None
+            rep = run_scenario(scn, v, out_dir=out, plots=not a.no_plots, progress=Progress(f"{name} ({v})"),
+                               lib=lib)
+            ok = ok and rep.passed
+            rows.append((label, scn, v, rep))
+            print(_one_line(f"  {name} ({v})", rep), file=sys.stderr)
+    hdr = ("controller", "scenario", "var", "est", "RMS>=1s mm", "max mm", "t<1mm s", "peak tau Nm",
+           "TV/s Nm/s", "TV/TVmin", "pass")
+    table = []
+    for label, scn, v, rep in rows:
+        m = rep.metrics
+        state = "" if m["final_state"] in ("TRACKING", "STOPPED") else f" ({m['final_state']} {m['final_fault']})"
+        table.append((label, scn.name, v, f"{scn.est_scale:g}", _fmt(m["rms_window_mm"]), _fmt(m["max_window_mm"]),
+                      _fmt(m["settle_1mm_s"]), _fmt(m["peak_torque_Nm"], 1), _fmt(m["tv_per_s_Nm_s"], 0),
+                      _fmt(m["tv_ratio"], 0), ("yes" if rep.passed else "NO") + state))
+    widths = [max(len(r[i]) for r in [hdr, *table]) for i in range(len(hdr))]
+    line = "  ".join(h.ljust(w) for h, w in zip(hdr, widths, strict=True))
+    print(line)
+    print("-" * len(line))
+    for r in table:
+        print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
+    if rows:
+        m0 = rows[0][3].metrics
+        print(f"TV/TVmin: torque total variation per second over the perfect tracker's "
+              f"({_fmt(m0['tv_perfect_per_s_Nm_s'], 2)} N m/s), per joint; metrics: host/metrics.py")
+    print("outputs (trace.log, metrics.json, *.png):")
+    for _, scn, v, rep in rows:
+        print(f"  {rep.out_dir}/")
+    print("PASS" if ok else "FAIL: some scenario missed its thresholds (see the pass column)")
+    return 0 if ok else 1
+
+
+def cmd_list(a: argparse.Namespace) -> int:
+    names = S.scenario_names()
+    if not names:
+        print(f"no scenarios in {S.SCENARIO_DIR}")
+        return 0
+    w = max(len(n) for n in names)
+    for n in names:
+        try:
+            scn = S.load(n)
+            print(f"{n.ljust(w)}  {scn.description}")
+        except S.ScenarioError as e:
+            print(f"{n.ljust(w)}  INVALID: {e}")
+    return 0
+
+
+def cmd_params(a: argparse.Namespace) -> int:
+    lib = _lib(a.variant)
+    lib.params_reset()
+    helps = lib.param_help()
+    for name in lib.param_names():
+        print(f"{name} = {lib.param_get(name):g}  # {helps.get(name, '')}")
+    return 0
+
+
+def cmd_realtime(a: argparse.Namespace) -> int:
+    from host import realtime as RT
+
+    scn = _load(a.scenario, a.set, None)
+    try:
+        rep = RT.run_realtime(scn, variant=a.variant, transport=a.transport, duration_s=a.duration,
+                              out_dir=Path(a.out) if a.out else None, exe=a.exe)
+    except RT.RealtimeError as e:
+        raise CliError(str(e)) from e
+    print(RT.format_report(rep))
+    return 0 if rep.passed else 1
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="nsm-sil", description="Software-in-the-loop runs of the NSMC arm firmware "
+                                 "(docs/sil.md).")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+
+    def common(p: argparse.ArgumentParser, both: bool = False) -> None:
+        p.add_argument("--variant", choices=("float", "fixed", "both") if both else ("float", "fixed"),
+                       default="float", help="firmware build (default float)")
+        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a scenario key, e.g. firmware.kd1=300, drive.cpr=1048576 (repeatable)")
+
+    p = sub.add_parser("run", help="run one scenario in lockstep; outputs into out/<scenario>/")
+    p.add_argument("scenario", help="scenario name (see `list`) or path to a .toml file")
+    common(p)
+    p.add_argument("--out", help="output folder (default out/<scenario>[-fixed])")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.add_argument("--no-trace", action="store_true", help="skip the CAN trace (and the S_x plot)")
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("compare", help="the 90%% experiment: tuned NSMC vs the baselines vs the paper's gains")
+    common(p, both=True)
+    p.add_argument("--out", help="output root (default out/)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("list", help="list the scenarios")
+    p.set_defaults(func=cmd_list)
+
+    p = sub.add_parser("params", help="list the firmware parameters (keys for [firmware] and --set firmware.KEY)")
+    p.add_argument("--variant", choices=("float", "fixed"), default="float")
+    p.set_defaults(func=cmd_params)
+
+    p = sub.add_parser("realtime", help="two processes in real time: nsm_linux + the plant over slcan-pty or vcan")
+    p.add_argument("scenario")
+    common(p)
+    p.add_argument("--transport", choices=("slcan-pty", "vcan"), default="slcan-pty")
+    p.add_argument("--duration", type=float, default=10.0, help="plant run time, s (default 10)")
+    p.add_argument("--out", help="output folder (default out/<scenario>-realtime)")
+    p.add_argument("--exe", help="nsm_linux executable (default build/linux-<variant>/nsm_linux)")
+    p.set_defaults(func=cmd_realtime)
+    return ap
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    try:
+        return int(a.func(a))
+    except CliError as e:
+        print(f"nsm-sil: error: {e}", file=sys.stderr)
+        return 2
+    except S.ScenarioError as e:
+        print(f"nsm-sil: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("nsm-sil: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,588 @@
+/**
+ * @file fuzz_app.c
+ * libFuzzer harness of the application / drive-link state machine
+ * (firmware/core/nsm_app.h) over the fuzz HAL (fuzz_hal.h), built once per
+ * variant (float, fixed).
+ *
+ * The input is a configuration (2 bytes, optionally 8 more) and then a
+ * sequence of tick records. Two emulated ODrive-like drives (IDLE at boot,
+ * closed loop on request unless an error is latched, 10 ms torque watchdog,
+ * Estop, Clear_Errors, optional toy plant) can send heartbeats and encoder
+ * estimates on each tick; a record adds arbitrary or protocol-shaped frames,
+ * events (estop, clear, overrun, CAN health, drive errors, NaN/huge
+ * positions, re-init, tick cost) and transmit refusals. After every tick the
+ * harness checks (and aborts on violation):
+ *  - every frame the board sends is a protocol frame with the DBC's DLC, and
+ *    only a message the board is the sender of;
+ *  - every Set_Input_Torque decodes, is finite and |tau| <= tau_max_Nm of its
+ *    joint; at most one per drive per tick;
+ *  - torque frames only in ENABLING (zero), APPROACH / HOLD / TRACKING /
+ *    STOPPED, and FAULT (zero, on the fault tick and the one after only);
+ *  - state and fault agree (FAULT <=> fault code != NONE), the latched fault
+ *    code never changes while in FAULT, CONFIG_INVALID is never left, the
+ *    fault output follows the state, the watchdog is refreshed once per tick;
+ *  - Board_Status carries nsm_app_get_state / nsm_app_get_fault;
+ *  - an estop / overrun / bus-off event latches FAULT on the next tick; IDLE
+ *    (and Estop for ESTOP) reach both drives within 2 (3) ticks of the fault
+ *    tick when the HAL accepts every frame;
+ *  - Set_Controller_Mode / Set_Axis_State(CLOSED_LOOP) only in ENABLING,
+ *    Clear_Errors only in WAIT_DRIVES.
+ *  - FAULT is left only after a clear requested while in FAULT and after the
+ *    last estop / overrun / bus-off (a clear never undoes a later estop).
+ * See docs/quality.md for the input format; -DFUZZ_APP_ALLOW_KNOWN=1 accepts
+ * the deviations reported to the lead (see below) until the fix lands.
+ */
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <string.h>
+
+#include "fuzz_hal.h"
+#include "fuzz_util.h"
+#include "nsm_app.h"
+#include "nsm_proto.h"
+
+/* 1: accept the known deviations (docs/quality.md) until the firmware fix lands:
+ *  - a clear requested just before (or in the same tick as) an estop / overrun / bus-off clears that fault;
+ *  - Set_Controller_Mode / Set_Axis_State(CLOSED_LOOP) sent in the tick a drive fault is then detected. */
+#ifndef FUZZ_APP_ALLOW_KNOWN
+#define FUZZ_APP_ALLOW_KNOWN 0
+#endif
+#define FUZZ_APP_ALLOW_STALE_CLEAR FUZZ_APP_ALLOW_KNOWN
+
+/** Most ticks one input may run (keeps an execution in the millisecond range). */
+#define MAX_TICKS 4000u
+/** ODrive's command watchdog, ticks. */
+#define DRIVE_WATCHDOG_TICKS 10u
+
+#define TWO_PI_D 6.283185307179586
+
+typedef struct {
+    uint8_t state;      /* ODrive axis state */
+    uint32_t error;     /* ODrive axis error bits */
+    float pos_turns;    /* wire value of Pos_Estimate (may be made NaN/huge by an event) */
+    float vel_turns_s;  /* wire value of Vel_Estimate */
+    float tau_Nm;       /* last torque received */
+    unsigned since_torque;
+} emu_drive;
+
+/* Everything one input works on (static: no allocation per execution). */
+static nsm_app app;
+static nsm_app_config cfg;
+static emu_drive drv[2];
+static int plant_on;
+static int default_periods;
+
+/* What the checks remember between ticks. */
+typedef struct {
+    nsm_app_state prev_state;
+    nsm_fault prev_fault;
+    unsigned fault_ticks;       /* ticks in FAULT including the fault tick (0: not in FAULT) */
+    int must_fault;             /* an event that latches a fault was given before this tick */
+    int clear_valid;            /* a clear was requested in FAULT, after the last fault event */
+    int clear_any;              /* a clear was requested since the board was last outside FAULT */
+    unsigned clean_fault_ticks; /* FAULT ticks so far with every send accepted (0 if any was refused) */
+    unsigned estop_wait;        /* ticks since an estop request, all sends accepted (0: not checked) */
+    int idle_sent[2], estop_sent[2];
+    unsigned prev_fault_calls, prev_watchdog;
+} check_state;
+
+static check_state chk;
+static unsigned tick_no; /* ticks of this input (for the trace) */
+
+static float tau_limit(unsigned axis) { return nsm_to_float(cfg.ctrl.tau_max_Nm[axis]); }
+
+/* ---------------------------------------------------------------- frames the drives send */
+
+static void push(const nsm_can_frame *f) { (void)fuzz_hal_push_rx(f); }
+
+static void push_heartbeat(uint8_t axis, uint32_t error, uint8_t state, uint8_t proc)
+{
+    nsm_proto_heartbeat hb;
+    nsm_can_frame f;
+    hb.axis_error = error;
+    hb.axis_state = state;
+    hb.procedure_result = proc;
+    hb.trajectory_done = 0u;
+    if (nsm_proto_encode_heartbeat(axis, &hb, &f) == NSM_OK) push(&f);
+}
+
+/* Raw float bits on the wire, so NaN/Inf/huge values get through the encoder. */
+static void push_encoder_bits(uint8_t axis, uint32_t pos_bits, uint32_t vel_bits)
+{
+    nsm_can_frame f;
+    unsigned i;
+    f.id = nsm_proto_id(axis, NSM_CMD_GET_ENCODER_ESTIMATES);
+    f.dlc = NSM_PROTO_DLC_ENCODER_ESTIMATES;
+    for (i = 0; i < 4u; i++) {
+        f.data[i] = (uint8_t)(pos_bits >> (8u * i));
+        f.data[4u + i] = (uint8_t)(vel_bits >> (8u * i));
+    }
+    push(&f);
+}
+
+static void push_emu_encoder(unsigned i)
+{
+    push_encoder_bits((uint8_t)(i + 1u), fuzz_f32_bits(drv[i].pos_turns), fuzz_f32_bits(drv[i].vel_turns_s));
+}
+
+static void push_extra_frame(fuzz_in *in)
+{
+    static const uint8_t cmds[] = {NSM_CMD_HEARTBEAT,           NSM_CMD_ESTOP,
+                                   NSM_CMD_SET_AXIS_STATE,      NSM_CMD_GET_ENCODER_ESTIMATES,
+                                   NSM_CMD_SET_CONTROLLER_MODE, NSM_CMD_SET_INPUT_TORQUE,
+                                   NSM_CMD_CLEAR_ERRORS};
+    uint8_t k = fuzz_u8(in);
+    uint8_t axis = (uint8_t)(((k >> 2) & 1u) + 1u);
+    nsm_can_frame f;
+    unsigned i;
+    switch (k & 3u) {
+    case 0: /* anything */
+        f.id = (k & 4u) ? fuzz_u32(in) : (uint32_t)(fuzz_u16(in) & 0x7FFu);
+        f.dlc = (k & 8u) ? fuzz_u8(in) : (uint8_t)(fuzz_u8(in) % 9u);
+        for (i = 0; i < 8u; i++) f.data[i] = fuzz_u8(in);
+        push(&f);
+        break;
+    case 1: { /* a protocol id (either drive or the board), its DLC, any payload */
+        unsigned c = (unsigned)(k >> 3) % (sizeof cmds + 2u);
+        nsm_proto_addr a;
+        if (c < sizeof cmds) f.id = nsm_proto_id(axis, cmds[c]);
+        else f.id = c == sizeof cmds ? NSM_PROTO_BOARD_STATUS_ID : NSM_PROTO_BOARD_TELEMETRY_ID;
+        f.dlc = nsm_proto_classify(f.id, &a) == NSM_OK ? (uint8_t)nsm_proto_expected_dlc(&a) : 0u;
+        for (i = 0; i < 8u; i++) f.data[i] = fuzz_u8(in);
+        push(&f);
+        break;
+    }
+    case 2: { /* heartbeat with a chosen error and state */
+        uint32_t err = (k & 8u) ? fuzz_u32(in) : 0u;
+        uint8_t st = fuzz_u8(in);
+        push_heartbeat(axis, err, st, fuzz_u8(in));
+        break;
+    }
+    default: { /* encoder sample: raw bits, or near the emulated position */
+        uint32_t pb;
+        uint32_t vb;
+        if (k & 8u) pb = fuzz_u32(in);
+        else pb = fuzz_f32_bits(drv[axis - 1u].pos_turns + (float)(int8_t)fuzz_u8(in) * 1e-4f);
+        vb = (k & 16u) ? fuzz_u32(in) : fuzz_f32_bits(drv[axis - 1u].vel_turns_s);
+        push_encoder_bits(axis, pb, vb);
+        break;
+    }
+    }
+}
+
+/* ---------------------------------------------------------------- configuration */
+
+static const uint32_t approach_opts[4] = {1000u, 5000u, 20000u, 2000000u};
+static const uint32_t hold_opts[4] = {0u, 1000u, 10000u, 500000u};
+
+/* Power-of-two scale of a gain, 2^-8 .. 2^7. */
+static nsm_real scale_gain(nsm_real g, uint8_t b) { return nsm_ldexp(g, (int)(b & 15u) - 8); }
+
+static void make_config(fuzz_in *in)
+{
+    uint8_t c0 = fuzz_u8(in);
+    uint8_t c1 = fuzz_u8(in);
+    nsm_app_default_config(&cfg);
+    cfg.approach_us = approach_opts[c0 & 3u];
+    cfg.hold_us = hold_opts[(c0 >> 2) & 3u];
+    switch ((c0 >> 4) & 3u) {
+    case 0: break; /* the paper's circle, forever */
+    case 1: cfg.laps = 1u; cfg.path.duration_us = 20000u; break;
+    case 2: cfg.laps = 2u; cfg.path.duration_us = 5000u; break;
+    default: cfg.path.duration_us = 20000u; break;
+    }
+    if (c0 & 0x40u) cfg.feedback_hold_ticks = 0u;
+    if (c0 & 0x80u) cfg.tick_us = 0u; /* invalid: CONFIG_INVALID */
+    cfg.ctrl.law = (nsm_law)(c1 & 3u);
+    if (c1 & 0x04u) cfg.reset_weights_at_tracking = 0;
+    if (c1 & 0x08u) cfg.heartbeat_timeout_ticks = 5u;
+    if (c1 & 0x10u) cfg.enable_timeout_ticks = 20u;
+    if (c1 & 0x20u) {
+        cfg.status_period_ticks = 1u;
+        cfg.telemetry_period_ticks = 1u;
+    }
+    plant_on = (c1 & 0x40u) != 0u;
+    if (c1 & 0x80u) { /* wild gains and limits (may be rejected: CONFIG_INVALID) */
+        unsigned i;
+        for (i = 0; i < 2u; i++) {
+            cfg.ctrl.kd[i] = scale_gain(cfg.ctrl.kd[i], fuzz_u8(in));
+            cfg.ctrl.alpha[i] = scale_gain(cfg.ctrl.alpha[i], fuzz_u8(in));
+            cfg.ctrl.ki[i] = scale_gain(cfg.ctrl.ki[i], fuzz_u8(in));
+            cfg.ctrl.tau_max_Nm[i] = scale_gain(cfg.ctrl.tau_max_Nm[i], fuzz_u8(in));
+        }
+        cfg.ctrl.gamma = scale_gain(cfg.ctrl.gamma, fuzz_u8(in));
+        cfg.ctrl.lambda = scale_gain(cfg.ctrl.lambda, fuzz_u8(in));
+        cfg.ctrl.geom_est.l1_m = nsm_mul(cfg.ctrl.geom_est.l1_m, NSM_R(0.5) + nsm_ldexp(nsm_from_int(fuzz_u8(in)), -8));
+        cfg.ctrl.geom_est.l2_m = nsm_mul(cfg.ctrl.geom_est.l2_m, NSM_R(0.5) + nsm_ldexp(nsm_from_int(fuzz_u8(in)), -8));
+    }
+    default_periods = cfg.status_period_ticks == 10u && cfg.telemetry_period_ticks == 2u;
+}
+
+static void reset_emulation(void)
+{
+    unsigned i;
+    static const double q0_rad[2] = {0.3, 1.2}; /* end effector at r = 0.707 m, well conditioned */
+    memset(drv, 0, sizeof drv);
+    for (i = 0; i < 2u; i++) {
+        drv[i].state = NSM_AXIS_STATE_IDLE;
+        drv[i].pos_turns = (float)(q0_rad[i] / TWO_PI_D);
+    }
+}
+
+static void start_app(void)
+{
+    int rc = nsm_app_init(&app, &cfg);
+    FUZZ_CHECK(rc == NSM_OK || rc == NSM_ERR_CONFIG);
+    FUZZ_CHECK((rc == NSM_OK) == (nsm_app_get_state(&app) == NSM_APP_BOOT));
+    memset(&chk, 0, sizeof chk);
+    chk.prev_state = nsm_app_get_state(&app);
+    chk.prev_fault = nsm_app_get_fault(&app);
+    if (chk.prev_state == NSM_APP_FAULT) FUZZ_CHECK(chk.prev_fault == NSM_FAULT_CONFIG_INVALID);
+    chk.prev_fault_calls = fuzz_hal.fault_calls;
+    chk.prev_watchdog = fuzz_hal.watchdog;
+}
+
+/* ---------------------------------------------------------------- the drives react to the board's frames */
+
+static void emulate_drives(void)
+{
+    size_t k;
+    unsigned i;
+    for (k = 0; k < fuzz_hal.tx_count; k++) {
+        const nsm_can_frame *f = &fuzz_hal.tx[k];
+        nsm_proto_addr a;
+        emu_drive *d;
+        uint8_t ax;
+        if (nsm_proto_classify(f->id, &a) != NSM_OK || a.axis == NSM_PROTO_AXIS_BOARD) continue;
+        d = &drv[a.axis - 1u];
+        switch (a.cmd) {
+        case NSM_CMD_SET_AXIS_STATE: {
+            uint32_t st;
+            if (nsm_proto_decode_set_axis_state(f, &ax, &st) != NSM_OK) break;
+            if (st == NSM_AXIS_STATE_CLOSED_LOOP_CONTROL && d->error == 0u) {
+                d->state = NSM_AXIS_STATE_CLOSED_LOOP_CONTROL;
+                d->since_torque = 0u;
+            } else if (st == NSM_AXIS_STATE_IDLE) {
+                d->state = NSM_AXIS_STATE_IDLE;
+            }
+            break;
+        }
+        case NSM_CMD_SET_INPUT_TORQUE: {
+            nsm_real tau;
+            if (nsm_proto_decode_torque(f, &ax, &tau) == NSM_OK) {
+                d->tau_Nm = nsm_to_float(tau);
+                d->since_torque = 0u;
+            }
+            break;
+        }
+        case NSM_CMD_ESTOP:
+            d->error |= NSM_AXIS_ERROR_ESTOP_REQUESTED;
+            d->state = NSM_AXIS_STATE_IDLE;
+            break;
+        case NSM_CMD_CLEAR_ERRORS: d->error = 0u; break;
+        default: break;
+        }
+    }
+    for (i = 0; i < 2u; i++) {
+        emu_drive *d = &drv[i];
+        if (d->state != NSM_AXIS_STATE_CLOSED_LOOP_CONTROL) {
+            d->tau_Nm = 0.0f;
+            continue;
+        }
+        if (++d->since_torque > DRIVE_WATCHDOG_TICKS) {
+            d->error |= NSM_AXIS_ERROR_WATCHDOG_TIMER_EXPIRED;
+            d->state = NSM_AXIS_STATE_IDLE;
+            d->tau_Nm = 0.0f;
+            continue;
+        }
+        if (plant_on && isfinite(d->pos_turns)) { /* toy plant: velocity follows torque */
+            d->vel_turns_s = d->tau_Nm * 0.02f;
+            d->pos_turns += d->vel_turns_s * 0.001f;
+        }
+    }
+}
+
+/* ---------------------------------------------------------------- invariants after a tick */
+
+static int controlled_state(nsm_app_state s)
+{
+    return s == NSM_APP_APPROACH || s == NSM_APP_HOLD || s == NSM_APP_TRACKING || s == NSM_APP_STOPPED;
+}
+
+static void check_after_tick(int all_sends_accepted)
+{
+    nsm_app_state st = nsm_app_get_state(&app);
+    nsm_fault fault = nsm_app_get_fault(&app);
+    unsigned torque_n[2] = {0u, 0u};
+    int torque_nonzero = 0;
+    int status_n = 0;
+    int telemetry_n = 0;
+    int enable_frames = 0;
+    int clear_frames = 0;
+    size_t k;
+    nsm_vec2 tc;
+
+    FUZZ_CHECK((unsigned)st <= (unsigned)NSM_APP_STOPPED);
+    FUZZ_CHECK((st == NSM_APP_FAULT) == (fault != NSM_FAULT_NONE));
+    FUZZ_CHECK(nsm_app_get_fault_axis(&app) <= 2u);
+    FUZZ_CHECK(fuzz_hal.tx_overflow == 0u);
+    FUZZ_CHECK(fuzz_hal.fault_calls == chk.prev_fault_calls + 1u);
+    FUZZ_CHECK(fuzz_hal.fault_level == (st == NSM_APP_FAULT ? 1 : 0));
+    FUZZ_CHECK(fuzz_hal.watchdog == chk.prev_watchdog + 1u);
+    chk.prev_fault_calls = fuzz_hal.fault_calls;
+    chk.prev_watchdog = fuzz_hal.watchdog;
+
+    if (st == NSM_APP_FAULT) {
+        if (chk.prev_state == NSM_APP_FAULT) {
+            FUZZ_CHECK(fault == chk.prev_fault); /* latched: the first fault's code stays */
+            chk.fault_ticks++;
+        } else {
+            chk.fault_ticks = 1u;
+            chk.clean_fault_ticks = 0u;
+            memset(chk.idle_sent, 0, sizeof chk.idle_sent);
+        }
+    } else {
+        chk.fault_ticks = 0u;
+        FUZZ_CHECK(chk.prev_fault != NSM_FAULT_CONFIG_INVALID); /* never cleared */
+        if (chk.prev_state == NSM_APP_FAULT) {
+            /* Leaving FAULT takes a clear requested while the fault was latched and after the last event that
+             * latches a fault (estop, overrun, bus-off): never one from before, or from the same tick. */
+#if FUZZ_APP_ALLOW_STALE_CLEAR
+            FUZZ_CHECK(chk.clear_any);
+#else
+            FUZZ_CHECK(chk.clear_valid);
+#endif
+        }
+#if FUZZ_APP_ALLOW_STALE_CLEAR
+        FUZZ_CHECK(!chk.must_fault || (chk.clear_any && chk.prev_state == NSM_APP_FAULT));
+#else
+        FUZZ_CHECK(!chk.must_fault); /* an estop / overrun / bus-off before this tick latches FAULT */
+#endif
+        chk.clear_valid = 0;
+        chk.clear_any = 0;
+    }
+    chk.must_fault = 0;
+    for (k = 0; k < fuzz_hal.tx_count; k++) {
+        const nsm_can_frame *f = &fuzz_hal.tx[k];
+        nsm_proto_addr a;
+        FUZZ_CHECK(nsm_proto_classify(f->id, &a) == NSM_OK);
+        FUZZ_CHECK((int)f->dlc == nsm_proto_expected_dlc(&a));
+        if (a.axis == NSM_PROTO_AXIS_BOARD) {
+            if (a.cmd == NSM_BOARD_CMD_STATUS) {
+                nsm_proto_status s;
+                FUZZ_CHECK(nsm_proto_decode_status(f, &s) == NSM_OK);
+                FUZZ_CHECK(s.ctrl_state == (uint8_t)st);
+                FUZZ_CHECK(s.fault_code == (uint8_t)fault);
+                status_n++;
+            } else {
+                telemetry_n++;
+            }
+            continue;
+        }
+        FUZZ_CHECK(a.cmd != NSM_CMD_HEARTBEAT && a.cmd != NSM_CMD_GET_ENCODER_ESTIMATES); /* drive -> board only */
+        switch (a.cmd) {
+        case NSM_CMD_SET_INPUT_TORQUE: {
+            uint8_t ax;
+            nsm_real tau;
+            float w = fuzz_f32(fuzz_le32(f->data));
+            FUZZ_CHECK(isfinite(w));
+            FUZZ_CHECK(nsm_proto_decode_torque(f, &ax, &tau) == NSM_OK && ax == a.axis);
+            FUZZ_CHECK(fabsf(w) <= tau_limit(a.axis - 1u) * (1.0f + 1e-6f));
+            torque_n[a.axis - 1u]++;
+            if (w != 0.0f) torque_nonzero = 1;
+            break;
+        }
+        case NSM_CMD_SET_AXIS_STATE: {
+            uint32_t v = fuzz_le32(f->data);
+            FUZZ_CHECK(v == NSM_AXIS_STATE_IDLE || v == NSM_AXIS_STATE_CLOSED_LOOP_CONTROL);
+            if (v == NSM_AXIS_STATE_CLOSED_LOOP_CONTROL) enable_frames++;
+            else if (st == NSM_APP_FAULT) chk.idle_sent[a.axis - 1u] = 1;
+            break;
+        }
+        case NSM_CMD_SET_CONTROLLER_MODE:
+            FUZZ_CHECK(fuzz_le32(f->data) == NSM_CONTROL_MODE_TORQUE && fuzz_le32(&f->data[4]) == NSM_INPUT_MODE_PASSTHROUGH);
+            enable_frames++;
+            break;
+        case NSM_CMD_ESTOP:
+            FUZZ_CHECK(st == NSM_APP_FAULT);
+            chk.estop_sent[a.axis - 1u] = 1;
+            break;
+        case NSM_CMD_CLEAR_ERRORS: clear_frames++; break;
+        default: FUZZ_CHECK(0); break;
+        }
+    }
+
+    /* Torque: one frame per drive at most, only where the state allows it, zero outside control. */
+    FUZZ_CHECK(torque_n[0] <= 1u && torque_n[1] <= 1u);
+    if (torque_n[0] + torque_n[1] > 0u) {
+        FUZZ_CHECK(st == NSM_APP_ENABLING || controlled_state(st) || st == NSM_APP_FAULT);
+        if (st == NSM_APP_FAULT) FUZZ_CHECK(chk.fault_ticks <= NSM_APP_FAULT_ZERO_TORQUE_TICKS);
+    }
+    if (torque_nonzero) FUZZ_CHECK(controlled_state(st));
+    tc = nsm_app_torque_cmd(&app);
+    FUZZ_CHECK(isfinite(nsm_to_float(tc.v[0])) && isfinite(nsm_to_float(tc.v[1])));
+    FUZZ_CHECK(fabsf(nsm_to_float(tc.v[0])) <= tau_limit(0) * (1.0f + 1e-6f));
+    FUZZ_CHECK(fabsf(nsm_to_float(tc.v[1])) <= tau_limit(1) * (1.0f + 1e-6f));
+    if (!controlled_state(st)) FUZZ_CHECK(tc.v[0] == 0 && tc.v[1] == 0);
+
+    /* Command frames only where they belong. */
+    if (enable_frames > 0) {
+#if !FUZZ_APP_ALLOW_KNOWN
+        FUZZ_CHECK(st == NSM_APP_ENABLING);
+#else
+        /* Known deviation (docs/quality.md): sent before a fault detected later in the same tick. */
+        FUZZ_CHECK(st == NSM_APP_ENABLING || (st == NSM_APP_FAULT && chk.fault_ticks == 1u));
+#endif
+    }
+    if (clear_frames > 0) FUZZ_CHECK(st == NSM_APP_WAIT_DRIVES);
+    if (default_periods) FUZZ_CHECK(status_n + telemetry_n <= 1);
+    FUZZ_CHECK(status_n <= 1 && telemetry_n <= 1);
+
+    /* Fault reaction, while the HAL accepts every frame: IDLE to both drives by the tick after the fault
+     * tick; Estop to both by the 3rd tick after the request (fault tick, IDLE tick, Estop tick). */
+    if (st == NSM_APP_FAULT) {
+        chk.clean_fault_ticks = all_sends_accepted && (chk.fault_ticks == 1u || chk.clean_fault_ticks > 0u)
+                                  ? chk.clean_fault_ticks + 1u
+                                  : 0u;
+        if (chk.clean_fault_ticks >= 2u) FUZZ_CHECK(chk.idle_sent[0] && chk.idle_sent[1]);
+    }
+    if (chk.estop_wait > 0u) {
+        if (all_sends_accepted) {
+            if (chk.estop_wait >= 3u) FUZZ_CHECK(chk.estop_sent[0] && chk.estop_sent[1]);
+            chk.estop_wait++;
+        } else {
+            chk.estop_wait = 0u; /* refused frames are retried later: no deadline to check */
+        }
+        if (chk.estop_sent[0] && chk.estop_sent[1]) chk.estop_wait = 0u;
+    }
+#ifdef FUZZ_APP_TRACE /* -DFUZZ_APP_TRACE: print the state changes (to see what a corpus file reaches) */
+    if (st != chk.prev_state)
+        fprintf(stderr, "tick %u: %s -> %s (fault %d, axis %u)\n", tick_no, nsm_app_state_name(chk.prev_state),
+                nsm_app_state_name(st), (int)fault, (unsigned)nsm_app_get_fault_axis(&app));
+#endif
+    chk.prev_state = st;
+    chk.prev_fault = fault;
+}
+
+/* ---------------------------------------------------------------- events */
+
+/* A clear request between ticks: it may clear the latched fault only if the board is in FAULT now. */
+static void note_clear(void)
+{
+    if (nsm_app_get_state(&app) == NSM_APP_FAULT) chk.clear_valid = 1;
+    chk.clear_any = 1;
+}
+
+/* An event that latches a fault on the next tick; it also voids every clear requested before it. */
+static void note_fault_event(void)
+{
+    chk.must_fault = 1;
+    chk.clear_valid = 0;
+}
+
+static void apply_event(fuzz_in *in)
+{
+    uint8_t ev = fuzz_u8(in);
+    unsigned i = (ev >> 4) & 1u;
+    switch (ev & 15u) {
+    case 0:
+        nsm_app_request_estop(&app);
+        note_fault_event();
+        chk.estop_wait = 1u;
+        memset(chk.estop_sent, 0, sizeof chk.estop_sent);
+        break;
+    case 1:
+        nsm_app_clear_faults(&app);
+        note_clear();
+        break;
+    case 2:
+        nsm_app_report_overrun(&app);
+        note_fault_event();
+        break;
+    case 3: {
+        uint8_t b = fuzz_u8(in);
+        fuzz_hal.health.bus_off = (uint8_t)(b & 1u);
+        fuzz_hal.health.error_passive = (uint8_t)((b >> 1) & 1u);
+        fuzz_hal.health.tx_errors = fuzz_u8(in);
+        fuzz_hal.health.rx_errors = fuzz_u8(in);
+        break;
+    }
+    case 4: memset(&fuzz_hal.health, 0, sizeof fuzz_hal.health); break;
+    case 5: drv[i].error = fuzz_u32(in); break;
+    case 6: drv[i].state = fuzz_u8(in); break;
+    case 7: drv[i].pos_turns = fuzz_f32(fuzz_u32(in)); break;
+    case 8: drv[i].vel_turns_s = fuzz_f32(fuzz_u32(in)); break;
+    case 9: drv[i].pos_turns += (float)(int8_t)fuzz_u8(in) * 1e-3f; break;
+    case 10: fuzz_hal.autostep_us = fuzz_u16(in); break;
+    case 11: start_app(); break;
+    case 12: /* drive reboot */
+        drv[i].state = NSM_AXIS_STATE_IDLE;
+        drv[i].error = 0u;
+        break;
+    case 13: fuzz_hal.time_us += fuzz_u32(in); break;
+    case 14:
+        nsm_app_request_estop(&app);
+        nsm_app_clear_faults(&app);
+        note_clear(); /* same tick as the estop: treated as before it */
+        note_fault_event();
+        chk.estop_wait = 1u;
+        memset(chk.estop_sent, 0, sizeof chk.estop_sent);
+        break;
+    default:
+        nsm_app_clear_faults(&app);
+        nsm_app_report_overrun(&app);
+        note_clear();
+        note_fault_event();
+        break;
+    }
+}
+
+/* ---------------------------------------------------------------- entry point */
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
+
+int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
+{
+    fuzz_in in = {data, size, 0};
+    unsigned ticks = 0u;
+    tick_no = 0u;
+    fuzz_hal_reset();
+    make_config(&in);
+    reset_emulation();
+    start_app();
+    while (fuzz_more(&in) && ticks < MAX_TICKS) {
+        uint8_t op = fuzz_u8(&in);
+        unsigned reps = (op & 0x80u) ? 1u + (fuzz_u8(&in) & 0x3Fu) : 1u;
+        long room = -1;
+        unsigned r;
+        if (op & 0x20u) {
+            uint8_t b = fuzz_u8(&in);
+            room = (b & 0x80u) ? -1 : (long)(b & 3u);
+        }
+        for (r = 0; r < reps && ticks < MAX_TICKS; r++, ticks++) {
+            unsigned i;
+            for (i = 0; i < 2u; i++) {
+                if (op & 0x01u) push_heartbeat((uint8_t)(i + 1u), drv[i].error, drv[i].state, 0u);
+                if (op & (0x02u << i)) push_emu_encoder(i);
+                if ((op & 0x40u) && (op & (0x02u << i))) push_emu_encoder(i); /* two samples in one tick */
+            }
+            if (r == 0u) {
+                if (op & 0x08u) {
+                    unsigned n = (fuzz_u8(&in) & 3u) + 1u;
+                    while (n-- > 0u) push_extra_frame(&in);
+                }
+                if (op & 0x10u) apply_event(&in);
+            }
+            fuzz_hal.tx_room = room;
+            fuzz_hal.tx_refused = 0u;
+            fuzz_hal_tx_clear();
+            if (fuzz_hal.health.bus_off) note_fault_event();
+            nsm_app_tick(&app);
+            check_after_tick(fuzz_hal.tx_refused == 0u);
+            tick_no++;
+            emulate_drives();
+        }
+    }
+    return 0;
+}

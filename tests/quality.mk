@@ -1,0 +1,135 @@
+# tests/quality.mk -- fuzzing, sanitizers, static analysis and coverage.
+#
+# Included by the top-level Makefile (-include tests/quality.mk); uses its
+# BUILD, CC, WARN, CORE_DIR, CORE_SRC, CORE_HDR, VARIANTS, UNITY_DIR and
+# STAMP_SETUP. Every output goes under $(BUILD)/ (fuzz/, san/, cov/,
+# coverage/, analysis/); the source tree is never written. docs/quality.md
+# describes each target and the measured results.
+#
+# Targets: fuzz, fuzz-long, fuzz-build, fuzz-replay, test-sanitize, cppcheck,
+# clang-tidy, analyse, coverage, quality (all of them, short fuzz).
+# Variables: FUZZ_SECONDS=60, FUZZ_RUNS=10000000, FUZZ_CC=clang, CPPCHECK,
+# CLANG_TIDY, GCOVR, COVERAGE_MIN=90.
+
+FUZZ_CC ?= clang
+FUZZ_SECONDS ?= 60
+FUZZ_RUNS ?= 10000000
+FUZZ_DIR := $(BUILD)/fuzz
+FUZZ_HARNESSES := fuzz_proto fuzz_app
+FUZZ_BINS := $(foreach h,$(FUZZ_HARNESSES),$(foreach v,$(VARIANTS),$(FUZZ_DIR)/bin/$(h)_$(v)))
+# float-cast-overflow is UB in C but not part of -fsanitize=undefined (float build: float -> int casts).
+FUZZ_SAN := -fsanitize=fuzzer,address,undefined,float-cast-overflow -fno-sanitize-recover=all
+FUZZ_CFLAGS := $(WARN) -O1 -g -fno-omit-frame-pointer $(FUZZ_SAN) -I$(CORE_DIR) -Itests/fuzz $(FUZZ_EXTRA_CFLAGS)
+FUZZ_SRC := tests/fuzz/fuzz_hal.c $(CORE_SRC)
+FUZZ_DEPS := $(FUZZ_SRC) $(CORE_HDR) $(wildcard tests/fuzz/*.h) tests/quality.mk
+
+SAN_BUILD := $(BUILD)/san
+SAN_FLAGS := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all -fno-omit-frame-pointer
+SAN_ENV := ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1 \
+           UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
+
+COV_BUILD := $(BUILD)/cov
+COV_OUT := $(BUILD)/coverage
+COVERAGE_MIN ?= 90
+GCOVR ?= gcovr
+
+CPPCHECK ?= cppcheck
+CLANG_TIDY ?= clang-tidy
+ANALYSIS_DIR := $(BUILD)/analysis
+# Host-side sources (core, shared port code, SIL and Linux ports) and the STM32F405 port.
+HOST_PORT_SRC := $(wildcard firmware/ports/common/*.c firmware/ports/sil/*.c firmware/ports/linux/*.c)
+STM32_ANALYSIS_SRC := $(wildcard firmware/ports/stm32f405/*.c)
+ANALYSIS_INC := -I$(CORE_DIR) -Ifirmware/ports/common -Ifirmware/ports/sil -Ifirmware/ports/linux
+STM32_ANALYSIS_INC := -I$(CORE_DIR) -Ifirmware/ports/stm32f405 -Ifirmware/ports/common
+CPPCHECK_FLAGS := --enable=warning,style,performance,portability --std=c11 --error-exitcode=1 --inline-suppr \
+                  --suppressions-list=.cppcheck-suppressions --quiet --template=gcc
+# clang-tidy compiles the STM32 sources for the real target with newlib's headers
+# (arm-none-eabi-gcc's sysroot); the host sources for the host.
+ARM_SYSROOT_INC ?= /usr/lib/arm-none-eabi/include
+TIDY_HOST_FLAGS := -std=c11 $(ANALYSIS_INC)
+TIDY_STM32_FLAGS := -std=c11 --target=arm-none-eabi -mcpu=cortex-m4 -mthumb -ffreestanding \
+                    -isystem $(ARM_SYSROOT_INC) $(STM32_ANALYSIS_INC)
+TIDY_STM32_float := -mfpu=fpv4-sp-d16 -mfloat-abi=hard
+TIDY_STM32_fixed := -mfloat-abi=soft -DNSM_FIXED=1
+
+.PHONY: fuzz fuzz-long fuzz-build fuzz-replay test-sanitize cppcheck clang-tidy analyse coverage quality
+
+# ---------------------------------------------------------------- fuzzing (libFuzzer, clang)
+$(FUZZ_DIR)/bin/%_float: tests/fuzz/%.c $(FUZZ_DEPS)
+	@mkdir -p $(@D)
+	$(FUZZ_CC) $(FUZZ_CFLAGS) $< $(FUZZ_SRC) -lm -o $@
+$(FUZZ_DIR)/bin/%_fixed: tests/fuzz/%.c $(FUZZ_DEPS)
+	@mkdir -p $(@D)
+	$(FUZZ_CC) $(FUZZ_CFLAGS) -DNSM_FIXED=1 $< $(FUZZ_SRC) -lm -o $@
+
+fuzz-build: $(FUZZ_BINS) ## Build the libFuzzer harnesses (proto, app x float, fixed) in build/fuzz/bin
+
+fuzz: $(FUZZ_BINS) ## Fuzz each harness FUZZ_SECONDS (60) s; print executions; fail on a crash
+	@bash tests/fuzz/run_fuzz.sh "$(FUZZ_DIR)" -max_total_time=$(FUZZ_SECONDS) -- $(FUZZ_BINS)
+
+fuzz-long: $(FUZZ_BINS) ## Fuzz each harness for FUZZ_RUNS (10^7) executions; fail on a crash
+	@bash tests/fuzz/run_fuzz.sh "$(FUZZ_DIR)" -runs=$(FUZZ_RUNS) -- $(FUZZ_BINS)
+
+fuzz-replay: $(FUZZ_BINS) ## Re-run every seed and every saved corpus entry once (regression check, seconds)
+	@bash tests/fuzz/run_fuzz.sh "$(FUZZ_DIR)" -runs=0 -- $(FUZZ_BINS)
+
+# ---------------------------------------------------------------- sanitizers (gcc, Unity tests)
+# The Unity rules of the top-level Makefile in a separate BUILD; EXTRA_CFLAGS reaches
+# the compile and the link of every test, and UNITY_CFLAGS takes its -fsanitize flags.
+test-sanitize: $(STAMP_SETUP) $(UNITY_DIR)/src/unity.c ## Unity tests (float, fixed) under ASan+UBSan in build/san; fail on any report
+	@rc=0; $(SAN_ENV) $(MAKE) --no-print-directory BUILD=$(SAN_BUILD) UNITY_DIR=$(UNITY_DIR) \
+	  STAMP_SETUP=$(STAMP_SETUP) EXTRA_CFLAGS="$(SAN_FLAGS)" test-unity || rc=1; \
+	if grep -lE 'runtime error|ERROR: (Address|Leak)Sanitizer|SUMMARY: UndefinedBehaviorSanitizer' \
+	    $(SAN_BUILD)/results/unity-*.txt 2>/dev/null; then \
+	  echo "test-sanitize: sanitizer reports in the files above:"; \
+	  grep -hE -A6 'runtime error|ERROR: (Address|Leak)Sanitizer' $(SAN_BUILD)/results/unity-*.txt | head -60; rc=1; \
+	else echo "test-sanitize: no sanitizer report ($(words $(UNITY_TESTS)) tests x $(words $(VARIANTS)) variants)"; fi; \
+	exit $$rc
+
+# ---------------------------------------------------------------- static analysis
+# cppcheck: each variant (NSM_FIXED undefined / =1) and each data model: the host
+# sources as unix64, the core and the STM32 port as unix32 (ILP32 like arm-none-eabi).
+cppcheck: ## cppcheck (warning,style,performance,portability) of firmware/core and firmware/ports, both variants
+	@rc=0; for v in "-UNSM_FIXED" "-DNSM_FIXED=1"; do \
+	  echo "cppcheck $$v: core + host ports (unix64)"; \
+	  $(CPPCHECK) $(CPPCHECK_FLAGS) --platform=unix64 $$v $(ANALYSIS_INC) $(CORE_SRC) $(HOST_PORT_SRC) || rc=1; \
+	  echo "cppcheck $$v: core + stm32f405 (unix32)"; \
+	  $(CPPCHECK) $(CPPCHECK_FLAGS) --platform=unix32 $$v -D__arm__ -D__ARM_ARCH_7EM__ $(STM32_ANALYSIS_INC) \
+	    $(CORE_SRC) $(STM32_ANALYSIS_SRC) || rc=1; \
+	done; \
+	if [ $$rc -eq 0 ]; then echo "cppcheck: no finding"; else echo "cppcheck: findings above"; fi; exit $$rc
+
+# clang-tidy: the check set and its suppressions are in .clang-tidy; every enabled check is an error.
+clang-tidy: ## clang-tidy (.clang-tidy checks, warnings are errors) of firmware/core and firmware/ports, both variants
+	@mkdir -p $(ANALYSIS_DIR); rc=0; \
+	for v in float fixed; do \
+	  d=$$([ $$v = fixed ] && echo -DNSM_FIXED=1); \
+	  for f in $(CORE_SRC) $(HOST_PORT_SRC); do \
+	    $(CLANG_TIDY) --quiet $$f -- $(TIDY_HOST_FLAGS) $$d > $(ANALYSIS_DIR)/tidy.out 2>&1 || { rc=1; echo "== $$v $$f"; \
+	      grep -vE '^[0-9]+ warnings? (and [0-9]+ errors? )?generated|^Suppressed|^Use -header-filter|NOLINT' $(ANALYSIS_DIR)/tidy.out; }; \
+	  done; \
+	  for f in $(STM32_ANALYSIS_SRC); do \
+	    $(CLANG_TIDY) --quiet $$f -- $(TIDY_STM32_FLAGS) $$([ $$v = fixed ] && echo '$(TIDY_STM32_fixed)' || echo '$(TIDY_STM32_float)') \
+	      > $(ANALYSIS_DIR)/tidy.out 2>&1 || { rc=1; echo "== $$v $$f (arm-none-eabi)"; \
+	      grep -vE '^[0-9]+ warnings? (and [0-9]+ errors? )?generated|^Suppressed|^Use -header-filter|NOLINT' $(ANALYSIS_DIR)/tidy.out; }; \
+	  done; \
+	done; \
+	if [ $$rc -eq 0 ]; then echo "clang-tidy: no finding ($(words $(CORE_SRC) $(HOST_PORT_SRC) $(STM32_ANALYSIS_SRC)) files x 2 variants)"; \
+	else echo "clang-tidy: findings above"; fi; exit $$rc
+
+analyse: ## cppcheck and clang-tidy
+	@rc=0; $(MAKE) --no-print-directory cppcheck || rc=1; $(MAKE) --no-print-directory clang-tidy || rc=1; exit $$rc
+
+# ---------------------------------------------------------------- coverage (gcc --coverage, gcovr)
+coverage: $(STAMP_SETUP) $(UNITY_DIR)/src/unity.c ## Unity tests with --coverage; gcovr of firmware/core (text + build/coverage/index.html); fail below 90% lines
+	@mkdir -p $(COV_OUT); find $(COV_BUILD) -name '*.gcda' -delete 2>/dev/null; rc=0; \
+	$(MAKE) --no-print-directory BUILD=$(COV_BUILD) UNITY_DIR=$(UNITY_DIR) STAMP_SETUP=$(STAMP_SETUP) \
+	  OPT="-O0 -g" EXTRA_CFLAGS="--coverage" test-unity || { rc=1; echo "coverage: some tests failed (report below still made)"; }; \
+	$(GCOVR) -r . --filter '$(CORE_DIR)/' --object-directory $(COV_BUILD) \
+	  --txt $(COV_OUT)/coverage.txt --html-details $(COV_OUT)/index.html --print-summary \
+	  --fail-under-line $(COVERAGE_MIN) $(COV_BUILD) || rc=1; \
+	cat $(COV_OUT)/coverage.txt; echo "HTML: $(COV_OUT)/index.html"; exit $$rc
+
+quality: ## test-sanitize, analyse, coverage and a short fuzz run (FUZZ_SECONDS=10)
+	@rc=0; for t in test-sanitize analyse coverage; do $(MAKE) --no-print-directory $$t || rc=1; done; \
+	$(MAKE) --no-print-directory fuzz FUZZ_SECONDS=10 || rc=1; exit $$rc
