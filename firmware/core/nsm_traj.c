@@ -41,7 +41,7 @@ static nsm_real ratio(uint64_t num, uint32_t den)
 #if defined(NSM_FIXED) && NSM_FIXED
     return (nsm_real)((num << 16) / den);
 #else
-    return (nsm_real)num / (nsm_real)den; /* exact below 2^24 us (16.7 s) */
+    return (nsm_real)(uint32_t)num / (nsm_real)den; /* num < den: fits; exact below 2^24 us (16.7 s) */
 #endif
 }
 
@@ -60,7 +60,7 @@ static nsm_acc ratio_wide(uint64_t num, uint32_t den)
 #if defined(NSM_FIXED) && NSM_FIXED
     return (nsm_acc)((num << 32) / den); /* num < den <= 2^32: no overflow */
 #else
-    return (nsm_acc)num / (nsm_acc)den;
+    return (nsm_acc)(uint32_t)num / (nsm_acc)den; /* num < den <= 2^32 - 1 */
 #endif
 }
 

@@ -131,16 +131,18 @@ def test_trace_is_candump_log_with_simulated_time_and_all_protocol_frames(tmp_pa
     assert np.allclose(r.tau_Nm[k[:-1] + 1, 0], np.clip(tau1[:-1], -60, 60), atol=1e-6)
 
 
-def test_desired_path_matches_the_firmware_reference_and_its_error() -> None:
-    """The harness's X_d(t) is the firmware's own reference: the controller's Delta X agrees with
-    X_true - X_d up to the measurement error (2^16 counts, PLL)."""
-    r = run("tuned-90-plus")
+@pytest.mark.parametrize("name, tol_m", [("tuned-90-plus-ideal", 1e-6), ("tuned-90-plus", 3e-5)])
+def test_desired_path_is_the_firmware_reference_tick_for_tick(name: str, tol_m: float) -> None:
+    """The harness's X_d(t) is the firmware's own reference: the controller's Delta X equals
+    X_true - X_d to float precision with ideal sensors (one tick off would be 5e-5 m), and to the
+    measurement error with 2^16 counts and the PLL."""
+    r = run(name)
     idx = np.nonzero(r.tracking)[0]
     assert idx.size > 4000
     assert np.all(r.state[idx[:-1]] == STATE_TRACKING)
     x = M.ee_position(r.q_rad[idx], L.arm_params(r.scenario))
     e_true = x - r.xd_m[idx]
-    assert np.sqrt(np.mean(np.sum((e_true - r.fw_dx_m[idx]) ** 2, axis=1))) < 3e-4
+    assert np.sqrt(np.mean(np.sum((e_true - r.fw_dx_m[idx]) ** 2, axis=1))) < tol_m
     assert np.hypot(*r.xd_m[idx[0]] - np.array(M.PAPER_CIRCLE.start_m)) < 1e-12
 
 
