@@ -8,7 +8,9 @@ BUILD   ?= build
 VENV    ?= $(BUILD)/venv
 PY      := $(VENV)/bin/python
 UNITY_DIR ?= $(BUILD)/unity
-CC      ?= gcc
+ifeq ($(origin CC),default)
+CC := gcc
+endif
 ARM_CC  ?= arm-none-eabi-gcc
 
 # Debian packages the project needs (installed by `make setup` when missing).
@@ -122,7 +124,7 @@ check-portable: ## Check that the portable core includes only the C library and 
 	echo "check-portable: ok"
 
 clean: ## Remove build outputs (keeps the venv and Unity)
-	rm -rf $(BUILD)/host-* $(BUILD)/cross-* $(BUILD)/results $(BUILD)/stm32-* $(BUILD)/sil
+	rm -rf $(BUILD)/host-* $(BUILD)/cross-* $(BUILD)/results $(BUILD)/stm32-* $(BUILD)/sil-* $(BUILD)/linux-* $(BUILD)/san $(BUILD)/coverage $(BUILD)/fuzz
 
 -include firmware/ports/host.mk
 -include firmware/ports/stm32f405/port.mk

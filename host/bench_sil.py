@@ -59,17 +59,27 @@ def main(argv: list[str] | None = None) -> int:
     tmp.rmdir()
     best = min(splits, key=lambda d: d["wall_s"])
     med = sorted(splits, key=lambda d: d["wall_s"])[len(splits) // 2]
-    print(f"lockstep SIL speed: {scn.name} ({r.variant}), {a.duration:g} s simulated x {a.repeat} runs"
-          f"{' (no trace)' if a.no_trace else ''}")
-    print(f"  machine: {platform.machine()}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
-          f"Python {platform.python_version()}; load average {os.getloadavg()[0]:.2f}")
-    print(f"  speed ratio (simulated / wall): best {max(ratios):.1f}x, median {statistics.median(ratios):.1f}x "
-          f"(per tick: best {min(per_tick):.1f} us, median {statistics.median(per_tick):.1f} us)")
+    print(
+        f"lockstep SIL speed: {scn.name} ({r.variant}), {a.duration:g} s simulated x {a.repeat} runs"
+        f"{' (no trace)' if a.no_trace else ''}"
+    )
+    print(
+        f"  machine: {platform.machine()}, {os.cpu_count()} cores, {platform.system()} {platform.release()}, "
+        f"Python {platform.python_version()}; load average {os.getloadavg()[0]:.2f}"
+    )
+    print(
+        f"  speed ratio (simulated / wall): best {max(ratios):.1f}x, median {statistics.median(ratios):.1f}x "
+        f"(per tick: best {min(per_tick):.1f} us, median {statistics.median(per_tick):.1f} us)"
+    )
     print("  cost per 1 ms tick [us]      best    median")
-    for key, label in (("plant_s", "plant (arm + drives)"), ("bus_s", "bus (python-can)"),
-                       ("firmware_s", "firmware (ctypes)"), ("trace_s", "trace writer"),
-                       ("other_s", "loop and recording"),
-                       ("wall_s", "total (timed run)")):
+    for key, label in (
+        ("plant_s", "plant (arm + drives)"),
+        ("bus_s", "bus (python-can)"),
+        ("firmware_s", "firmware (ctypes)"),
+        ("trace_s", "trace writer"),
+        ("other_s", "loop and recording"),
+        ("wall_s", "total (timed run)"),
+    ):
         print(f"    {label:<24} {best[key]:7.1f}  {med[key]:7.1f}")
     return 0
 

@@ -429,11 +429,20 @@ def check_thresholds(scn: Scenario, m: dict[str, Any]) -> list[dict[str, Any]]:
         add(key, v, lim, v is not None and v <= lim)
     if th["peak_torque_Nm"] is not None:
         v = m.get("peak_torque_Nm")
-        add("peak_torque_Nm", v, th["peak_torque_Nm"],
-            v is not None and all(a <= b for a, b in zip(v, th["peak_torque_Nm"], strict=True)))
+        add(
+            "peak_torque_Nm",
+            v,
+            th["peak_torque_Nm"],
+            v is not None and all(a <= b for a, b in zip(v, th["peak_torque_Nm"], strict=True)),
+        )
     if th["tv_ratio"] is not None:
         v = m.get("tv_ratio")
-        add("tv_ratio", v, th["tv_ratio"], v is not None and all(x is not None and x <= th["tv_ratio"] for x in v))
+        add(
+            "tv_ratio",
+            v,
+            th["tv_ratio"],
+            v is not None and all(x is not None and x <= th["tv_ratio"] for x in v),
+        )
     return checks
 
 

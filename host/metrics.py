@@ -148,7 +148,10 @@ def perfect_tracker_torque(
         s12, c12 = math.sin(q[0] + q[1]), math.cos(q[0] + q[1])
         w1, w12 = qd[0], qd[0] + qd[1]
         jdot = np.array(
-            [[-l1 * c1 * w1 - l2 * c12 * w12, -l2 * c12 * w12], [-l1 * s1 * w1 - l2 * s12 * w12, -l2 * s12 * w12]]
+            [
+                [-l1 * c1 * w1 - l2 * c12 * w12, -l2 * c12 * w12],
+                [-l1 * s1 * w1 - l2 * s12 * w12, -l2 * s12 * w12],
+            ]
         )
         qdd = np.linalg.solve(j, acc[k] - jdot @ qd)
         tau = (
@@ -176,7 +179,9 @@ def rms(v: npt.ArrayLike) -> float:
     return float(np.sqrt(np.mean(a * a))) if a.size else float("nan")
 
 
-def settle_time_s(t_rel_s: npt.ArrayLike, err_m: npt.ArrayLike, threshold_m: float = SETTLE_THRESHOLD_M) -> float | None:
+def settle_time_s(
+    t_rel_s: npt.ArrayLike, err_m: npt.ArrayLike, threshold_m: float = SETTLE_THRESHOLD_M
+) -> float | None:
     """First ``t_rel`` from which ``err`` stays below ``threshold_m`` to the end; ``None`` if never."""
     t = np.asarray(t_rel_s, dtype=float)
     e = np.asarray(err_m, dtype=float)
@@ -205,7 +210,9 @@ def frame_bits(dlc: int | npt.ArrayLike) -> Any:
     return int(bits) if bits.ndim == 0 else bits
 
 
-def bus_load(dlcs: Sequence[int] | npt.ArrayLike, duration_s: float, bitrate_bit_s: float = BITRATE_BIT_S) -> float:
+def bus_load(
+    dlcs: Sequence[int] | npt.ArrayLike, duration_s: float, bitrate_bit_s: float = BITRATE_BIT_S
+) -> float:
     """Worst-case bus load: sum of :func:`frame_bits` per second / bit rate (0..1 = 0..100 %)."""
     if duration_s <= 0.0:
         return float("nan")

@@ -15,10 +15,10 @@ from typing import TYPE_CHECKING
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from host import metrics as M  # noqa: E402
+from host import metrics as M
 
 if TYPE_CHECKING:
     from host.lockstep import LockstepResult
@@ -73,8 +73,13 @@ def plot_run(res: LockstepResult, out_dir: Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(6, 6))
     ph = np.linspace(0, 2 * np.pi, 400)
     c = M.PAPER_CIRCLE
-    ax.plot(c.centre_m[0] + c.radius_m * np.cos(ph), c.centre_m[1] + c.radius_m * np.sin(ph), "k--", lw=1,
-            label="desired circle")
+    ax.plot(
+        c.centre_m[0] + c.radius_m * np.cos(ph),
+        c.centre_m[1] + c.radius_m * np.sin(ph),
+        "k--",
+        lw=1,
+        label="desired circle",
+    )
     pre = slice(0, idx[0]) if idx.size else slice(None)
     ax.plot(x[pre, 0], x[pre, 1], color="tab:gray", lw=1, label="approach / hold")
     if idx.size:

@@ -13,7 +13,9 @@ class Progress:
     On a TTY it redraws one line (``\\r``); otherwise it prints a line every ``every_s`` seconds.
     """
 
-    def __init__(self, label: str, stream: TextIO | None = None, delay_s: float = 2.0, every_s: float = 5.0) -> None:
+    def __init__(
+        self, label: str, stream: TextIO | None = None, delay_s: float = 2.0, every_s: float = 5.0
+    ) -> None:
         self.label = label
         self.stream = stream if stream is not None else sys.stderr
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
@@ -39,11 +41,15 @@ class Progress:
         if self.tty:
             w = 30
             bar = "#" * int(frac * w) + "-" * (w - int(frac * w))
-            self.stream.write(f"\r{self.label} [{bar}] {frac * 100:5.1f}% {done:.1f}/{total:.1f} s "
-                              f"({rate:.1f}x, {eta:.0f} s left) ")
+            self.stream.write(
+                f"\r{self.label} [{bar}] {frac * 100:5.1f}% {done:.1f}/{total:.1f} s "
+                f"({rate:.1f}x, {eta:.0f} s left) "
+            )
             if done >= total:
                 self.stream.write("\n")
         else:
-            self.stream.write(f"{self.label}: {done:.1f}/{total:.1f} s simulated ({frac * 100:.0f}%, {rate:.1f}x)\n")
+            self.stream.write(
+                f"{self.label}: {done:.1f}/{total:.1f} s simulated ({frac * 100:.0f}%, {rate:.1f}x)\n"
+            )
         self.stream.flush()
         self.drawn = True

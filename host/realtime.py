@@ -24,13 +24,17 @@ has the circle's phase ``omega (t - t0)``; ``t0`` is the circular mean.
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import json
 import math
+import os
 import select
 import signal
 import socket
 import subprocess
 import time
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -42,8 +46,9 @@ from host import metrics as M
 from host.lockstep import OUT_ROOT, REPO_ROOT, arm_params, drive_configs, elbow_sign, start_pose
 from host.scenario import Scenario
 from host.sil_lib import FAULTS, STATE_TRACKING, STATES
-from host.trace import TRACE_CHANNEL, TraceWriter, decode_frames
-from sim.plant import Plant, RealtimeStats, run_realtime as plant_run_realtime
+from host.trace import TRACE_CHANNEL, TraceError, TraceWriter, decode_frames
+from sim.plant import Plant, RealtimeStats
+from sim.plant import run_realtime as plant_run_realtime
 
 TRANSPORTS = ("slcan-pty", "vcan")
 #: Faults that come from wall-clock timing (a loaded machine), not from the control loop.
@@ -65,8 +70,10 @@ def vcan_available(iface: str = "vcan0") -> tuple[bool, str]:
     except OSError as e:
         return False, f"kernel without SocketCAN (AF_CAN): {e.strerror or e}"
     if not Path(f"/sys/class/net/{iface}").exists():
-        return False, (f"{iface} does not exist (sudo modprobe vcan && sudo ip link add dev {iface} type vcan "
-                       f"&& sudo ip link set up {iface})")
+        return False, (
+            f"{iface} does not exist (sudo modprobe vcan && sudo ip link add dev {iface} type vcan "
+            f"&& sudo ip link set up {iface})"
+        )
     return True, ""
 
 
@@ -109,9 +116,16 @@ class TapBus:
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
         self.bus.send(msg, timeout)
-        c = can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id, is_extended_id=False,
-                        dlc=msg.dlc, data=msg.data, is_rx=False, channel=TRACE_CHANNEL,
-                        is_remote_frame=msg.is_remote_frame)
+        c = can.Message(
+            timestamp=msg.timestamp,
+            arbitration_id=msg.arbitration_id,
+            is_extended_id=False,
+            dlc=msg.dlc,
+            data=msg.data,
+            is_rx=False,
+            channel=TRACE_CHANNEL,
+            is_remote_frame=msg.is_remote_frame,
+        )
         self.writer._buf.append(c)
 
 
@@ -148,7 +162,7 @@ def _start(cmd: list[str], key: str, timeout_s: float = 5.0) -> tuple[subprocess
         if r:
             line = proc.stdout.readline().strip()
             if line.startswith(key):
-                return proc, line[len(key):]
+                return proc, line[len(key) :]
             if not line and proc.poll() is not None:
                 break
         elif proc.poll() is not None:
@@ -169,8 +183,44 @@ def _stop(proc: subprocess.Popen[str], timeout_s: float = 5.0) -> tuple[int | No
     return proc.returncode, err
 
 
-def fit_tracking_start(t_s: np.ndarray, x_true_m: np.ndarray, err_m: np.ndarray, t_first: float,
-                       path: M.CirclePath = M.PAPER_CIRCLE) -> float:
+@contextlib.contextmanager
+def _realtime_priority(prio: int) -> Iterator[bool]:
+    """SCHED_FIFO ``prio`` for this process inside the block (yields whether it was granted)."""
+    if prio <= 0 or not hasattr(os, "sched_setscheduler"):
+        yield False
+        return
+    try:
+        old_policy = os.sched_getscheduler(0)
+        old_param = os.sched_getparam(0)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+    except (OSError, PermissionError):
+        yield False
+        return
+    try:
+        yield True
+    finally:
+        os.sched_setscheduler(0, old_policy, old_param)
+
+
+@contextlib.contextmanager
+def _no_gc() -> Iterator[None]:
+    """No cyclic garbage collection pauses inside the block (the plant allocates little that cycles)."""
+    was = gc.isenabled()
+    gc.disable()
+    try:
+        yield
+    finally:
+        if was:
+            gc.enable()
+
+
+def fit_tracking_start(
+    t_s: np.ndarray,
+    x_true_m: np.ndarray,
+    err_m: np.ndarray,
+    t_first: float,
+    path: M.CirclePath = M.PAPER_CIRCLE,
+) -> float:
     """Start time of the desired circle from the controller's Delta X: circular mean of ``t - phase/omega``.
 
     ``t_s``, ``x_true_m`` (n, 2), ``err_m`` (n, 2): telemetry samples in the tracking phase; the result
@@ -197,6 +247,7 @@ def run_realtime(
     trace: bool = True,
     rms_limit_mm: float = 5.0,
     allow_timing_faults: bool = False,
+    rt_prio: int = 40,
 ) -> RealtimeReport:
     """Run ``scn`` in real time for ``duration_s`` (plant time) against ``nsm_linux``.
 
@@ -204,6 +255,8 @@ def run_realtime(
     stop, true RMS error over the window <= ``rms_limit_mm``, clean exit of the executable.
     With ``allow_timing_faults`` a fault of :data:`TIMING_FAULTS` (the machine was too loaded to keep
     1 kHz) after TRACKING was reached is accepted; the error is then taken until the fault.
+    ``rt_prio``: SCHED_FIFO priority asked for this process while the plant runs (below nsm_linux's
+    80; 0 = do not ask; refused silently without the privilege, see ``metrics['plant_sched_fifo']``).
     """
     if transport not in TRANSPORTS:
         raise RealtimeError(f"unknown transport {transport!r} ({', '.join(TRANSPORTS)})")
@@ -218,8 +271,16 @@ def run_realtime(
     stats_path = out_dir / "nsm_linux-stats.json"
     if stats_path.exists():
         stats_path.unlink()
-    cmd = [str(exe_path), "--can", "slcan-pty" if transport == "slcan-pty" else "socketcan:vcan0",
-           "--stats-json", str(stats_path), "--quiet", "--duration", f"{duration_s + 30.0:g}"]
+    cmd = [
+        str(exe_path),
+        "--can",
+        "slcan-pty" if transport == "slcan-pty" else "socketcan:vcan0",
+        "--stats-json",
+        str(stats_path),
+        "--quiet",
+        "--duration",
+        f"{duration_s + 30.0:g}",
+    ]
     for k, v in scn.firmware_params():
         cmd += ["--param", f"{k}={v!r}"]
     key = "SLCAN_PTY=" if transport == "slcan-pty" else ""
@@ -229,7 +290,9 @@ def run_realtime(
     try:
         if transport == "slcan-pty":
             # timeout=0: non-blocking reads (python-can's default 1 ms would stall every drive poll)
-            bus = can.Bus(interface="slcan", channel=channel, bitrate=1_000_000, sleep_after_open=0, timeout=0)
+            bus = can.Bus(
+                interface="slcan", channel=channel, bitrate=1_000_000, sleep_after_open=0, timeout=0
+            )
         else:
             bus = can.Bus(interface="socketcan", channel="vcan0", receive_own_messages=False)
         params = arm_params(scn)
@@ -247,7 +310,8 @@ def run_realtime(
 
         q1, q2, w1, w2 = plant.arm.state()
         rows.append((0.0, q1, q2, w1, w2, tau[0], tau[1]))
-        pstats = plant_run_realtime(plant, duration_s, on_tick=on_tick)
+        with _realtime_priority(rt_prio) as got_prio, _no_gc():
+            pstats = plant_run_realtime(plant, duration_s, on_tick=on_tick)
     finally:
         code, err = _stop(proc)
         if bus is not None:
@@ -258,6 +322,7 @@ def run_realtime(
         writer.close()
     stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
     m = _metrics(scn, rows, tap.board_frames, duration_s)
+    m["plant_sched_fifo"] = got_prio
     m["plant_late_ticks"] = pstats.late_ticks
     m["plant_resyncs"] = pstats.resyncs
     m["plant_p99_lateness_us"] = pstats.p99_lateness_s * 1e6
@@ -269,43 +334,89 @@ def run_realtime(
     m["fw_exit_code"] = code
     th = {"rms_window_mm": rms_limit_mm}
     checks = [
-        {"name": "reached_tracking", "value": m["reached_tracking"], "limit": True, "ok": m["reached_tracking"]},
-        {"name": "no_fault_before_stop", "value": m["fault_before_stop"],
-         "limit": "NONE" + (" (or a timing fault)" if allow_timing_faults else ""),
-         "ok": m["fault_before_stop"] == "NONE"
-         or (allow_timing_faults and m["fault_before_stop"] in TIMING_FAULTS and m["reached_tracking"])},
-        {"name": "rms_window_mm", "value": m.get("rms_window_mm"), "limit": th["rms_window_mm"],
-         "ok": m.get("rms_window_mm") is not None and m["rms_window_mm"] <= th["rms_window_mm"]},
+        {
+            "name": "reached_tracking",
+            "value": m["reached_tracking"],
+            "limit": True,
+            "ok": m["reached_tracking"],
+        },
+        {
+            "name": "no_fault_before_stop",
+            "value": m["fault_before_stop"],
+            "limit": "NONE" + (" (or a timing fault)" if allow_timing_faults else ""),
+            "ok": m["fault_before_stop"] == "NONE"
+            or (allow_timing_faults and m["fault_before_stop"] in TIMING_FAULTS and m["reached_tracking"]),
+        },
+        {
+            "name": "rms_window_mm",
+            "value": m.get("rms_window_mm"),
+            "limit": th["rms_window_mm"],
+            "ok": m.get("rms_window_mm") is not None and m["rms_window_mm"] <= th["rms_window_mm"],
+        },
         {"name": "fw_exit_code", "value": code, "limit": 0, "ok": code == 0},
     ]
-    rep = RealtimeReport(scenario=scn, variant=variant, transport=transport, duration_s=duration_s,
-                         exit_code=code, stats=stats, plant_stats=pstats, metrics=m, checks=checks,
-                         out_dir=out_dir, stderr=err)
-    doc = {"scenario": scn.as_dict(), "variant": variant, "transport": transport, "duration_s": duration_s,
-           "metrics": m, "checks": checks, "passed": rep.passed, "nsm_linux_stats": stats,
-           "command": cmd}
+    rep = RealtimeReport(
+        scenario=scn,
+        variant=variant,
+        transport=transport,
+        duration_s=duration_s,
+        exit_code=code,
+        stats=stats,
+        plant_stats=pstats,
+        metrics=m,
+        checks=checks,
+        out_dir=out_dir,
+        stderr=err,
+    )
+    doc = {
+        "scenario": scn.as_dict(),
+        "variant": variant,
+        "transport": transport,
+        "duration_s": duration_s,
+        "metrics": m,
+        "checks": checks,
+        "passed": rep.passed,
+        "nsm_linux_stats": stats,
+        "command": cmd,
+    }
     (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
     rep.files = [out_dir / "metrics.json", stats_path] + ([out_dir / "trace.log"] if trace else [])
     return rep
 
 
-def _metrics(scn: Scenario, rows: list[tuple[float, ...]], board: list[tuple[float, can.Message]],
-             duration_s: float) -> dict[str, Any]:
+def _metrics(
+    scn: Scenario, rows: Sequence[tuple[float, ...]], board: list[tuple[float, can.Message]], duration_s: float
+) -> dict[str, Any]:
     params = arm_params(scn)
     arr = np.array(rows, dtype=float)
     t, q, tau = arr[:, 0], arr[:, 1:3], arr[:, 5:7]
     # the torque in row k was applied during the step that ended at t_k: shift to "applied from t_k"
     tau_from = np.vstack((tau[1:], tau[-1:]))
-    td = decode_frames(m for _, m in board)
+    out: dict[str, Any] = {}
+    try:
+        td = decode_frames((m for _, m in board), source="board frames")
+    except TraceError as e:  # nothing (of the protocol) came from the board
+        out.update(
+            states_seen=[],
+            fault_before_stop="NONE",
+            reached_tracking=False,
+            board_status_frames=0,
+            telemetry_frames=0,
+            rms_window_mm=None,
+            max_window_mm=None,
+            board_frames_error=str(e),
+        )
+        return out
     # simulated time at which the drives read each board frame
     t_st = np.array([ts for ts, m in board if m.arbitration_id == 0x201 and m.dlc == 8])
     t_tm = np.array([ts for ts, m in board if m.arbitration_id == 0x202 and m.dlc == 8])
-    out: dict[str, Any] = {}
     states = td.status_state
     tracking_idx = np.nonzero(states == STATE_TRACKING)[0]
     fault_idx = np.nonzero(states == 6)[0]
     out["states_seen"] = sorted({STATES.get(int(s), str(s)) for s in states})
-    out["fault_before_stop"] = FAULTS.get(int(td.status_fault[fault_idx[0]]), "?") if fault_idx.size else "NONE"
+    out["fault_before_stop"] = (
+        FAULTS.get(int(td.status_fault[fault_idx[0]]), "?") if fault_idx.size else "NONE"
+    )
     out["reached_tracking"] = bool(tracking_idx.size)
     out["board_status_frames"] = int(states.size)
     out["telemetry_frames"] = int(td.telem_t_s.size)
@@ -325,13 +436,23 @@ def _metrics(scn: Scenario, rows: list[tuple[float, ...]], board: list[tuple[flo
     mask = (t >= t0) & (t <= last_tr)
     xd = np.full((t.size, 2), np.nan)
     xd[mask] = M.PAPER_CIRCLE.eval(t[mask] - t0)[0]
-    m = M.tracking_metrics(t, q, tau_from, xd, mask, params=params, window_s=scn.values["run"]["window_s"],
-                           elbow=elbow_sign(scn), frame_dlcs=td.all_dlc, bus_duration_s=duration_s)
+    m = M.tracking_metrics(
+        t,
+        q,
+        tau_from,
+        xd,
+        mask,
+        params=params,
+        window_s=scn.values["run"]["window_s"],
+        elbow=elbow_sign(scn),
+        frame_dlcs=td.all_dlc,
+        bus_duration_s=duration_s,
+    )
     out.update(m)
     tr = t_tm[sel] - t0
     win = tr >= scn.values["run"]["window_s"]
-    e = np.hypot(td.err_m[sel][:, 0], td.err_m[sel][:, 1])
-    out["fw_rms_window_mm"] = M.rms(e[win]) * 1e3 if win.any() else None
+    fw_err = np.hypot(td.err_m[sel][:, 0], td.err_m[sel][:, 1])
+    out["fw_rms_window_mm"] = M.rms(fw_err[win]) * 1e3 if win.any() else None
     return out
 
 
@@ -349,18 +470,23 @@ def format_report(rep: RealtimeReport) -> str:
     lines = [
         f"{rep.scenario.name} real time over {rep.transport} ({rep.variant}), {rep.duration_s:g} s:",
         f"  states {', '.join(m.get('states_seen', []))}; fault before stop {m.get('fault_before_stop')}",
-        f"  true error RMS t>=1s {f(m.get('rms_window_mm'))} mm, max {f(m.get('max_window_mm'))} mm "
-        f"(controller's own: {f(m.get('fw_rms_window_mm'))} mm); TV/s {f(m.get('tv_per_s_Nm_s'), 0)} N m/s",
-        f"  nsm_linux: tick wake-up jitter p99.9 {f(m.get('fw_jitter_p999_us'), 1)} us, max "
-        f"{f(m.get('fw_jitter_max_us'), 1)} us, missed ticks {m.get('fw_missed_ticks')}, overruns "
-        f"{m.get('fw_overruns')}, exit {rep.exit_code}",
-        f"  plant: late ticks (> 0.5 ms) {m.get('plant_late_ticks')}, p99 lateness "
-        f"{f(m.get('plant_p99_lateness_us'), 0)} us, resyncs {m.get('plant_resyncs')}",
+        (
+            f"  true error RMS t>=1s {f(m.get('rms_window_mm'))} mm, max {f(m.get('max_window_mm'))} mm "
+            f"(controller's own: {f(m.get('fw_rms_window_mm'))} mm); TV/s {f(m.get('tv_per_s_Nm_s'), 0)} N m/s"
+        ),
+        (
+            f"  nsm_linux: tick wake-up jitter p99.9 {f(m.get('fw_jitter_p999_us'), 1)} us, max "
+            f"{f(m.get('fw_jitter_max_us'), 1)} us, missed ticks {m.get('fw_missed_ticks')}, overruns "
+            f"{m.get('fw_overruns')}, exit {rep.exit_code}"
+        ),
+        (
+            f"  plant: late ticks (> 0.5 ms) {m.get('plant_late_ticks')}, p99 lateness "
+            f"{f(m.get('plant_p99_lateness_us'), 0)} us, resyncs {m.get('plant_resyncs')}, "
+            f"SCHED_FIFO {m.get('plant_sched_fifo')}"
+        ),
     ]
     for c in rep.checks:
         lines.append(f"  {'ok  ' if c['ok'] else 'FAIL'} {c['name']}: {f(c['value'])} (limit {c['limit']})")
     lines.append(f"outputs in {rep.out_dir}/: " + ", ".join(p.name for p in rep.files))
     lines.append("PASS" if rep.passed else "FAIL")
     return "\n".join(lines)
-
-

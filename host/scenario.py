@@ -85,8 +85,9 @@ _INF = math.inf
 SCHEMA: dict[str, dict[str, Key]] = {
     "jacobian": {
         "uncertainty_pct": Key("float", 0.0, "Jacobian uncertainty U in percent", 0.0, 99.0),
-        "direction": Key("choice", "minus", "est_scale = 1 - U/100 (minus) or 1 + U/100 (plus)",
-                         choices=("minus", "plus")),
+        "direction": Key(
+            "choice", "minus", "est_scale = 1 - U/100 (minus) or 1 + U/100 (plus)", choices=("minus", "plus")
+        ),
     },
     "path": {
         "offset_m": Key("vec2", [0.0, 0.0], "approach target = circle start + offset, m", -0.2, 0.2),
@@ -96,28 +97,38 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "arm": {
         "start_m": Key("vec2", [0.0, 0.0], "start at rest at circle start + this, m", -0.45, 0.45),
-        "start_q_rad": Key("vec2", None, "start at rest at these joint angles, rad (instead of start_m)",
-                           -math.pi, math.pi),
+        "start_q_rad": Key(
+            "vec2", None, "start at rest at these joint angles, rad (instead of start_m)", -math.pi, math.pi
+        ),
         "elbow": Key("choice", "down", "elbow branch: down = q2 > 0, up = q2 < 0", choices=("down", "up")),
         "payload_kg": Key("float", 0.0, "point mass at the end effector, kg", 0.0, 20.0),
         "gravity": Key("bool", False, "true: vertical plane (gravity -y); false: horizontal plane"),
         "viscous_Nm_s_rad": Key("vec2", [0.0, 0.0], "viscous joint friction, N m s/rad", 0.0, 50.0),
         "coulomb_Nm": Key("vec2", [0.0, 0.0], "Coulomb joint friction, N m", 0.0, 5.0),
-        "coulomb_eps_rad_s": Key("float", 0.01, "velocity scale of the smooth Coulomb law, rad/s", 1e-4, 10.0),
+        "coulomb_eps_rad_s": Key(
+            "float", 0.01, "velocity scale of the smooth Coulomb law, rad/s", 1e-4, 10.0
+        ),
     },
     "drive": {
         "cpr": Key("int", 65536, "encoder counts per turn (0 = ideal encoder)", 0, 2**31 - 1),
-        "pll_bandwidth_rad_s": Key("float", 1000.0, "drive velocity-estimate PLL bandwidth (0 = true velocity)",
-                                   0.0, 4000.0),
+        "pll_bandwidth_rad_s": Key(
+            "float", 1000.0, "drive velocity-estimate PLL bandwidth (0 = true velocity)", 0.0, 4000.0
+        ),
         "torque_limit_Nm": Key("vec2", [60.0, 20.0], "drive torque clamp per joint, N m", 0.0, 1000.0),
         "watchdog_ms": Key("float", 10.0, "drive command watchdog (0 = off), ms", 0.0, 1000.0),
     },
     "run": {
         "duration_s": Key("float", 6.0, "simulated time from power-on, s", 0.01, 3600.0),
         "window_s": Key("float", 1.0, "metric window: t >= this many seconds of tracking", 0.0, 3600.0),
-        "transport_delay_ms": Key("float", 1.0, "encoder sample to torque applied, ms: 1 = the plant's own "
-                                  "step (drives act at their next 1 ms step); below 1 the harness splits the "
-                                  "arm step (diagnostic; 0 = no delay, as an analytic loop)", 0.0, 1.0),
+        "transport_delay_ms": Key(
+            "float",
+            1.0,
+            "encoder sample to torque applied, ms: 1 = the plant's own "
+            "step (drives act at their next 1 ms step); below 1 the harness splits the "
+            "arm step (diagnostic; 0 = no delay, as an analytic loop)",
+            0.0,
+            1.0,
+        ),
     },
     "thresholds": {
         "rms_window_mm": Key("float", None, "max RMS error over the window, mm", 0.0, _INF),
@@ -135,17 +146,43 @@ SCHEMA: dict[str, dict[str, Key]] = {
 #: accepted ranges, so a scenario is checked without loading the library; the library checks again.
 #: A key outside this table is accepted if the loaded SIL library knows it.
 FIRMWARE_KEYS: dict[str, tuple[float, float]] = {
-    "kd1": (0.0, 1e4), "kd2": (0.0, 1e4), "alpha1": (0.0, 1e3), "alpha2": (0.0, 1e3),
-    "ki1": (0.0, 1e3), "ki2": (0.0, 1e3), "kappa": (0.0, 1e3), "gamma": (0.0, 1e4),
-    "lambda": (0.0, 1e4), "sigma_smooth": (0, 1), "est_scale": (0.0, 10.0),
-    "l1_est": (0.0, 10.0), "l2_est": (0.0, 10.0), "tau_max1": (0.0, 1000.0), "tau_max2": (0.0, 1000.0),
-    "sin_q2_min": (0.0, 0.99), "w_max": (0.0, 3e4), "sigma_max": (0.0, 3e4), "gamma_theta": (0.0, 1e4),
-    "theta_max": (0.0, 3e4), "kp_jt1": (0.0, 3e4), "kp_jt2": (0.0, 3e4), "kv_jt1": (0.0, 3e4),
-    "kv_jt2": (0.0, 3e4), "reset_weights": (0, 1), "feedback_timeout_ticks": (1, 1e6),
-    "feedback_hold_ticks": (0, 1e6), "heartbeat_timeout_ticks": (1, 1e6), "enable_timeout_ticks": (1, 1e6),
-    "status_period_ticks": (1, 1e6), "telemetry_period_ticks": (1, 1e6),
-    "q1_min": (-10.0, 10.0), "q1_max": (-10.0, 10.0), "q2_min": (-10.0, 10.0), "q2_max": (-10.0, 10.0),
-    "r_min": (0.0, 2.0), "r_max": (0.0, 2.0),
+    "kd1": (0.0, 1e4),
+    "kd2": (0.0, 1e4),
+    "alpha1": (0.0, 1e3),
+    "alpha2": (0.0, 1e3),
+    "ki1": (0.0, 1e3),
+    "ki2": (0.0, 1e3),
+    "kappa": (0.0, 1e3),
+    "gamma": (0.0, 1e4),
+    "lambda": (0.0, 1e4),
+    "sigma_smooth": (0, 1),
+    "est_scale": (0.0, 10.0),
+    "l1_est": (0.0, 10.0),
+    "l2_est": (0.0, 10.0),
+    "tau_max1": (0.0, 1000.0),
+    "tau_max2": (0.0, 1000.0),
+    "sin_q2_min": (0.0, 0.99),
+    "w_max": (0.0, 3e4),
+    "sigma_max": (0.0, 3e4),
+    "gamma_theta": (0.0, 1e4),
+    "theta_max": (0.0, 3e4),
+    "kp_jt1": (0.0, 3e4),
+    "kp_jt2": (0.0, 3e4),
+    "kv_jt1": (0.0, 3e4),
+    "kv_jt2": (0.0, 3e4),
+    "reset_weights": (0, 1),
+    "feedback_timeout_ticks": (1, 1e6),
+    "feedback_hold_ticks": (0, 1e6),
+    "heartbeat_timeout_ticks": (1, 1e6),
+    "enable_timeout_ticks": (1, 1e6),
+    "status_period_ticks": (1, 1e6),
+    "telemetry_period_ticks": (1, 1e6),
+    "q1_min": (-10.0, 10.0),
+    "q1_max": (-10.0, 10.0),
+    "q2_min": (-10.0, 10.0),
+    "q2_max": (-10.0, 10.0),
+    "r_min": (0.0, 2.0),
+    "r_max": (0.0, 2.0),
 }
 #: Firmware keys that the scenario sets from other sections (not allowed in [firmware]).
 DERIVED_FIRMWARE_KEYS = ("offset_x", "offset_y", "approach_s", "hold_s", "laps")
@@ -253,7 +290,9 @@ def load(
         raise ScenarioError(f"{path}: not valid TOML: {e}") from e
     for ov in overrides:
         apply_override(raw, ov)
-    return validate(raw, name=path.stem, source=path, overrides=list(overrides), firmware_names=firmware_names)
+    return validate(
+        raw, name=path.stem, source=path, overrides=list(overrides), firmware_names=firmware_names
+    )
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
@@ -387,8 +426,11 @@ def _firmware_value(where: str, key: str, v: Any, firmware_names: set[str] | Non
         raise ScenarioError(f"{where}: cannot be set in a scenario ({FORBIDDEN_FIRMWARE_KEYS[key]})")
     if key not in FIRMWARE_KEYS and (firmware_names is None or key not in firmware_names):
         known = set(FIRMWARE_KEYS) | {"preset", "law"} | (firmware_names or set())
-        raise _unknown(f"{where.rsplit(':', 1)[0]} [firmware]", key,
-                       known - set(DERIVED_FIRMWARE_KEYS) - set(FORBIDDEN_FIRMWARE_KEYS))
+        raise _unknown(
+            f"{where.rsplit(':', 1)[0]} [firmware]",
+            key,
+            known - set(DERIVED_FIRMWARE_KEYS) - set(FORBIDDEN_FIRMWARE_KEYS),
+        )
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(float(v)):
         raise ScenarioError(f"{where}: expected a finite number, got {type(v).__name__} {v!r}")
     if key in FIRMWARE_KEYS:
@@ -422,8 +464,12 @@ def validate(
         for k in given:
             if k not in keys:
                 raise _unknown(f"{fname} [{sec}]", k, keys)
-        values[sec] = {k: _check_value(f"{fname}: {sec}.{k}", spec, given[k]) if k in given else
-                       copy.deepcopy(spec.default) for k, spec in keys.items()}
+        values[sec] = {
+            k: _check_value(f"{fname}: {sec}.{k}", spec, given[k])
+            if k in given
+            else copy.deepcopy(spec.default)
+            for k, spec in keys.items()
+        }
     fw_raw = raw.get("firmware", {})
     if not isinstance(fw_raw, dict):
         raise ScenarioError(f"{fname}: [firmware] must be a table")
@@ -443,6 +489,14 @@ def validate(
         sy = PAPER_CIRCLE.start_m[1] + arm["start_m"][1]
         rr = math.hypot(sx, sy)
         if not 0.2 <= rr <= 0.8:
-            raise ScenarioError(f"{fname}: arm.start_m puts the arm at |X| = {rr:.3f} m, outside 0.2 .. 0.8 m")
-    return Scenario(name=name, description=desc.strip(), values=values, firmware=firmware, source=source,
-                    overrides=list(overrides or []))
+            raise ScenarioError(
+                f"{fname}: arm.start_m puts the arm at |X| = {rr:.3f} m, outside 0.2 .. 0.8 m"
+            )
+    return Scenario(
+        name=name,
+        description=desc.strip(),
+        values=values,
+        firmware=firmware,
+        source=source,
+        overrides=list(overrides or []),
+    )

@@ -7,6 +7,7 @@ Commands::
     list
     params [--variant float|fixed]
     realtime SCENARIO [--transport slcan-pty|vcan] [--duration S] [--variant ...] [--set k=v ...] [--out DIR]
+             [--allow-timing-faults] [--rt-prio N] [--rms-limit MM]
 
 Exit status: 0 all thresholds passed, 1 a threshold failed, 2 a usage, scenario or library error.
 See docs/sil.md.
@@ -76,12 +77,14 @@ def _fmt(v: Any, nd: int = 3) -> str:
 
 def _one_line(name: str, rep: Any) -> str:
     m = rep.metrics
-    return (f"{name}: {m['final_state']}"
-            f"{'' if m['final_fault'] == 'NONE' else ' ' + m['final_fault']}, "
-            f"RMS t>=1s {_fmt(m['rms_window_mm'])} mm, max {_fmt(m['max_window_mm'])} mm, "
-            f"t<1mm {_fmt(m['settle_1mm_s'])} s, peak {_fmt(m['peak_torque_Nm'], 1)} N m, "
-            f"TV/s {_fmt(m['tv_per_s_Nm_s'], 1)} (perfect {_fmt(m['tv_perfect_per_s_Nm_s'], 2)}) N m/s, "
-            f"{rep.result.speed_ratio:.1f}x real time")
+    return (
+        f"{name}: {m['final_state']}"
+        f"{'' if m['final_fault'] == 'NONE' else ' ' + m['final_fault']}, "
+        f"RMS t>=1s {_fmt(m['rms_window_mm'])} mm, max {_fmt(m['max_window_mm'])} mm, "
+        f"t<1mm {_fmt(m['settle_1mm_s'])} s, peak {_fmt(m['peak_torque_Nm'], 1)} N m, "
+        f"TV/s {_fmt(m['tv_per_s_Nm_s'], 1)} (perfect {_fmt(m['tv_perfect_per_s_Nm_s'], 2)}) N m/s, "
+        f"{rep.result.speed_ratio:.1f}x real time"
+    )
 
 
 def cmd_run(a: argparse.Namespace) -> int:
@@ -91,8 +94,15 @@ def cmd_run(a: argparse.Namespace) -> int:
     scn = _load(a.scenario, a.set, lib)
     prog = Progress(f"{scn.name} ({a.variant})")
     try:
-        rep = run_scenario(scn, a.variant, out_dir=Path(a.out) if a.out else None, plots=not a.no_plots,
-                           trace=not a.no_trace, progress=prog, lib=lib)
+        rep = run_scenario(
+            scn,
+            a.variant,
+            out_dir=Path(a.out) if a.out else None,
+            plots=not a.no_plots,
+            trace=not a.no_trace,
+            progress=prog,
+            lib=lib,
+        )
     except SilLibraryError as e:
         raise CliError(f"{scn.source}: {e}") from e
     print(_one_line(f"{scn.name} ({rep.result.variant})", rep))
@@ -116,20 +126,46 @@ def cmd_compare(a: argparse.Namespace) -> int:
         for label, name in COMPARE:
             scn = _load(name, a.set, lib)
             out = Path(a.out) / (name if v == "float" else f"{name}-{v}") if a.out else None
-            rep = run_scenario(scn, v, out_dir=out, plots=not a.no_plots, progress=Progress(f"{name} ({v})"),
-                               lib=lib)
+            rep = run_scenario(
+                scn, v, out_dir=out, plots=not a.no_plots, progress=Progress(f"{name} ({v})"), lib=lib
+            )
             ok = ok and rep.passed
             rows.append((label, scn, v, rep))
             print(_one_line(f"  {name} ({v})", rep), file=sys.stderr)
-    hdr = ("controller", "scenario", "var", "est", "RMS>=1s mm", "max mm", "t<1mm s", "peak tau Nm",
-           "TV/s Nm/s", "TV/TVmin", "pass")
+    hdr = (
+        "controller",
+        "scenario",
+        "var",
+        "est",
+        "RMS>=1s mm",
+        "max mm",
+        "t<1mm s",
+        "peak tau Nm",
+        "TV/s Nm/s",
+        "TV/TVmin",
+        "pass",
+    )
     table = []
     for label, scn, v, rep in rows:
         m = rep.metrics
-        state = "" if m["final_state"] in ("TRACKING", "STOPPED") else f" ({m['final_state']} {m['final_fault']})"
-        table.append((label, scn.name, v, f"{scn.est_scale:g}", _fmt(m["rms_window_mm"]), _fmt(m["max_window_mm"]),
-                      _fmt(m["settle_1mm_s"]), _fmt(m["peak_torque_Nm"], 1), _fmt(m["tv_per_s_Nm_s"], 0),
-                      _fmt(m["tv_ratio"], 0), ("yes" if rep.passed else "NO") + state))
+        state = (
+            "" if m["final_state"] in ("TRACKING", "STOPPED") else f" ({m['final_state']} {m['final_fault']})"
+        )
+        table.append(
+            (
+                label,
+                scn.name,
+                v,
+                f"{scn.est_scale:g}",
+                _fmt(m["rms_window_mm"]),
+                _fmt(m["max_window_mm"]),
+                _fmt(m["settle_1mm_s"]),
+                _fmt(m["peak_torque_Nm"], 1),
+                _fmt(m["tv_per_s_Nm_s"], 0),
+                _fmt(m["tv_ratio"], 0),
+                ("yes" if rep.passed else "NO") + state,
+            )
+        )
     widths = [max(len(r[i]) for r in [hdr, *table]) for i in range(len(hdr))]
     line = "  ".join(h.ljust(w) for h, w in zip(hdr, widths, strict=True))
     print(line)
@@ -138,8 +174,10 @@ def cmd_compare(a: argparse.Namespace) -> int:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths, strict=True)))
     if rows:
         m0 = rows[0][3].metrics
-        print(f"TV/TVmin: torque total variation per second over the perfect tracker's "
-              f"({_fmt(m0['tv_perfect_per_s_Nm_s'], 2)} N m/s), per joint; metrics: host/metrics.py")
+        print(
+            f"TV/TVmin: torque total variation per second over the perfect tracker's "
+            f"({_fmt(m0['tv_perfect_per_s_Nm_s'], 2)} N m/s), per joint; metrics: host/metrics.py"
+        )
     print("outputs (trace.log, metrics.json, *.png):")
     for _, scn, v, rep in rows:
         print(f"  {rep.out_dir}/")
@@ -176,8 +214,17 @@ def cmd_realtime(a: argparse.Namespace) -> int:
 
     scn = _load(a.scenario, a.set, None)
     try:
-        rep = RT.run_realtime(scn, variant=a.variant, transport=a.transport, duration_s=a.duration,
-                              out_dir=Path(a.out) if a.out else None, exe=a.exe)
+        rep = RT.run_realtime(
+            scn,
+            variant=a.variant,
+            transport=a.transport,
+            duration_s=a.duration,
+            out_dir=Path(a.out) if a.out else None,
+            exe=a.exe,
+            allow_timing_faults=a.allow_timing_faults,
+            rt_prio=a.rt_prio,
+            rms_limit_mm=a.rms_limit,
+        )
     except RT.RealtimeError as e:
         raise CliError(str(e)) from e
     print(RT.format_report(rep))
@@ -185,15 +232,25 @@ def cmd_realtime(a: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="nsm-sil", description="Software-in-the-loop runs of the NSMC arm firmware "
-                                 "(docs/sil.md).")
+    ap = argparse.ArgumentParser(
+        prog="nsm-sil", description="Software-in-the-loop runs of the NSMC arm firmware (docs/sil.md)."
+    )
     sub = ap.add_subparsers(dest="cmd", required=True)
 
     def common(p: argparse.ArgumentParser, both: bool = False) -> None:
-        p.add_argument("--variant", choices=("float", "fixed", "both") if both else ("float", "fixed"),
-                       default="float", help="firmware build (default float)")
-        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                       help="override a scenario key, e.g. firmware.kd1=300, drive.cpr=1048576 (repeatable)")
+        p.add_argument(
+            "--variant",
+            choices=("float", "fixed", "both") if both else ("float", "fixed"),
+            default="float",
+            help="firmware build (default float)",
+        )
+        p.add_argument(
+            "--set",
+            action="append",
+            default=[],
+            metavar="KEY=VALUE",
+            help="override a scenario key, e.g. firmware.kd1=300, drive.cpr=1048576 (repeatable)",
+        )
 
     p = sub.add_parser("run", help="run one scenario in lockstep; outputs into out/<scenario>/")
     p.add_argument("scenario", help="scenario name (see `list`) or path to a .toml file")
@@ -203,7 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-trace", action="store_true", help="skip the CAN trace (and the S_x plot)")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("compare", help="the 90%% experiment: tuned NSMC vs the baselines vs the paper's gains")
+    p = sub.add_parser(
+        "compare", help="the 90%% experiment: tuned NSMC vs the baselines vs the paper's gains"
+    )
     common(p, both=True)
     p.add_argument("--out", help="output root (default out/)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
@@ -212,17 +271,33 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("list", help="list the scenarios")
     p.set_defaults(func=cmd_list)
 
-    p = sub.add_parser("params", help="list the firmware parameters (keys for [firmware] and --set firmware.KEY)")
+    p = sub.add_parser(
+        "params", help="list the firmware parameters (keys for [firmware] and --set firmware.KEY)"
+    )
     p.add_argument("--variant", choices=("float", "fixed"), default="float")
     p.set_defaults(func=cmd_params)
 
-    p = sub.add_parser("realtime", help="two processes in real time: nsm_linux + the plant over slcan-pty or vcan")
+    p = sub.add_parser(
+        "realtime", help="two processes in real time: nsm_linux + the plant over slcan-pty or vcan"
+    )
     p.add_argument("scenario")
     common(p)
     p.add_argument("--transport", choices=("slcan-pty", "vcan"), default="slcan-pty")
     p.add_argument("--duration", type=float, default=10.0, help="plant run time, s (default 10)")
     p.add_argument("--out", help="output folder (default out/<scenario>-realtime)")
     p.add_argument("--exe", help="nsm_linux executable (default build/linux-<variant>/nsm_linux)")
+    p.add_argument(
+        "--allow-timing-faults",
+        action="store_true",
+        help="accept TICK_OVERRUN / FEEDBACK_TIMEOUT after TRACKING (a loaded machine)",
+    )
+    p.add_argument(
+        "--rt-prio",
+        type=int,
+        default=40,
+        help="SCHED_FIFO priority of the plant process while it runs (0 = do not ask; default 40)",
+    )
+    p.add_argument("--rms-limit", type=float, default=5.0, help="pass limit of the RMS error, mm (default 5)")
     p.set_defaults(func=cmd_realtime)
     return ap
 
@@ -241,6 +316,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("nsm-sil: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # e.g. piped into head
+        sys.stderr.close()
+        return 1
 
 
 if __name__ == "__main__":

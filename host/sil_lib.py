@@ -96,19 +96,60 @@ class _Status(ctypes.Structure):
     ``nsm_sil_status_size()`` and the version field when the library is loaded."""
 
     _fields_ = [
-        ("version", _I), ("initialised", _I), ("config_ok", _I), ("state", _I), ("fault", _I),
-        ("fault_axis", _I), ("law", _I), ("flags", _I),
-        ("ticks", _U), ("rx_frames", _U), ("rx_malformed", _U), ("rx_unknown", _U), ("rx_ignored", _U),
-        ("rx_bad_value", _U), ("tx_frames", _U), ("tx_failed", _U), ("ctrl_steps", _U), ("torque_holds", _U),
-        ("torque_zeroed", _U), ("overruns", _U), ("tick_time_last_us", _U), ("tick_time_max_us", _U),
-        ("watchdog_refreshes", _U), ("fault_output_calls", _U), ("fault_output", _I), ("rx_pending", _U),
-        ("tx_pending", _U), ("hb_age_ticks", _U * 2), ("enc_age_ticks", _U * 2), ("drive_axis_state", _U * 2),
-        ("drive_axis_error", _U * 2), ("ctrl_started", _I),
-        ("time_s", _D), ("tau_cmd_Nm", _D * 2), ("tau_Nm", _D * 2), ("x_m", _D * 2), ("dx_m", _D * 2),
-        ("dxd_m_s", _D * 2), ("sx_m_s", _D * 2), ("se_m_s", _D * 2), ("xr_dot_m_s", _D * 2),
-        ("qr_dot_rad_s", _D * 2), ("sq_rad_s", _D * 2), ("qdd_cont_rad_s2", _D * 2), ("nn_Nm", _D * 2),
-        ("ref_x_m", _D * 2), ("ref_xd_m_s", _D * 2), ("ref_xdd_m_s2", _D * 2), ("w", (_D * 4) * 2),
-        ("sigma_s", _D * 2), ("sd_m_s", _D * 2), ("theta", _D * 5), ("q_rad", _D * 2), ("qd_rad_s", _D * 2),
+        ("version", _I),
+        ("initialised", _I),
+        ("config_ok", _I),
+        ("state", _I),
+        ("fault", _I),
+        ("fault_axis", _I),
+        ("law", _I),
+        ("flags", _I),
+        ("ticks", _U),
+        ("rx_frames", _U),
+        ("rx_malformed", _U),
+        ("rx_unknown", _U),
+        ("rx_ignored", _U),
+        ("rx_bad_value", _U),
+        ("tx_frames", _U),
+        ("tx_failed", _U),
+        ("ctrl_steps", _U),
+        ("torque_holds", _U),
+        ("torque_zeroed", _U),
+        ("overruns", _U),
+        ("tick_time_last_us", _U),
+        ("tick_time_max_us", _U),
+        ("watchdog_refreshes", _U),
+        ("fault_output_calls", _U),
+        ("fault_output", _I),
+        ("rx_pending", _U),
+        ("tx_pending", _U),
+        ("hb_age_ticks", _U * 2),
+        ("enc_age_ticks", _U * 2),
+        ("drive_axis_state", _U * 2),
+        ("drive_axis_error", _U * 2),
+        ("ctrl_started", _I),
+        ("time_s", _D),
+        ("tau_cmd_Nm", _D * 2),
+        ("tau_Nm", _D * 2),
+        ("x_m", _D * 2),
+        ("dx_m", _D * 2),
+        ("dxd_m_s", _D * 2),
+        ("sx_m_s", _D * 2),
+        ("se_m_s", _D * 2),
+        ("xr_dot_m_s", _D * 2),
+        ("qr_dot_rad_s", _D * 2),
+        ("sq_rad_s", _D * 2),
+        ("qdd_cont_rad_s2", _D * 2),
+        ("nn_Nm", _D * 2),
+        ("ref_x_m", _D * 2),
+        ("ref_xd_m_s", _D * 2),
+        ("ref_xdd_m_s2", _D * 2),
+        ("w", (_D * 4) * 2),
+        ("sigma_s", _D * 2),
+        ("sd_m_s", _D * 2),
+        ("theta", _D * 5),
+        ("q_rad", _D * 2),
+        ("qd_rad_s", _D * 2),
     ]
 
 
@@ -201,8 +242,10 @@ class SilLib:
         """Fresh status snapshot (the same object is refilled on every call)."""
         self.lib.nsm_sil_get_status(ctypes.byref(self._status))
         if self._status.version != STATUS_VERSION:
-            raise SilLibraryError(f"nsm_sil_status version {self._status.version}, host/sil_lib.py knows "
-                                  f"{STATUS_VERSION}: update _Status")
+            raise SilLibraryError(
+                f"nsm_sil_status version {self._status.version}, host/sil_lib.py knows "
+                f"{STATUS_VERSION}: update _Status"
+            )
         return self._status
 
     def pop_all(self) -> Iterator[tuple[int, bytes]]:
@@ -220,8 +263,9 @@ class SilLib:
     def report_overrun(self) -> None:
         self.lib.nsm_sil_report_overrun()
 
-    def set_health(self, tx_errors: int = 0, rx_errors: int = 0, bus_off: bool = False,
-                   error_passive: bool = False) -> None:
+    def set_health(
+        self, tx_errors: int = 0, rx_errors: int = 0, bus_off: bool = False, error_passive: bool = False
+    ) -> None:
         """What the firmware's CAN health reads from the next tick on."""
         if self.lib.nsm_sil_set_health(tx_errors, rx_errors, int(bus_off), int(error_passive)) != 0:
             raise SilLibraryError("nsm_sil_set_health: value out of range")

@@ -5,7 +5,8 @@ Objective: the worst RMS Cartesian error for t >= 1 s over a sweep of Jacobian
 scale factors, times a penalty when the torque's total variation exceeds
 TV_LIMIT N*m/s. Prints the best candidates. Reproducible: fixed seed.
 
-usage: tune_search.py TUNE_BINARY [--iters N] [--seed S] [--spread X] [--base kd1,kd2,alpha,ki,kappa,gamma,lambda]
+usage: tune_search.py TUNE_BINARY [--iters N] [--seed S] [--spread X] [--base kd1,kd2,alpha,ki,kappa,gamma,lambda,mu]
+The environment (REAL=1, CPR, PLL, DELAY) selects the loop model of tests/bench/tune.c.
 """
 import argparse
 import math
@@ -18,7 +19,9 @@ TV_LIMIT = 15.0
 
 
 def run(binary: str, p: list[float]) -> list[tuple[float, float]]:
-    out = subprocess.run([binary, *map(str, p), "1"], capture_output=True, text=True,
+    """Worst-case metrics of one gain set over the KS sweep: [(rms_mm, tv_Nm_s), ...]."""
+    args = [*map(str, p[:7]), "1", "-1", "0", str(p[7])]  # sigma_smooth, keep cpr, law NSMC, mu
+    out = subprocess.run([binary, *args], capture_output=True, text=True,
                          env={**os.environ, "KS": KS}, check=True).stdout
     res = []
     for line in out.splitlines():
@@ -36,7 +39,8 @@ def main() -> None:
     ap.add_argument("--iters", type=int, default=300)
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--spread", type=float, default=0.7, help="log-uniform spread around --base")
-    ap.add_argument("--base", default="330,68,28,0.9,20,10,220")
+    ap.add_argument("--base", default="330,68,28,0.9,20,10,220,0.01")
+    ap.add_argument("--tv-limit", type=float, default=TV_LIMIT, help="total variation (N*m/s) above which the score is penalised")
     a = ap.parse_args()
     rng = random.Random(a.seed)
     base = [float(v) for v in a.base.split(",")]
@@ -48,9 +52,9 @@ def main() -> None:
             continue
         worst = max(x[0] for x in r)
         tv = max(x[1] for x in r)
-        best.append((worst * (1 + max(0.0, tv / TV_LIMIT - 1)), worst, tv, p))
+        best.append((worst * (1 + max(0.0, tv / a.tv_limit - 1)), worst, tv, p))
     best.sort()
-    print("score  worst_rms_mm  worst_tv  kd1,kd2,alpha,ki,kappa,gamma,lambda")
+    print("score  worst_rms_mm  worst_tv  kd1,kd2,alpha,ki,kappa,gamma,lambda,mu")
     for b in best[:10]:
         print(f"{b[0]:.3f}  {b[1]:.3f}  {b[2]:.1f}  {','.join(map(str, b[3]))}")
 

@@ -27,6 +27,7 @@ static void preset_common(nsm_ctrl_config *c)
     c->kv_jt[0] = c->kv_jt[1] = NSM_R(100.0);
     c->lambda = NSM_R(100.0);
     c->sigma_smooth = 0;
+    c->gamma_norm = 0;
 }
 
 int nsm_ctrl_preset(nsm_preset p, nsm_ctrl_config *cfg)
@@ -85,7 +86,7 @@ int nsm_ctrl_config_check(const nsm_ctrl_config *c)
         !pos(c->geom_est.l2_m)) {
         return NSM_ERR_CONFIG;
     }
-    if (!nonneg(c->kappa) || !nonneg(c->gamma) || !pos(c->lambda) || !pos(c->sin_q2_min) ||
+    if (!nonneg(c->kappa) || !nonneg(c->gamma) || !nonneg(c->gamma_norm) || !pos(c->lambda) || !pos(c->sin_q2_min) ||
         !pos(c->w_max) || !pos(c->sigma_max_s) || !nonneg(c->gamma_theta) || !pos(c->theta_max)) {
         return NSM_ERR_CONFIG;
     }
@@ -317,8 +318,16 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
      * (conditional integration): a long saturation cannot wind them up. */
     if ((o->flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2)) == 0u) {
         for (int i = 0; i < 2; i++) {
-            /* eq. 26: W' = -Gamma X S_q, projected onto |w| <= w_max */
+            /* eq. 26: W' = -Gamma X S_q, projected onto |w| <= w_max; optionally
+             * normalised by 1 + mu |x|^2 (alpha-LMS), which bounds the loop gain
+             * of the learning whatever the size of the inputs */
             nsm_real g = nsm_neg(nsm_mul(cfg->gamma, o->sq_rad_s.v[i]));
+            if (cfg->gamma_norm > 0) {
+                nsm_acc n2 = 0;
+                for (int k = 0; k < NSM_ADALINE_INPUTS; k++) n2 = nsm_acc_add(n2, nsm_mul_wide(x[i][k], x[i][k]));
+                nsm_real den = nsm_add(NSM_ONE, nsm_acc_to_real(nsm_acc_scale(n2, cfg->gamma_norm)));
+                g = nsm_div(g, den);
+            }
             for (int k = 0; k < NSM_ADALINE_INPUTS; k++) {
                 nsm_acc inc = nsm_acc_mul(nsm_mul(g, x[i][k]), dt);
                 c->w[i][k] = acc_clamp(nsm_acc_add(c->w[i][k], inc), cfg->w_max);

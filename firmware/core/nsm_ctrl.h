@@ -39,6 +39,8 @@ typedef struct {
     nsm_real kappa;          /**< kappa, decay rate of S_d, 1/s */
     nsm_real gamma;          /**< Gamma, ADALINE learning rate (same for all weights) */
     nsm_real lambda;         /**< lambda, slope of tanh(lambda S_e), s/m */
+    nsm_real gamma_norm;     /**< mu of the normalised (Widrow-Hoff alpha-LMS) update
+                                  w_i' = -Gamma x_i S_q_i / (1 + mu |x_i|^2); 0: eq. 26 as printed */
     int sigma_smooth;        /**< 0: sigma' = sgn(S_e) (paper); 1: sigma' = tanh(lambda S_e) */
     nsm_geom geom_nominal;   /**< link lengths for X = f(q) and Xdot = J(q) qdot, m */
     nsm_geom geom_est;       /**< estimated link lengths for the estimated Jacobian Jh, m */

@@ -3,7 +3,8 @@
  * metrics, one line per factor. Driven by scripts/tune_search.py (`make tune`).
  *
  * usage: tune [kd1 kd2 alpha ki kappa gamma lambda sigma_smooth [cpr [law]]]
- *        KS=0.1,1,1.9 (environment) selects the factors; no gains: the tuned preset. */
+ *        KS=0.1,1,1.9 (environment) selects the factors; no gains: the tuned preset.
+ *        REAL=1 models the CAN loop (quantised encoder, drive PLL, 1 tick delay); CPR, PLL, DELAY override it. */
 #include <stdio.h>
 #include <stdlib.h>
 
@@ -28,7 +29,14 @@ int main(int argc, char **argv)
         s.cfg.lambda = tu_r(atof(argv[7]));
         s.cfg.sigma_smooth = atoi(argv[8]);
     }
-    if (argc > 9) s.cpr = strtoul(argv[9], NULL, 10);
+    /* REAL=1: the CAN loop (2^16 counts/turn, PLL 1000 rad/s, 1 tick delay); CPR, PLL, DELAY override */
+    if (getenv("REAL") != NULL && atoi(getenv("REAL")) != 0) cl_set_realistic(&s);
+    if (getenv("CPR") != NULL) s.cpr = strtoul(getenv("CPR"), NULL, 10);
+    if (getenv("PLL") != NULL) s.pll_bw_rad_s = atof(getenv("PLL"));
+    if (getenv("DELAY") != NULL) s.delay_ticks = atoi(getenv("DELAY"));
+    if (getenv("MU") != NULL) s.cfg.gamma_norm = tu_r(atof(getenv("MU")));
+    if (getenv("KD_ONLY") == NULL && argc >= 12) s.cfg.gamma_norm = tu_r(atof(argv[11]));
+    if (argc > 9 && atol(argv[9]) >= 0) s.cpr = strtoul(argv[9], NULL, 10);
     if (argc > 10) s.cfg.law = (nsm_law)atoi(argv[10]);
     double ks[16] = {1.0, 0.1, 1.9};
     int nk = 3;
@@ -42,8 +50,8 @@ int main(int argc, char **argv)
         }
     }
     s.duration_s = 6.0;
-    printf("# variant %s, %s, 6 s from 5 cm off, metrics over t >= 1 s\n", NSM_VARIANT_NAME,
-           s.cpr ? "quantised encoder" : "ideal sensors");
+    printf("# variant %s, cpr %lu, pll %.0f rad/s, delay %d tick(s), 6 s from 5 cm off, metrics over t >= 1 s\n",
+           NSM_VARIANT_NAME, s.cpr, s.pll_bw_rad_s, s.delay_ticks);
     for (int i = 0; i < nk; i++) {
         cl_scenario t = s;
         cl_result r;

@@ -71,8 +71,9 @@ def test_circle_matches_the_firmware_definition() -> None:
     assert np.hypot(*a[0]) == pytest.approx(0.1 * (2 * np.pi / 2.5) ** 2)
 
 
-@pytest.mark.parametrize("params", [HORIZONTAL, TABLE1, ArmParams(gravity=False, payload_kg=1.0,
-                                                                     viscous_Nm_s_rad=(0.5, 0.2))])
+@pytest.mark.parametrize(
+    "params", [HORIZONTAL, TABLE1, ArmParams(gravity=False, payload_kg=1.0, viscous_Nm_s_rad=(0.5, 0.2))]
+)
 def test_perfect_tracker_torque_makes_the_model_follow_the_circle(params: ArmParams) -> None:
     """Feed the inverse-dynamics torque open loop into the analytic model: it stays on the circle."""
     c = M.PAPER_CIRCLE
@@ -116,8 +117,9 @@ def test_tracking_metrics_of_a_perfect_run_and_a_shifted_one() -> None:
 
 def test_tracking_metrics_without_tracking_phase() -> None:
     t = np.arange(0, 1, 1e-3)
-    m = M.tracking_metrics(t, np.zeros((t.size, 2)), np.zeros((t.size, 2)), np.zeros((t.size, 2)),
-                           np.zeros(t.size, dtype=bool))
+    m = M.tracking_metrics(
+        t, np.zeros((t.size, 2)), np.zeros((t.size, 2)), np.zeros((t.size, 2)), np.zeros(t.size, dtype=bool)
+    )
     assert m["rms_window_mm"] is None and m["tracking_s"] == 0.0
 
 

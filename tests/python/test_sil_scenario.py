@@ -43,7 +43,9 @@ def test_every_scenario_file_is_valid() -> None:
         ("tuned-0", 1.0, 0, 2, 0.05),
     ],
 )
-def test_experiments_mean_what_their_names_say(name: str, est: float, law: int, preset: int, offset: float) -> None:
+def test_experiments_mean_what_their_names_say(
+    name: str, est: float, law: int, preset: int, offset: float
+) -> None:
     scn = S.load(name)
     assert scn.est_scale == pytest.approx(est)
     fw = dict(scn.firmware_params())
@@ -111,8 +113,17 @@ def test_unknown_scenario_suggests_close_names() -> None:
 
 
 def test_overrides_with_section_bare_key_and_toml_values(tmp_path: Path) -> None:
-    scn = S.load("tuned-90-minus", ["arm.payload_kg=1.5", "kd1=300", "drive.cpr=1048576", "law=pd",
-                                    "path.offset_m=[0.02, 0.01]", 'arm.elbow="up"'])
+    scn = S.load(
+        "tuned-90-minus",
+        [
+            "arm.payload_kg=1.5",
+            "kd1=300",
+            "drive.cpr=1048576",
+            "law=pd",
+            "path.offset_m=[0.02, 0.01]",
+            'arm.elbow="up"',
+        ],
+    )
     assert scn.get("arm", "payload_kg") == 1.5
     assert scn.firmware["kd1"] == 300
     assert scn.get("drive", "cpr") == 2**20
@@ -155,9 +166,13 @@ def test_static_firmware_key_table_matches_the_firmware_parameter_table() -> Non
     import re
 
     src = (Path(__file__).resolve().parents[2] / "firmware/ports/common/nsm_params.c").read_text()
-    table = src[src.index("static const key keys[]"): src.index("_Static_assert")]
-    names = set(re.findall(r'^\s*(?:\{|REAL\(|U32\()"(\w+)"', table, flags=re.M))
+    table = src[src.index("static const key keys[]") : src.index("_Static_assert")]
+    names = set(re.findall(r'^\s*(?:\{|REAL\(|U32\()"(\w+)"', table, flags=re.MULTILINE))
     assert names, "parameter table not found"
-    handled = set(S.FIRMWARE_KEYS) | {"preset", "law"} | set(S.DERIVED_FIRMWARE_KEYS) | set(
-        S.FORBIDDEN_FIRMWARE_KEYS)
+    handled = (
+        set(S.FIRMWARE_KEYS)
+        | {"preset", "law"}
+        | set(S.DERIVED_FIRMWARE_KEYS)
+        | set(S.FORBIDDEN_FIRMWARE_KEYS)
+    )
     assert names == handled, f"only in firmware: {names - handled}; only here: {handled - names}"

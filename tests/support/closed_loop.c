@@ -16,7 +16,42 @@ void cl_default(cl_scenario *s, nsm_preset preset)
     s->duration_s = 5.0;
     s->metric_from_s = 1.0;
     s->cpr = 0;
+    s->pll_bw_rad_s = 0.0;
+    s->delay_ticks = 0;
     s->use_reference = 0;
+}
+
+void cl_set_realistic(cl_scenario *s)
+{
+    s->cpr = 65536ul;
+    s->pll_bw_rad_s = 1000.0;
+    s->delay_ticks = 1;
+}
+
+/* The drive's velocity estimate: an ODrive-style PLL at 8 kHz on the encoder
+ * counts (floor phase detector), fed with the angle interpolated over the ms. */
+typedef struct {
+    double pos, vel; /* counts, counts/s */
+    double kp, ki;
+    int locked;
+} pll_state;
+
+static void pll_update(pll_state *p, double c0, double c1)
+{
+    const int n = 8;
+    const double dt = 1e-3 / n;
+    if (!p->locked) {
+        p->pos = floor(c1);
+        p->vel = 0;
+        p->locked = 1;
+        return;
+    }
+    for (int i = 1; i <= n; i++) {
+        p->pos += dt * p->vel;
+        double delta = floor(c0 + (c1 - c0) * i / n) - floor(p->pos);
+        p->pos += p->kp * dt * delta;
+        p->vel += p->ki * dt * delta;
+    }
 }
 
 void cl_set_uncertainty(cl_scenario *s, double k)
@@ -49,6 +84,7 @@ int cl_run(const cl_scenario *s, cl_result *r)
     }
     rc.kappa = tu_d(s->cfg.kappa);
     rc.gamma = tu_d(s->cfg.gamma);
+    rc.gamma_norm = tu_d(s->cfg.gamma_norm);
     rc.lambda = tu_d(s->cfg.lambda);
     rc.sigma_smooth = s->cfg.sigma_smooth;
     rc.l1 = tu_d(s->cfg.geom_nominal.l1_m);
@@ -66,6 +102,15 @@ int cl_run(const cl_scenario *s, cl_result *r)
     long n_from = (long)(s->metric_from_s * 1000.0 + 0.5);
     double se_all = 0, se_after = 0, max_after = 0, prev_tau[2] = {0, 0};
     double q_prev[2] = {quantise(st.q[0], s->cpr), quantise(st.q[1], s->cpr)};
+    double q_true_prev[2] = {st.q[0], st.q[1]};
+    double tau_delayed[2] = {0, 0};
+    pll_state pll[2];
+    memset(pll, 0, sizeof pll);
+    for (int i = 0; i < 2; i++) {
+        pll[i].kp = 2.0 * s->pll_bw_rad_s;
+        pll[i].ki = 0.25 * pll[i].kp * pll[i].kp;
+    }
+    const double two_pi = 2.0 * 3.14159265358979323846;
     *r = (cl_result){0};
     for (long k = 0; k < n; k++) {
         uint64_t t_us = (uint64_t)k * 1000u;
@@ -85,7 +130,14 @@ int cl_run(const cl_scenario *s, cl_result *r)
         for (int i = 0; i < 2; i++) {
             double qm = quantise(st.q[i], s->cpr);
             double qdm = s->cpr ? (qm - q_prev[i]) / 1e-3 : st.qd[i];
+            if (s->pll_bw_rad_s > 0 && s->cpr) {
+                double cpt = (double)s->cpr / two_pi; /* counts per rad */
+                pll_update(&pll[i], q_true_prev[i] * cpt, st.q[i] * cpt);
+                qm = pll[i].pos / cpt;
+                qdm = pll[i].vel / cpt;
+            }
             q_prev[i] = qm;
+            q_true_prev[i] = st.q[i];
             m.q_rad.v[i] = nsm_acc_from_double(qm);
             m.qd_rad_s.v[i] = tu_r(qdm);
         }
@@ -112,6 +164,13 @@ int cl_run(const cl_scenario *s, cl_result *r)
             if (k > 0 && k >= n_from) r->tv_Nm_s[i] += fabs(tau[i] - prev_tau[i]);
             prev_tau[i] = tau[i];
             if (fabs(tau[i]) > r->peak_tau_Nm[i]) r->peak_tau_Nm[i] = fabs(tau[i]);
+        }
+        if (s->delay_ticks > 0) {
+            double now[2] = {tau[0], tau[1]};
+            tau[0] = tau_delayed[0];
+            tau[1] = tau_delayed[1];
+            tau_delayed[0] = now[0];
+            tau_delayed[1] = now[1];
         }
         arm_model_step(&s->arm, &st, tau, 1e-3, 4);
     }

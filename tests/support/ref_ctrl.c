@@ -75,7 +75,10 @@ void ref_ctrl_step(const ref_cfg *c, ref_state *s, const double q[2], const doub
     }
     if (!o->saturated) {
         for (int i = 0; i < 2; i++) {
-            for (int k = 0; k < 4; k++) s->w[i][k] -= c->gamma * xin[i][k] * o->sq[i] * dt;
+            double n2 = 0;
+            for (int k = 0; k < 4; k++) n2 += xin[i][k] * xin[i][k];
+            double den = 1.0 + c->gamma_norm * n2;
+            for (int k = 0; k < 4; k++) s->w[i][k] -= c->gamma * xin[i][k] * o->sq[i] * dt / den;
             s->sigma[i] += (c->sigma_smooth ? th[i] : sgn(o->se[i])) * dt;
         }
     }

@@ -10,7 +10,7 @@
 
 /** Gains and geometry (SI units), mirrors nsm_ctrl_config for the NSMC law. */
 typedef struct {
-    double kd[2], alpha[2], ki[2], kappa, gamma, lambda;
+    double kd[2], alpha[2], ki[2], kappa, gamma, lambda, gamma_norm;
     int sigma_smooth;
     double l1, l2;     /**< nominal link lengths, m */
     double l1h, l2h;   /**< estimated link lengths, m */

@@ -110,6 +110,7 @@ static ref_cfg ref_from(const nsm_ctrl_config *cfg)
     }
     r.kappa = tu_d(cfg->kappa);
     r.gamma = tu_d(cfg->gamma);
+    r.gamma_norm = tu_d(cfg->gamma_norm);
     r.lambda = tu_d(cfg->lambda);
     r.sigma_smooth = cfg->sigma_smooth;
     r.l1 = tu_d(cfg->geom_nominal.l1_m);

@@ -244,10 +244,12 @@ static void write_json(const char *path, const options *o, const run_stats *r)
             (unsigned long long)r->late_work, (unsigned)c->tick_time_max_us);
     fprintf(f,
             "  \"app\": {\"state\": \"%s\", \"fault\": \"%s\", \"overruns\": %u, \"ticks\": %u, \"rx_frames\": %u, "
-            "\"rx_unknown\": %u, \"rx_malformed\": %u, \"tx_frames\": %u, \"tx_failed\": %u, \"ctrl_steps\": %u},\n",
+            "\"rx_unknown\": %u, \"rx_malformed\": %u, \"tx_frames\": %u, \"tx_failed\": %u, \"tx_deferred\": %u, "
+            "\"ctrl_steps\": %u},\n",
             nsm_app_state_name(nsm_app_get_state(&g_app)), fault_name((int)nsm_app_get_fault(&g_app)),
             (unsigned)c->overruns, (unsigned)c->ticks, (unsigned)c->rx_frames, (unsigned)c->rx_unknown,
-            (unsigned)c->rx_malformed, (unsigned)c->tx_frames, (unsigned)c->tx_failed, (unsigned)c->ctrl_steps);
+            (unsigned)c->rx_malformed, (unsigned)c->tx_frames, (unsigned)c->tx_failed, (unsigned)c->tx_deferred,
+            (unsigned)c->ctrl_steps);
     fprintf(f,
             "  \"transport_stats\": {\"rx_frames\": %u, \"rx_dropped\": %u, \"rx_ignored\": %u, \"tx_frames\": %u, "
             "\"tx_dropped\": %u, \"host_connects\": %u, \"host_commands\": %u, \"host_errors\": %u}\n}\n",

@@ -1,0 +1,506 @@
+#!/usr/bin/env python3
+"""Bench bring-up with the REAL drives: check them, then (only with --arm) run a scenario under the board.
+
+Wiring (see hil/README.md): the board, both drives (node 1 = shoulder, node 2 =
+elbow) and this PC's USB-CAN adapter on one 1 Mbit/s bus, terminated at both
+ends. The arm is free to move through the circle's workspace.
+
+1. Checks (listen only, ``--check-s`` seconds; nothing is sent): both drives'
+   heartbeats (present, about every 10 ms) and encoder frames (about 1 kHz),
+   their axis state (IDLE expected) and error bits (none, or only a latched
+   ESTOP_REQUESTED / WATCHDOG_TIMER_EXPIRED from the last stop), the board's
+   Board_Status (present, WAIT_DRIVES, no fault), the arm inside the
+   workspace, and the traffic (frames/s and worst-case load at 1 Mbit/s; a bus
+   at the wrong bit rate shows no frames or error frames).
+2. Without ``--arm`` the script stops here and says how to arm. It never arms
+   by default.
+3. With ``--arm`` (and passing checks): Clear_Errors to both drives (this is
+   what releases them: the board enables the drives only after heartbeats
+   without error). The board then enables the drives, moves the arm slowly
+   to the path's start (its APPROACH move, ``approach_s``, a board parameter)
+   and runs the scenario. The host watches, on every frame:
+
+   - a fault code in Board_Status (any state);
+   - a torque command above ``--torque-limit`` (per joint);
+   - the end effector outside ``--r-min`` .. ``--r-max`` (nominal forward
+     kinematics of the encoder angles) or faster than ``--max-speed``;
+   - a drive error bit, a drive leaving closed loop, or a lost stream
+     (encoder 50 ms, heartbeat / Board_Status 100 ms);
+   - the drives not enabled 3 s after arming; Ctrl-C / SIGTERM.
+
+   Any of these, and the end of ``--duration``, stops the drives: Estop to
+   both, then Set_Axis_State(IDLE) to both (they then report
+   ESTOP_REQUESTED, which keeps the board from re-enabling them until the next
+   ``--arm``).
+
+``--dry-run`` prints every frame the script would send and sends none (the
+checks and the supervision still run). ``--estop`` only sends the stop frames
+(always allowed). ``--emulate-drives`` replaces the real drives by the
+emulated ones and the simulated arm in this process (booting with a latched
+Estop, as real drives after the last stop): to try the script, and for CI,
+without hardware. ``--log-frames FILE`` writes every frame the script received
+(``R``) and sent (``T``, its own commands and the emulated drives' frames) as
+candump ``.log``.
+
+Exit status: 0 checks passed / run completed; 1 an interlock stopped the
+drives; 2 usage or device error; 3 refused (not armed, or a check failed);
+130 stopped by Ctrl-C / SIGTERM (after stopping the drives).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import signal
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import can
+
+from hil import common as C
+from host import metrics as M
+from host import trace as T
+from sim import model
+from sim import protocol as P
+from sim.model import TABLE1
+
+#: Drive error bits that a stop leaves latched (cleared by --arm); any other bit fails the checks.
+LATCHED_STOP_BITS = P.ESTOP_REQUESTED | P.WATCHDOG_TIMER_EXPIRED
+STATE_WAIT_DRIVES = 1
+STATE_ENABLING = 2
+STATE_APPROACH = 3
+
+
+class Interrupted(Exception):
+    """SIGINT / SIGTERM arrived."""
+
+
+@dataclass
+class Limits:
+    torque_Nm: tuple[float, float] = (50.0, 20.0)
+    r_min_m: float = 0.2
+    r_max_m: float = 0.82
+    max_speed_m_s: float = 1.0
+    encoder_timeout_s: float = 0.05
+    heartbeat_timeout_s: float = 0.1
+    status_timeout_s: float = 0.1
+    enable_timeout_s: float = 3.0
+
+
+@dataclass
+class Seen:
+    """What the supervisor knows about the bus (updated on every frame)."""
+
+    frames: int = 0
+    error_frames: int = 0
+    bits: int = 0
+    hb: list[dict[str, float] | None] = field(default_factory=lambda: [None, None])
+    hb_n: list[int] = field(default_factory=lambda: [0, 0])
+    hb_t: list[float] = field(default_factory=lambda: [-math.inf, -math.inf])
+    enc_n: list[int] = field(default_factory=lambda: [0, 0])
+    enc_t: list[float] = field(default_factory=lambda: [-math.inf, -math.inf])
+    q: list[float | None] = field(default_factory=lambda: [None, None])
+    qd: list[float] = field(default_factory=lambda: [0.0, 0.0])
+    status: dict[str, float] | None = None
+    status_n: int = 0
+    status_t: float = -math.inf
+    torque_max: list[float] = field(default_factory=lambda: [0.0, 0.0])
+
+
+class Supervisor:
+    """Decodes every frame (received or sent) and trips on the first interlock violated while ``armed``."""
+
+    def __init__(self, limits: Limits) -> None:
+        self.limits = limits
+        self.dec = T.FrameDecoder()
+        self.seen = Seen()
+        self.armed = False
+        self.armed_at = math.inf
+        self.drives_cleared = False
+        self.drives_closed = [False, False]
+        self.trip_reason: str | None = None
+        self.last_state: int | None = None
+        self.on_state: Callable[[str, str], None] | None = None
+
+    def reset_counts(self) -> None:
+        s = self.seen
+        s.frames = s.error_frames = s.bits = s.status_n = 0
+        s.hb_n = [0, 0]
+        s.enc_n = [0, 0]
+
+    def trip(self, reason: str) -> None:
+        if self.trip_reason is None:
+            self.trip_reason = reason
+
+    def on_frame(self, msg: can.Message, sent: bool) -> None:
+        now = time.monotonic()
+        s = self.seen
+        if msg.is_error_frame:
+            s.error_frames += 1
+            return
+        s.frames += 1
+        s.bits += int(M.frame_bits(msg.dlc))
+        r = self.dec.decode(msg)
+        if r is None:
+            return
+        kind, axis, _name, sig = r
+        a = axis - 1
+        lim = self.limits
+        if kind == "hb":
+            s.hb[a] = sig
+            s.hb_n[a] += 1
+            s.hb_t[a] = now
+            if self.armed:
+                err = int(sig["Axis_Error"])
+                st = int(sig["Axis_State"])
+                if self.drives_cleared and err:
+                    self.trip(f"drive {axis} error {T.axis_error_names(err)}")
+                if st == P.CLOSED_LOOP_CONTROL:
+                    self.drives_closed[a] = True
+                elif self.drives_closed[a]:
+                    self.trip(f"drive {axis} left closed loop ({T.axis_state_name(st)})")
+                hb = s.hb
+                if not self.drives_cleared and all(h is not None and int(h["Axis_Error"]) == 0 for h in hb):
+                    self.drives_cleared = True
+        elif kind == "enc":
+            s.enc_n[a] += 1
+            s.enc_t[a] = now
+            s.q[a] = float(sig["Pos_Estimate"]) * 2.0 * math.pi
+            s.qd[a] = float(sig["Vel_Estimate"]) * 2.0 * math.pi
+            if self.armed and a == 1 and s.q[0] is not None:
+                q = (s.q[0], s.q[1])
+                x = M.ee_position([q])[0]
+                r_ = math.hypot(x[0], x[1])
+                if not lim.r_min_m <= r_ <= lim.r_max_m:
+                    self.trip(f"end effector outside the workspace: |X| = {r_:.3f} m "
+                              f"(limits {lim.r_min_m:g} .. {lim.r_max_m:g} m)")
+                v = model.jacobian(TABLE1, q) @ [s.qd[0], s.qd[1]]
+                sp = math.hypot(v[0], v[1])
+                if sp > lim.max_speed_m_s:
+                    self.trip(f"end effector too fast: {sp:.2f} m/s (limit {lim.max_speed_m_s:g} m/s)")
+        elif kind == "torque":
+            tau = float(sig["Input_Torque"])
+            s.torque_max[a] = max(s.torque_max[a], abs(tau))
+            if self.armed and abs(tau) > lim.torque_Nm[a]:
+                self.trip(f"torque command to joint {axis}: {tau:.3f} N m exceeds the limit {lim.torque_Nm[a]:g} N m")
+        elif kind == "status" and not sent:
+            s.status = sig
+            s.status_n += 1
+            s.status_t = now
+            st = int(sig["Ctrl_State"])
+            if st != self.last_state:
+                self.last_state = st
+                if self.on_state is not None:
+                    self.on_state(T.state_name(st), T.fault_name(sig["Fault_Code"]))
+            if self.armed and int(sig["Fault_Code"]):
+                self.trip(f"board fault {T.fault_name(sig['Fault_Code'])} (state {T.state_name(st)})")
+
+    def check_timeouts(self) -> None:
+        if not self.armed:
+            return
+        now = time.monotonic()
+        s, lim = self.seen, self.limits
+        for a in range(2):
+            if now - s.hb_t[a] > lim.heartbeat_timeout_s:
+                self.trip(f"drive {a + 1} heartbeat lost ({(now - s.hb_t[a]) * 1e3:.0f} ms)")
+            if all(self.drives_closed) and now - s.enc_t[a] > lim.encoder_timeout_s:
+                self.trip(f"drive {a + 1} encoder frames lost ({(now - s.enc_t[a]) * 1e3:.0f} ms)")
+        if now - s.status_t > lim.status_timeout_s:
+            self.trip(f"Board_Status lost ({(now - s.status_t) * 1e3:.0f} ms)")
+        if not all(self.drives_closed) and now - self.armed_at > lim.enable_timeout_s:
+            st = T.state_name(self.last_state)
+            why = "drive errors not cleared" if not self.drives_cleared else f"board {st}"
+            self.trip(f"drives not in closed loop {lim.enable_timeout_s:g} s after arming ({why})")
+
+
+# --------------------------------------------------------------------------- the bench
+
+
+class Bench:
+    """The bus, the supervisor, the optional emulated plant and the 1 ms loop."""
+
+    def __init__(self, tap: C.TapBus, sup: Supervisor, dry_run: bool, plant: Any = None) -> None:
+        self.tap = tap
+        self.sup = sup
+        self.dry_run = dry_run
+        self.plant = plant
+        self.sent_commands = 0
+        self._k = 0
+        self._start = time.monotonic()
+        if plant is not None:
+            plant.drives.timestamp_offset_s = time.time() - plant.t_s
+
+    def command(self, axis: int, name: str, **signals: float) -> None:
+        """Send one of the script's command frames (printed; only printed with --dry-run)."""
+        msg = C.command_frame(axis, name, **signals)
+        if self.dry_run:
+            C.log(f"[dry-run] would send {C.frame_text(msg)}")
+            return
+        try:
+            self.tap.send_command(msg)
+            self.sent_commands += 1
+            C.log(f"sent {C.frame_text(msg)}")
+        except can.CanError as e:
+            C.log(f"could not send {C.frame_text(msg)}: {e}")
+
+    def run(self, seconds: float, until: Callable[[], bool] | None = None) -> None:
+        """Run the loop for ``seconds`` (or until ``until()``): poll the bus / step the emulated plant."""
+        end = time.monotonic() + seconds
+        dt = 1e-3
+        while True:
+            now = time.monotonic()
+            if now >= end or (until is not None and until()):
+                return
+            if self.plant is not None:
+                due = self._start + self._k * dt
+                if now < due:
+                    time.sleep(due - now)
+                elif now - due > 0.02:  # far behind: skip ahead (simulated time slips)
+                    skip = int((now - due) / dt)
+                    self._start += skip * dt
+                    self.plant.drives.timestamp_offset_s += skip * dt
+                self.plant.step_1ms()
+                self._k += 1
+            else:
+                got = False
+                while True:
+                    m = self.tap.recv(0.0)
+                    if m is None:
+                        break
+                    got = True
+                if not got:
+                    time.sleep(0.0005)
+            self.sup.check_timeouts()
+
+    def stop_drives(self, reason: str) -> None:
+        """Estop to both drives, then Set_Axis_State(IDLE) to both; then watch 0.3 s for the result."""
+        C.log(f"STOP ({reason}): Estop and IDLE to both drives")
+        for axis in P.AXES:
+            self.command(axis, "Estop")
+        for axis in P.AXES:
+            self.command(axis, "Set_Axis_State", Axis_Requested_State=P.AXIS_STATE_IDLE)
+        self.sup.armed = False
+        self.run(0.3)
+        for a, h in enumerate(self.sup.seen.hb):
+            if h is not None:
+                C.log(f"drive {a + 1}: {T.axis_state_name(h['Axis_State'])}, error "
+                      f"{T.axis_error_names(int(h['Axis_Error']))}")
+
+
+def run_checks(bench: Bench, seconds: float, limits: Limits) -> list[tuple[str, bool, str]]:
+    """Listen ``seconds`` and return ``(check, ok, detail)`` rows."""
+    sup = bench.sup
+    sup.reset_counts()
+    t0 = time.monotonic()
+    bench.run(seconds)
+    dur = max(time.monotonic() - t0, 1e-3)
+    s = sup.seen
+    rows: list[tuple[str, bool, str]] = []
+    load = s.bits / dur / M.BITRATE_BIT_S
+    rows.append(("bus traffic", s.frames > 0 and s.error_frames == 0,
+                 f"{s.frames / dur:.0f} frames/s, {100 * load:.1f} % of 1 Mbit/s (worst-case stuffing), "
+                 f"{s.error_frames} error frames" + ("" if s.frames else
+                 " -- no frames: bit rate, wiring, termination, adapter channel?")))
+    for a in range(2):
+        n_hb, n_enc = s.hb_n[a], s.enc_n[a]
+        hb_ok = n_hb >= 0.5 * dur / 0.01
+        enc_ok = n_enc >= 0.5 * dur / 0.001
+        rows.append((f"drive {a + 1} heartbeat", hb_ok, f"{n_hb / dur:.0f}/s (expected 100/s)"))
+        rows.append((f"drive {a + 1} encoder", enc_ok, f"{n_enc / dur:.0f}/s (expected 1000/s at 1 Mbit/s)"))
+        h = s.hb[a]
+        if h is None:
+            rows.append((f"drive {a + 1} state", False, "no heartbeat"))
+            continue
+        st, err = int(h["Axis_State"]), int(h["Axis_Error"])
+        rows.append((f"drive {a + 1} state", st == P.AXIS_STATE_IDLE,
+                     T.axis_state_name(st) + ("" if st == P.AXIS_STATE_IDLE else
+                                              " (expected IDLE; armed by someone else? stop it: --estop)")))
+        if err == 0:
+            rows.append((f"drive {a + 1} errors", True, "NONE"))
+        elif err & ~LATCHED_STOP_BITS == 0:
+            rows.append((f"drive {a + 1} errors", True, f"{T.axis_error_names(err)} (a latched stop; --arm clears it)"))
+        else:
+            rows.append((f"drive {a + 1} errors", False, f"{T.axis_error_names(err)} (fix the drive first)"))
+    st_ = s.status
+    if st_ is None:
+        rows.append(("board status", False, "no Board_Status (board off or not on this bus?)"))
+    else:
+        state, fault = int(st_["Ctrl_State"]), int(st_["Fault_Code"])
+        ok = state == STATE_WAIT_DRIVES and fault == 0
+        hint = ""
+        if fault:
+            hint = " (a latched fault: reset the board)"
+        elif state >= STATE_ENABLING:
+            hint = " (the board is already enabling / driving the drives: stop them with --estop first)"
+        rows.append(("board status", ok, f"{T.state_name(state)}, fault {T.fault_name(fault)}{hint}"))
+    if s.q[0] is not None and s.q[1] is not None:
+        x = M.ee_position([(s.q[0], s.q[1])])[0]
+        r_ = math.hypot(x[0], x[1])
+        ok = limits.r_min_m <= r_ <= limits.r_max_m
+        rows.append(("arm pose", ok, f"q = ({s.q[0]:.3f}, {s.q[1]:.3f}) rad, X = ({x[0]:.3f}, {x[1]:.3f}) m, "
+                     f"|X| = {r_:.3f} m" + ("" if ok else " -- outside the workspace: move the arm by hand")))
+    else:
+        rows.append(("arm pose", False, "no encoder positions"))
+    return rows
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="bench_bringup.py",
+        description="Bench bring-up with the real drives: passive checks; with --arm, run a scenario under the "
+        "board's control with host-side torque / workspace / fault interlocks (Estop + IDLE on any).",
+        epilog="Exit: 0 ok, 1 stopped by an interlock, 2 usage/device error, 3 refused (not armed or a check "
+        "failed), 130 Ctrl-C. Never arms by default. See hil/README.md.",
+    )
+    C.add_bus_arguments(ap)
+    ap.add_argument("--scenario", default="tuned-90-minus",
+                    help="scenario for the run time and the emulated arm (default tuned-90-minus); the board runs "
+                    "its own parameters")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario key (the emulated arm/drives, run.duration_s), e.g. drive.watchdog_ms=50")
+    ap.add_argument("--arm", action="store_true", help="after passing checks, release the drives (Clear_Errors) "
+                    "and let the board run; the arm MOVES")
+    ap.add_argument("--dry-run", action="store_true", help="print every frame it would send, send none")
+    ap.add_argument("--estop", action="store_true", help="only send Estop + IDLE to both drives and exit")
+    ap.add_argument("--duration", type=float, help="run time after arming, s (default: the scenario's)")
+    ap.add_argument("--check-s", type=float, default=1.0, help="listening time of the checks, s (default 1)")
+    ap.add_argument("--torque-limit", metavar="NM[,NM]",
+                    help="host-side torque command limit per joint, N m (default 50,20 or [limits] torque_Nm)")
+    ap.add_argument("--r-min", type=float, help="workspace: smallest |X|, m (default 0.2)")
+    ap.add_argument("--r-max", type=float, help="workspace: largest |X|, m (default 0.82)")
+    ap.add_argument("--max-speed", type=float, help="largest end-effector speed, m/s (default 1.0)")
+    ap.add_argument("--emulate-drives", action="store_true",
+                    help="no hardware: emulated drives + simulated arm in this process (they boot with Estop "
+                    "latched); for trying the script and for CI")
+    ap.add_argument("--log-frames", metavar="FILE", help="write every frame received (R) and sent (T) as candump .log")
+    return ap
+
+
+def limits_from(a: argparse.Namespace, cfg: dict[str, Any]) -> Limits:
+    lc = cfg.get("limits", {})
+    lim = Limits()
+    tq = lc.get("torque_Nm", lim.torque_Nm)
+    if a.torque_limit:
+        try:
+            vals = [float(x) for x in a.torque_limit.split(",")]
+        except ValueError as e:
+            raise C.HilError(f"--torque-limit {a.torque_limit!r}: give N m, or two separated by a comma") from e
+        tq = vals * 2 if len(vals) == 1 else vals
+    if isinstance(tq, int | float):
+        tq = [tq, tq]
+    if len(tq) != 2 or any(not (v > 0 and math.isfinite(v)) for v in tq):
+        raise C.HilError(f"torque limit {tq!r}: two positive values, N m")
+    lim.torque_Nm = (float(tq[0]), float(tq[1]))
+    lim.r_min_m = float(a.r_min if a.r_min is not None else lc.get("r_min_m", lim.r_min_m))
+    lim.r_max_m = float(a.r_max if a.r_max is not None else lc.get("r_max_m", lim.r_max_m))
+    lim.max_speed_m_s = float(a.max_speed if a.max_speed is not None else lc.get("max_speed_m_s", lim.max_speed_m_s))
+    if not 0 <= lim.r_min_m < lim.r_max_m:
+        raise C.HilError(f"workspace {lim.r_min_m} .. {lim.r_max_m} m: need 0 <= r_min < r_max")
+    return lim
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
+    from host import lockstep as L
+    from host import scenario as S
+
+    try:
+        cfg = C.load_config(a.config)
+        limits = limits_from(a, cfg)
+        scn = S.load(a.scenario, a.set)
+        bus, desc = C.open_from_args(a, cfg)
+    except (C.HilError, S.ScenarioError) as e:
+        print(f"bench_bringup: error: {e}", file=sys.stderr)
+        return C.EXIT_USAGE
+    flog = C.FrameLog(a.log_frames)
+    sup = Supervisor(limits)
+    sup.on_state = lambda st, fault: C.log(f"board {st} (fault {fault})")
+    tap = C.TapBus(bus, [sup.on_frame, flog.add], loopback=a.emulate_drives)
+    plant = None
+    if a.emulate_drives:
+        from sim.plant import Plant
+
+        params = L.arm_params(scn)
+        plant = Plant(tap, params, q0_rad=L.start_pose(scn, params), drive_configs=L.drive_configs(scn))  # type: ignore[arg-type]
+        for d in plant.drives.drives:
+            d.axis_error = P.ESTOP_REQUESTED  # as real drives after the last stop
+    bench = Bench(tap, sup, a.dry_run, plant)
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        raise Interrupted(signal.Signals(signum).name)
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    rc = C.EXIT_OK
+    armed_once = [False]
+    C.log(f"bench bring-up on {desc}{' (emulated drives)' if plant is not None else ''}"
+          f"{' [dry run: nothing is sent]' if a.dry_run else ''}")
+    rt = C.realtime_process(40 if plant is not None else 0)
+    rt.__enter__()
+    try:
+        try:
+            if a.estop:
+                bench.stop_drives("--estop")
+                return C.EXIT_OK
+            rows = run_checks(bench, a.check_s, limits)
+            print("checks:")
+            for name, ok, detail in rows:
+                print(f"  {'ok  ' if ok else 'FAIL'} {name:18s} {detail}")
+            passed = all(ok for _, ok, _ in rows)
+            print(f"checks {'passed' if passed else 'FAILED'}", flush=True)
+            if not a.arm:
+                print("not armed: nothing was sent. To run the scenario under the board's control add --arm "
+                      "(the arm WILL MOVE: keep clear of it, hand on the E-stop; Ctrl-C stops the drives).",
+                      flush=True)
+                return C.EXIT_REFUSED
+            if not passed:
+                print("refusing to arm: fix the failed checks first", flush=True)
+                return C.EXIT_REFUSED
+            duration = float(a.duration if a.duration is not None else scn.values["run"]["duration_s"])
+            C.log(f"ARMING: Clear_Errors to both drives; limits: torque {limits.torque_Nm} N m, |X| "
+                  f"{limits.r_min_m:g}..{limits.r_max_m:g} m, speed {limits.max_speed_m_s:g} m/s; run {duration:g} s")
+            sup.armed = True
+            armed_once[0] = True
+            sup.armed_at = time.monotonic()
+            if a.dry_run:
+                sup.limits.enable_timeout_s = math.inf  # nothing is sent: the drives stay as they are
+            for axis in P.AXES:
+                bench.command(axis, "Clear_Errors", Identify=0)
+            bench.run(duration, until=lambda: sup.trip_reason is not None)
+            if sup.trip_reason is not None:
+                bench.stop_drives(sup.trip_reason)
+                rc = C.EXIT_STOPPED
+            else:
+                bench.stop_drives("run complete")
+                C.log(f"peak torque commands {sup.seen.torque_max[0]:.2f}, {sup.seen.torque_max[1]:.2f} N m")
+        except Interrupted as e:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)  # let the stop frames go out
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
+            if sup.armed or armed_once[0]:
+                bench.stop_drives(f"{e} (Ctrl-C)" if str(e) == "SIGINT" else str(e))
+            else:
+                C.log(f"{e}: stopped before arming; nothing was sent")
+            rc = C.EXIT_INTERRUPTED
+    finally:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        rt.__exit__(None, None, None)
+        flog.close()
+        try:
+            tap.shutdown()
+        except (can.CanError, OSError):
+            pass
+    if a.dry_run:
+        C.log(f"dry run: {bench.sent_commands} command frames sent")
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,321 @@
+#!/usr/bin/env python3
+"""Plant-in-the-loop: the real controller board on a real CAN bus, the arm and its drives emulated here.
+
+The board runs the firmware (STM32F405, or its host build ``nsm_linux`` standing
+in for it); this script runs the pymunk arm and the two emulated ODrive-like
+drives (``sim.plant.Plant``) on a USB-CAN adapter, in real time at 1 kHz, with
+the scenarios of the SIL (``scenarios/*.toml``), the same pass/fail thresholds
+(``host.lockstep.check_thresholds``) and the same outputs: ``trace.log``
+(candump, the board's view: ``R`` = frames the board received, ``T`` = frames it
+sent), ``metrics.json`` (``host.metrics.tracking_metrics`` with the plant's true
+joint angles, as the SIL) and the trace plots (``host.plot_trace``).
+
+Safe by default: no motor is driven (the drives are emulated); before starting,
+the script listens and refuses to run if real drives answer on the bus (their
+heartbeats or encoder frames), because two nodes with the same ids would fight.
+
+The board's parameters live on the board: ``--board-config FILE`` writes the
+scenario's firmware parameters as an ``nsm_linux --config`` file (for the host
+build; on the STM32 they are the build's defaults / flash settings). The script
+warns if Board_Status's control law differs from the scenario's.
+
+Examples::
+
+    python hil/plant_in_loop.py tuned-90-minus --board-config board.conf
+    build/linux-float/nsm_linux --can slcan-pty --config board.conf &    # prints SLCAN_PTY=/dev/pts/N
+    python hil/plant_in_loop.py tuned-90-minus --interface slcan --channel /dev/pts/N
+    python hil/plant_in_loop.py tuned-90-minus -i slcan -c /dev/ttyACM0 --duration 20 --out out/hil-1
+
+Exit status: 0 all thresholds pass; 1 a threshold failed; 2 usage, scenario or
+device error; 3 refused (drives already on the bus); 130 interrupted (outputs
+of the part that ran are still written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+import can
+import numpy as np
+
+from hil import common as C
+from host import lockstep as L
+from host import metrics as M
+from host import scenario as S
+from host import trace as T
+from sim import protocol as P
+from sim.plant import Plant, RealtimeStats, run_realtime
+
+OUT_ROOT = C.REPO_ROOT / "out"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="plant_in_loop.py",
+        description="Plant-in-the-loop: the real board (or nsm_linux) on a CAN adapter; the arm and the two "
+        "drives emulated here in real time at 1 kHz. Same scenarios, thresholds and outputs as the SIL.",
+        epilog="Exit: 0 pass, 1 threshold failed, 2 usage/device error, 3 refused (real drives on the bus), "
+        "130 interrupted. See hil/README.md.",
+    )
+    ap.add_argument("scenario", help="scenario name (scenarios/*.toml) or path to a .toml")
+    C.add_bus_arguments(ap)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario key (as host.sil), e.g. drive.watchdog_ms=50 (repeatable)")
+    ap.add_argument("--duration", type=float, help="run time, s (default: the scenario's run.duration_s)")
+    ap.add_argument("--out", help="output folder (default out/hil-<scenario>)")
+    ap.add_argument("--board-config", metavar="FILE",
+                    help="write the scenario's firmware parameters as an nsm_linux --config file ('-' = stdout) "
+                    "and exit")
+    ap.add_argument("--listen", type=float, default=0.5,
+                    help="seconds to listen before starting (refuses if drives already answer; default 0.5)")
+    ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    ap.add_argument("--rt-prio", type=int, default=40, help="SCHED_FIFO priority of the plant loop (0 = none)")
+    return ap
+
+
+def listen(tap: C.TapBus, seconds: float) -> dict[str, Any]:
+    """Frames seen in ``seconds``: which nodes speak, the board's state."""
+    seen: dict[str, Any] = {"frames": 0, "drive_nodes": set(), "board_state": None, "board_fault": None}
+    dec = T.FrameDecoder()
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        m = tap.recv(0.0)
+        if m is None:
+            time.sleep(0.0005)
+            continue
+        seen["frames"] += 1
+        r = dec.decode(m)
+        if r is None:
+            continue
+        kind, axis, _name, s = r
+        if kind in ("hb", "enc"):
+            seen["drive_nodes"].add(axis)
+        elif kind == "status":
+            seen["board_state"] = T.state_name(s["Ctrl_State"])
+            seen["board_fault"] = T.fault_name(s["Fault_Code"])
+    return seen
+
+
+class Recorder:
+    """Collects the run: every frame (board's view) and, per plant tick, the true state and torque."""
+
+    def __init__(self, plant_box: list[Plant]) -> None:
+        self.frames: list[can.Message] = []
+        self.rows: list[tuple[float, float, float, float, float]] = []
+        self.plant_box = plant_box
+        self.state_changes: list[tuple[float, str]] = []
+        self._last_state: int | None = None
+
+    def hook(self, msg: can.Message, sent: bool) -> None:
+        # board's view: the drives' frames (sent by this script) are what the board received
+        c = can.Message(timestamp=msg.timestamp or time.time(), arbitration_id=msg.arbitration_id,
+                        is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
+                        is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=bytes(msg.data), is_rx=sent,
+                        channel=T.TRACE_CHANNEL)
+        self.frames.append(c)
+        if not sent and msg.arbitration_id == P.BOARD_STATUS_ID and msg.dlc == 8:
+            st = msg.data[0]
+            if st != self._last_state:
+                self._last_state = st
+                name = T.state_name(st)
+                self.state_changes.append((c.timestamp, name))
+                C.log(f"board {name} (fault {T.fault_name(msg.data[1])})")
+
+    def on_tick(self, p: Plant) -> None:
+        # tick k: q at its start, torque applied over [t_k, t_k + dt); stamp in the frames' time base
+        q1, q2 = self._q_prev
+        tau = p.tau_Nm
+        t = (p.t_s - p.dt_s) + p.drives.timestamp_offset_s
+        self.rows.append((t, q1, q2, tau[0], tau[1]))
+        s = p.arm.state()
+        self._q_prev = (s[0], s[1])
+
+    def start(self, p: Plant) -> None:
+        s = p.arm.state()
+        self._q_prev = (s[0], s[1])
+
+
+def write_outputs(scn: S.Scenario, rec: Recorder, out_dir: Path, bus_desc: str, stats: RealtimeStats | None,
+                  duration_s: float, plots: bool, got_fifo: bool, interrupted: bool,
+                  seen: dict[str, Any]) -> tuple[dict[str, Any], list[dict[str, Any]], list[Path]]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files: list[Path] = []
+    frames = sorted(rec.frames, key=lambda m: m.timestamp)  # stable: bus order within a timestamp
+    trace_path = out_dir / "trace.log"
+    w = T.TraceWriter(trace_path)
+    for m in frames:
+        w.add(m)
+    w.close()
+    files.append(trace_path)
+    params = L.arm_params(scn)
+    window = float(scn.values["run"]["window_s"])
+    m: dict[str, Any]
+    td: T.TraceData | None = None
+    try:
+        td = T.read_trace(trace_path)
+    except T.TraceError as e:
+        C.log(f"the trace is unusable: {e}")
+    if td is not None and rec.rows:
+        from host.analyze import trace_metrics
+
+        phase = T.tracking_phase(td)
+        arr = np.array(rec.rows, dtype=float)
+        t = arr[:, 0] - td.t0_s
+        q, tau = arr[:, 1:3], arr[:, 3:5]
+        mask = phase.mask(t) if phase is not None else np.zeros(t.size, dtype=bool)
+        xd = np.full((t.size, 2), np.nan)
+        if phase is not None and mask.any():
+            xd[mask] = M.PAPER_CIRCLE.eval(t[mask] - phase.start_s)[0]
+        overruns = int(td.status_overruns.max()) if td.status_overruns.size else 0
+        m = M.tracking_metrics(t, q, tau, xd, mask, params=params, window_s=window, elbow=L.elbow_sign(scn),
+                               overruns=overruns, frame_dlcs=td.all_dlc,
+                               bus_duration_s=td.duration_s + td.encoder_period_s())
+        tm, _ = trace_metrics(td, params, window, L.elbow_sign(scn))
+        m["fw_rms_window_mm"] = tm.get("fw_rms_window_mm")
+        m["final_state"], m["final_fault"] = td.final_state()
+        m["reached_tracking"] = bool(mask.any())
+        m["tracking_phase"] = phase.as_dict() if phase is not None else None
+        m["encoder_view"] = {k: tm.get(k) for k in ("rms_window_mm", "max_window_mm", "rms_track_mm")}
+        m["gaps"] = [g.as_dict() for g in td.gaps]
+        if td.status_law.size:
+            law = T.LAW_NAMES.get(int(td.status_law[-1]), str(int(td.status_law[-1])))
+            m["board_law"] = law
+    else:
+        m = {"reached_tracking": False, "final_state": "-", "final_fault": "-"}
+    m["interrupted"] = interrupted
+    checks = L.check_thresholds(scn, m)
+    doc = {
+        "mode": "hil-plant-in-loop",
+        "scenario": scn.as_dict(),
+        "bus": bus_desc,
+        "board_params_expected": dict(scn.firmware_params()),
+        "start_q_rad": list(L.start_pose(scn, params)),
+        "duration_s": duration_s,
+        "before_start": {k: (sorted(v) if isinstance(v, set) else v) for k, v in seen.items()},
+        "board_states": [[round(t, 4), s] for t, s in rec.state_changes],
+        "realtime": None if stats is None else {
+            "ticks": stats.ticks, "late_ticks": stats.late_ticks, "resyncs": stats.resyncs,
+            "skipped_ticks": stats.skipped_ticks, "max_lateness_us": stats.max_lateness_s * 1e6,
+            "p99_lateness_us": stats.p99_lateness_s * 1e6, "mean_step_cost_us": stats.mean_step_cost_s * 1e6,
+            "sched_fifo": got_fifo,
+        },
+        "frames": len(frames),
+        "metrics": m,
+        "checks": checks,
+        "passed": all(c["ok"] for c in checks) and not interrupted,
+    }
+    from host.analyze import _clean
+
+    mpath = out_dir / "metrics.json"
+    mpath.write_text(json.dumps(_clean(doc), indent=2) + "\n")
+    files.append(mpath)
+    if plots and td is not None:
+        try:
+            from host.plot_trace import plot_trace
+
+            files.extend(plot_trace(td, out_dir, labels=(f"{scn.name} (HIL)", "")))
+        except T.TraceError as e:
+            C.log(f"no plots: {e}")
+    return doc, checks, files
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
+    try:
+        scn = S.load(a.scenario, a.set)
+    except S.ScenarioError as e:
+        print(f"plant_in_loop: error: {e}", file=sys.stderr)
+        return C.EXIT_USAGE
+    if a.board_config:
+        text = C.board_config(scn.firmware_params())
+        if a.board_config == "-":
+            sys.stdout.write(text)
+        else:
+            Path(a.board_config).write_text(text)
+            print(f"wrote {a.board_config} (use: nsm_linux --can ... --config {a.board_config})")
+        return C.EXIT_OK
+    duration = float(a.duration if a.duration is not None else scn.values["run"]["duration_s"])
+    if not (0.0 < duration <= 3600.0) or not math.isfinite(duration):
+        print("plant_in_loop: error: --duration must be in (0, 3600] s", file=sys.stderr)
+        return C.EXIT_USAGE
+    out_dir = Path(a.out) if a.out else OUT_ROOT / f"hil-{scn.name}"
+    try:
+        cfg = C.load_config(a.config)
+        bus, desc = C.open_from_args(a, cfg)
+    except C.HilError as e:
+        print(f"plant_in_loop: error: {e}", file=sys.stderr)
+        return C.EXIT_USAGE
+    plant_box: list[Plant] = []
+    rec = Recorder(plant_box)
+    tap = C.TapBus(bus, [rec.hook])
+    stats: RealtimeStats | None = None
+    interrupted = False
+    got_fifo = False
+    seen: dict[str, Any] = {}
+    try:
+        C.log(f"plant-in-the-loop {scn.name} on {desc}: listening {a.listen:g} s")
+        seen = listen(tap, a.listen)
+        if seen["drive_nodes"]:
+            print(f"plant_in_loop: refused: drive node(s) {sorted(seen['drive_nodes'])} already send on this bus; "
+                  "real drives must be disconnected (the plant emulates them with the same ids)", file=sys.stderr)
+            return C.EXIT_REFUSED
+        if seen["board_state"] is None:
+            C.log("warning: no Board_Status heard yet (board off, wrong channel or bit rate?); starting anyway")
+        else:
+            C.log(f"board is {seen['board_state']} (fault {seen['board_fault']})")
+        rec.frames.clear()
+        params = L.arm_params(scn)
+        plant = Plant(tap, params, q0_rad=L.start_pose(scn, params), drive_configs=L.drive_configs(scn))  # type: ignore[arg-type]
+        plant_box.append(plant)
+        rec.start(plant)
+        C.log(f"running the plant in real time for {duration:g} s (Ctrl-C stops)")
+        with C.realtime_process(a.rt_prio) as got_fifo:
+            stats = run_realtime(plant, duration, on_tick=rec.on_tick)
+    except KeyboardInterrupt:
+        interrupted = True
+        C.log("interrupted: writing the outputs of the part that ran")
+    finally:
+        try:
+            tap.shutdown()
+        except (can.CanError, OSError):
+            pass
+    doc, checks, files = write_outputs(scn, rec, out_dir, desc, stats, duration, not a.no_plots, got_fifo,
+                                       interrupted, seen)
+    m = doc["metrics"]
+
+    def f(v: Any) -> str:
+        return "-" if v is None else (f"{v:.3f}" if isinstance(v, float) else str(v))
+
+    print(f"{scn.name}: reached tracking {m.get('reached_tracking')}, final {m.get('final_state')} "
+          f"(fault {m.get('final_fault')}); RMS t>=window {f(m.get('rms_window_mm'))} mm (board's own "
+          f"{f(m.get('fw_rms_window_mm'))} mm); bus load {f(m.get('bus_load'))}")
+    if doc["realtime"]:
+        r = doc["realtime"]
+        print(f"  plant loop: {r['ticks']} ticks, late {r['late_ticks']}, resyncs {r['resyncs']}, "
+              f"p99 lateness {r['p99_lateness_us']:.0f} us, SCHED_FIFO {r['sched_fifo']}")
+    for c in checks:
+        print(f"  {'ok  ' if c['ok'] else 'FAIL'} {c['name']}: {f(c['value'])} (limit {c['limit']})")
+    print(f"outputs in {out_dir}/: {', '.join(p.name for p in files)}")
+    if m.get("board_law") and scn.firmware.get("law") is not None:
+        from host.sil_lib import LAWS
+
+        law = scn.firmware["law"]
+        want = {v: k for k, v in LAWS.items()}.get(int(law)) if isinstance(law, int | float) else str(law)
+        if want and want.upper() != str(m["board_law"]).upper():
+            print(f"  warning: the board runs law {m['board_law']}, the scenario asks for {want}")
+    if interrupted:
+        return C.EXIT_INTERRUPTED
+    return C.EXIT_OK if doc["passed"] else C.EXIT_STOPPED
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""The firmware's host build (``nsm_linux``) standing in for the controller board, for the HIL scripts.
+
+``nsm_linux --can slcan-pty`` runs the unmodified board firmware with a 1 kHz
+real-time tick and poses as an SLCAN USB-CAN adapter on a new pseudo-terminal:
+a python-can ``slcan`` bus on that path is "on the board's bus". So the HIL
+scripts can be tried, and are tested in CI, without a board:
+
+    python -m hil.standin --param approach_s=1 &      # prints SLCAN_PTY=/dev/pts/N, runs until Ctrl-C
+    python hil/bench_bringup.py -i slcan -c /dev/pts/N --emulate-drives
+
+A pty has two ends: the executable and ONE python-can bus. A third listener
+cannot attach; the scripts log what they send and receive themselves
+(``--log-frames``).
+
+:class:`StandIn` starts the executable, reads the announced pty and, on
+:meth:`StandIn.stop`, stops it with SIGINT (it estops and exits) and reads
+its ``--stats-json`` (``missed_ticks``, ``app.fault``...).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import select
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+
+
+class StandInError(RuntimeError):
+    """The executable is missing or did not start."""
+
+
+def executable(variant: str = "float") -> Path:
+    return REPO_ROOT / "build" / f"linux-{variant}" / "nsm_linux"
+
+
+def build(variant: str = "float", timeout_s: float = 600.0) -> tuple[bool, str]:
+    """``make ports-linux-<variant>`` (the executable only); returns ``(ok, output tail)``."""
+    try:
+        r = subprocess.run(["make", "-s", f"ports-linux-{variant}"], cwd=REPO_ROOT, capture_output=True, text=True,
+                           timeout=timeout_s)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        return False, str(e)
+    return r.returncode == 0 and executable(variant).exists(), (r.stdout + r.stderr)[-2000:]
+
+
+class StandIn:
+    """``nsm_linux --can slcan-pty`` as a context manager: ``with StandIn(params) as s: s.channel``."""
+
+    def __init__(self, params: dict[str, float] | None = None, variant: str = "float", exe: str | Path | None = None,
+                 duration_s: float = 0.0, extra_args: list[str] | None = None) -> None:
+        self.exe = Path(exe) if exe else executable(variant)
+        self.params = dict(params or {})
+        self.duration_s = duration_s
+        self.extra_args = list(extra_args or [])
+        self.proc: subprocess.Popen[str] | None = None
+        self.channel = ""
+        self._tmp = tempfile.TemporaryDirectory(prefix="nsm-standin-")
+        self.stats_path = Path(self._tmp.name) / "stats.json"
+        self.stats: dict[str, Any] = {}
+        self.stderr = ""
+        self.returncode: int | None = None
+
+    def start(self, timeout_s: float = 5.0) -> StandIn:
+        if not self.exe.exists():
+            raise StandInError(f"{self.exe} not found: build it with `make ports-host`")
+        cmd = [str(self.exe), "--can", "slcan-pty", "--quiet", "--stats-json", str(self.stats_path),
+               "--duration", f"{self.duration_s:g}", *self.extra_args]
+        for k, v in self.params.items():
+            fv = float(v)
+            cmd += ["--param", f"{k}={int(fv) if fv.is_integer() else fv!r}"]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert self.proc.stdout is not None
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            r, _, _ = select.select([self.proc.stdout], [], [], 0.1)
+            if r:
+                line = self.proc.stdout.readline().strip()
+                if line.startswith("SLCAN_PTY="):
+                    self.channel = line.split("=", 1)[1]
+                    return self
+                if not line and self.proc.poll() is not None:
+                    break
+            elif self.proc.poll() is not None:
+                break
+        self.stop()
+        raise StandInError(f"{self.exe} did not announce SLCAN_PTY (exit {self.returncode}): {self.stderr.strip()}")
+
+    def stop(self, timeout_s: float = 5.0) -> dict[str, Any]:
+        """SIGINT (the firmware estops and exits), wait, read the stats JSON."""
+        p = self.proc
+        if p is not None:
+            if p.poll() is None:
+                p.send_signal(signal.SIGINT)
+            try:
+                _, err = p.communicate(timeout=timeout_s)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                _, err = p.communicate(timeout=5)
+            self.stderr = err or ""
+            self.returncode = p.returncode
+            self.proc = None
+        if self.stats_path.exists():
+            try:
+                self.stats = json.loads(self.stats_path.read_text())
+            except ValueError:
+                self.stats = {}
+        return self.stats
+
+    @property
+    def first_fault(self) -> str | None:
+        """The fault the board latched first (from the stats JSON, after :meth:`stop`)."""
+        return (self.stats.get("app") or {}).get("fault")
+
+    def __enter__(self) -> StandIn:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+        self._tmp.cleanup()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m hil.standin",
+                                 description="Run nsm_linux as a stand-in board on a pty (SLCAN); prints SLCAN_PTY=...")
+    ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE", help="firmware parameter")
+    ap.add_argument("--variant", choices=("float", "fixed"), default="float")
+    ap.add_argument("--duration", type=float, default=0.0, help="seconds (0 = until Ctrl-C)")
+    a = ap.parse_args(argv)
+    params = {}
+    for kv in a.param:
+        k, _, v = kv.partition("=")
+        params[k] = float(v) if v else 0.0
+    try:
+        s = StandIn(params, a.variant, duration_s=a.duration).start()
+    except StandInError as e:
+        print(f"standin: error: {e}", file=sys.stderr)
+        return 2
+    print(f"SLCAN_PTY={s.channel}", flush=True)
+    try:
+        assert s.proc is not None
+        s.proc.wait()
+    except KeyboardInterrupt:
+        pass
+    st = s.stop()
+    print(json.dumps(st.get("app", {})), file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
