@@ -174,8 +174,9 @@ class Supervisor:
             s.enc_t[a] = now
             s.q[a] = float(sig["Pos_Estimate"]) * 2.0 * math.pi
             s.qd[a] = float(sig["Vel_Estimate"]) * 2.0 * math.pi
-            if self.armed and a == 1 and s.q[0] is not None:
-                q = (s.q[0], s.q[1])
+            q0, q1 = s.q
+            if self.armed and a == 1 and q0 is not None and q1 is not None:
+                q = (q0, q1)
                 x = M.ee_position([q])[0]
                 r_ = math.hypot(x[0], x[1])
                 if not lim.r_min_m <= r_ <= lim.r_max_m:

@@ -119,7 +119,6 @@ def open_from_args(args: argparse.Namespace, cfg: dict[str, Any]) -> tuple[can.B
     if interface == "slcan":
         # non-blocking serial reads: python-can's default 1 ms read timeout would stall every 1 ms poll
         extra.setdefault("timeout", 0)
-        extra.setdefault("sleep_after_open", 0)
     try:
         bus = open_bus(interface, channel, bitrate, **extra)
     except BusOpenError as e:

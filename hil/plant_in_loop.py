@@ -114,6 +114,7 @@ class Recorder:
         self.plant_box = plant_box
         self.state_changes: list[tuple[float, str]] = []
         self._last_state: int | None = None
+        self._q_prev: tuple[float, float] = (0.0, 0.0)
 
     def hook(self, msg: can.Message, sent: bool) -> None:
         # board's view: the drives' frames (sent by this script) are what the board received
@@ -152,8 +153,8 @@ def write_outputs(scn: S.Scenario, rec: Recorder, out_dir: Path, bus_desc: str, 
     frames = sorted(rec.frames, key=lambda m: m.timestamp)  # stable: bus order within a timestamp
     trace_path = out_dir / "trace.log"
     w = T.TraceWriter(trace_path)
-    for m in frames:
-        w.add(m)
+    for msg in frames:
+        w.add(msg)
     w.close()
     files.append(trace_path)
     params = L.arm_params(scn)

@@ -28,7 +28,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
@@ -44,8 +44,8 @@ def executable(variant: str = "float") -> Path:
 def build(variant: str = "float", timeout_s: float = 600.0) -> tuple[bool, str]:
     """``make ports-linux-<variant>`` (the executable only); returns ``(ok, output tail)``."""
     try:
-        r = subprocess.run(["make", "-s", f"ports-linux-{variant}"], cwd=REPO_ROOT, capture_output=True, text=True,
-                           timeout=timeout_s)
+        r = subprocess.run(["make", "-s", f"ports-linux-{variant}"], check=False, cwd=REPO_ROOT,
+                           capture_output=True, text=True, timeout=timeout_s)
     except (OSError, subprocess.TimeoutExpired) as e:
         return False, str(e)
     return r.returncode == 0 and executable(variant).exists(), (r.stdout + r.stderr)[-2000:]
@@ -68,7 +68,7 @@ class StandIn:
         self.stderr = ""
         self.returncode: int | None = None
 
-    def start(self, timeout_s: float = 5.0) -> StandIn:
+    def start(self, timeout_s: float = 5.0) -> Self:
         if not self.exe.exists():
             raise StandInError(f"{self.exe} not found: build it with `make ports-host`")
         cmd = [str(self.exe), "--can", "slcan-pty", "--quiet", "--stats-json", str(self.stats_path),
@@ -119,7 +119,7 @@ class StandIn:
         """The fault the board latched first (from the stats JSON, after :meth:`stop`)."""
         return (self.stats.get("app") or {}).get("fault")
 
-    def __enter__(self) -> StandIn:
+    def __enter__(self) -> Self:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:

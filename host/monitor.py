@@ -55,6 +55,10 @@ def open_bus(interface: str, channel: str | None, bitrate: int | None = 1_000_00
     kw: dict[str, Any] = dict(kwargs)
     if bitrate and interface not in ("virtual", "socketcan"):
         kw["bitrate"] = int(bitrate)
+    if interface == "slcan" and channel and (channel.startswith("/dev/pts/") or "://" in channel):
+        # python-can waits 2 s after opening a serial port (for adapters that reset on open); a pty or a
+        # socket is no such device
+        kw.setdefault("sleep_after_open", 0)
     where = f"python-can interface {interface!r}, channel {channel!r}"
     try:
         return can.Bus(interface=interface, channel=channel, **kw)
@@ -278,8 +282,9 @@ class Recorder:
 # --------------------------------------------------------------------------- modes
 
 
-def run_text(state: LiveState, rec: Recorder | None, duration_s: float | None, out: Any = sys.stdout) -> None:
-    """One status line per second until ``duration_s`` (or Ctrl-C)."""
+def run_text(state: LiveState, rec: Recorder | None, duration_s: float | None, out: Any = None) -> None:
+    """One status line per second (to ``out``, default stdout) until ``duration_s`` (or Ctrl-C)."""
+    out = out if out is not None else sys.stdout
     t0 = time.monotonic()
     nxt = t0 + 1.0
     while True:

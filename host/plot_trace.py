@@ -296,11 +296,11 @@ def plot_runs(runs: Sequence[Run], out_dir: Path, keep_open: bool = False) -> li
                         axs[3].annotate(f"{a + 1}: {T.axis_error_names(int(errs[i]))}{tag}", (th[i], 1.0 + 0.1 * a),
                                         fontsize=7, xytext=(3, -12 - 10 * a), textcoords="offset points")
         if k == 0:
-            for e in td.events:
+            for evt in td.events:
                 ecol = {"Estop": "tab:red", "Set_Axis_State": "tab:green", "Clear_Errors": "tab:orange"}.get(
-                    e.name.split("_", 1)[1], "tab:gray")
+                    evt.name.split("_", 1)[1], "tab:gray")
                 for ax_ in axs[:4]:
-                    ax_.axvline(e.t_s - r.t0, color=ecol, lw=0.6, ls="--", alpha=0.6)
+                    ax_.axvline(evt.t_s - r.t0, color=ecol, lw=0.6, ls="--", alpha=0.6)
             for ax_, streams in ((axs[0], ("Board_Status",)), (axs[1], ("Board_Status",)),
                                  (axs[2], ("Axis1_Heartbeat", "Axis2_Heartbeat")),
                                  (axs[3], ("Axis1_Heartbeat", "Axis2_Heartbeat"))):

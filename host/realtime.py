@@ -385,7 +385,10 @@ def run_realtime(
 
 
 def _metrics(
-    scn: Scenario, rows: Sequence[tuple[float, ...]], board: list[tuple[float, can.Message]], duration_s: float
+    scn: Scenario,
+    rows: Sequence[tuple[float, ...]],
+    board: list[tuple[float, can.Message]],
+    duration_s: float,
 ) -> dict[str, Any]:
     params = arm_params(scn)
     arr = np.array(rows, dtype=float)

@@ -178,7 +178,7 @@ def cmd_compare(a: argparse.Namespace) -> int:
             f"TV/TVmin: torque total variation per second over the perfect tracker's "
             f"({_fmt(m0['tv_perfect_per_s_Nm_s'], 2)} N m/s), per joint; metrics: host/metrics.py"
         )
-    print("outputs (trace.log, metrics.json, *.png):")
+    print(f"outputs (trace.log, metrics.json{'' if a.no_plots else ', *.png'}):")
     for _, scn, v, rep in rows:
         print(f"  {rep.out_dir}/")
     print("PASS" if ok else "FAIL: some scenario missed its thresholds (see the pass column)")

@@ -274,7 +274,9 @@ class SilLib:
         """The bare control law on one sample (``nsm_sil_ctrl_step``), for unit tests."""
         arr = ctypes.c_double * 2
         out = arr()
-        self.lib.nsm_sil_ctrl_step(arr(*q), arr(*qd), arr(*xd), arr(*vd), arr(*ad), out)
+        rc = self.lib.nsm_sil_ctrl_step(arr(*q), arr(*qd), arr(*xd), arr(*vd), arr(*ad), out)
+        if rc != 0:
+            raise SilLibraryError(f"nsm_sil_ctrl_step returned {rc}")
         return out[0], out[1]
 
 

@@ -95,7 +95,7 @@ def _load_value_tables() -> None:
     db = P.load_db()
     st = db.get_message_by_frame_id(P.BOARD_STATUS_ID)
     for sig, table in (("Ctrl_State", STATE_NAMES), ("Fault_Code", FAULT_NAMES), ("Ctrl_Law", LAW_NAMES)):
-        choices = st.get_signal_by_name(sig).choices or {}
+        choices: dict[Any, Any] = dict(st.get_signal_by_name(sig).choices or {})
         table.update({int(k): str(v) for k, v in choices.items()})
     hb = db.get_message_by_name("Axis1_Heartbeat")
     AXIS_STATE_NAMES.update({int(k): str(v) for k, v in (hb.get_signal_by_name("Axis_State").choices or {}).items()})

@@ -57,10 +57,17 @@ TIDY_STM32_fixed := -mfloat-abi=soft -DNSM_FIXED=1
 .PHONY: fuzz fuzz-long fuzz-build fuzz-replay test-sanitize cppcheck clang-tidy analyse coverage quality
 
 # ---------------------------------------------------------------- fuzzing (libFuzzer, clang)
-$(FUZZ_DIR)/bin/%_float: tests/fuzz/%.c $(FUZZ_DEPS)
+# The binaries are rebuilt when the flags change (e.g. FUZZ_EXTRA_CFLAGS=-DFUZZ_APP_ALLOW_KNOWN=1).
+FUZZ_FLAGS_STAMP := $(FUZZ_DIR)/bin/.flags
+$(FUZZ_FLAGS_STAMP): FORCE
+	@mkdir -p $(@D); echo '$(FUZZ_CC) $(FUZZ_CFLAGS)' | cmp -s - $@ || echo '$(FUZZ_CC) $(FUZZ_CFLAGS)' > $@
+.PHONY: FORCE
+FORCE:
+
+$(FUZZ_DIR)/bin/%_float: tests/fuzz/%.c $(FUZZ_DEPS) $(FUZZ_FLAGS_STAMP)
 	@mkdir -p $(@D)
 	$(FUZZ_CC) $(FUZZ_CFLAGS) $< $(FUZZ_SRC) -lm -o $@
-$(FUZZ_DIR)/bin/%_fixed: tests/fuzz/%.c $(FUZZ_DEPS)
+$(FUZZ_DIR)/bin/%_fixed: tests/fuzz/%.c $(FUZZ_DEPS) $(FUZZ_FLAGS_STAMP)
 	@mkdir -p $(@D)
 	$(FUZZ_CC) $(FUZZ_CFLAGS) -DNSM_FIXED=1 $< $(FUZZ_SRC) -lm -o $@
 

@@ -4,7 +4,7 @@
  * (firmware/core/nsm_app.h) over the fuzz HAL (fuzz_hal.h), built once per
  * variant (float, fixed).
  *
- * The input is a configuration (2 bytes, optionally 8 more) and then a
+ * The input is a configuration (3 bytes, optionally 12 more) and then a
  * sequence of tick records. Two emulated ODrive-like drives (IDLE at boot,
  * closed loop on request unless an error is latched, 10 ms torque watchdog,
  * Estop, Clear_Errors, optional toy plant) can send heartbeats and encoder
@@ -42,9 +42,11 @@
 #include "nsm_app.h"
 #include "nsm_proto.h"
 
-/* 1: accept the known deviations (docs/quality.md) until the firmware fix lands:
- *  - a clear requested just before (or in the same tick as) an estop / overrun / bus-off clears that fault;
- *  - Set_Controller_Mode / Set_Axis_State(CLOSED_LOOP) sent in the tick a drive fault is then detected. */
+/* 1: accept the deviations reported to the lead (docs/quality.md) until the firmware fix lands:
+ *  K1 a clear requested just before (or in the same tick as) an estop / overrun / bus-off clears that fault;
+ *  K2 Set_Controller_Mode / Set_Axis_State(CLOSED_LOOP) sent in the tick a fault is then detected (ENABLING);
+ *  K3 WAIT_DRIVES -> ENABLING on heartbeats older than the queued Clear_Errors (sent in the same tick);
+ *  K4 CONFIG_INVALID with tx_frames_per_tick 0 or 1: the zero-torque / IDLE / Estop frames do not all go out. */
 #ifndef FUZZ_APP_ALLOW_KNOWN
 #define FUZZ_APP_ALLOW_KNOWN 0
 #endif
@@ -181,9 +183,12 @@ static nsm_real scale_gain(nsm_real g, uint8_t b) { return nsm_ldexp(g, (int)(b 
 
 static void make_config(fuzz_in *in)
 {
+    static const uint32_t tx_budget_opts[8] = {3u, 2u, 4u, 8u, 1u, 0u, 3u, 3u}; /* 1, 0: invalid config */
     uint8_t c0 = fuzz_u8(in);
     uint8_t c1 = fuzz_u8(in);
+    uint8_t c2 = fuzz_u8(in);
     nsm_app_default_config(&cfg);
+    cfg.tx_frames_per_tick = tx_budget_opts[c2 & 7u];
     cfg.approach_us = approach_opts[c0 & 3u];
     cfg.hold_us = hold_opts[(c0 >> 2) & 3u];
     switch ((c0 >> 4) & 3u) {
@@ -327,6 +332,8 @@ static void check_after_tick(int all_sends_accepted)
     FUZZ_CHECK((st == NSM_APP_FAULT) == (fault != NSM_FAULT_NONE));
     FUZZ_CHECK(nsm_app_get_fault_axis(&app) <= 2u);
     FUZZ_CHECK(fuzz_hal.tx_overflow == 0u);
+    /* Never more frames offered to the HAL in one tick than the budget (bxCAN's mailboxes). */
+    FUZZ_CHECK(fuzz_hal.tx_count + fuzz_hal.tx_refused <= cfg.tx_frames_per_tick);
     FUZZ_CHECK(fuzz_hal.fault_calls == chk.prev_fault_calls + 1u);
     FUZZ_CHECK(fuzz_hal.fault_level == (st == NSM_APP_FAULT ? 1 : 0));
     FUZZ_CHECK(fuzz_hal.watchdog == chk.prev_watchdog + 1u);
@@ -431,16 +438,30 @@ static void check_after_tick(int all_sends_accepted)
 #if !FUZZ_APP_ALLOW_KNOWN
         FUZZ_CHECK(st == NSM_APP_ENABLING);
 #else
-        /* Known deviation (docs/quality.md): sent before a fault detected later in the same tick. */
-        FUZZ_CHECK(st == NSM_APP_ENABLING || (st == NSM_APP_FAULT && chk.fault_ticks == 1u));
+        /* Known deviation K2: sent in ENABLING before a fault detected later in the same tick. */
+        FUZZ_CHECK(st == NSM_APP_ENABLING
+                   || (st == NSM_APP_FAULT && chk.fault_ticks == 1u && chk.prev_state == NSM_APP_ENABLING));
 #endif
     }
+#if !FUZZ_APP_ALLOW_KNOWN
     if (clear_frames > 0) FUZZ_CHECK(st == NSM_APP_WAIT_DRIVES);
+#else
+    /* Known deviations K3 (ENABLING entered on heartbeats from before the queued Clear_Errors went out)
+     * and K2 (queued commands sent in ENABLING before a fault detected later in the tick). */
+    if (clear_frames > 0)
+        FUZZ_CHECK(st == NSM_APP_WAIT_DRIVES || st == NSM_APP_ENABLING
+                   || (st == NSM_APP_FAULT && chk.fault_ticks == 1u && chk.prev_state == NSM_APP_ENABLING));
+#endif
     if (default_periods) FUZZ_CHECK(status_n + telemetry_n <= 1);
     FUZZ_CHECK(status_n <= 1 && telemetry_n <= 1);
 
     /* Fault reaction, while the HAL accepts every frame: IDLE to both drives by the tick after the fault
      * tick; Estop to both by the 3rd tick after the request (fault tick, IDLE tick, Estop tick). */
+#if FUZZ_APP_ALLOW_KNOWN
+    /* Known deviation K4: CONFIG_INVALID keeps the rejected budget, so with 0 or 1 frame per tick the
+     * fault reaction frames cannot all go out. */
+    if (nsm_app_get_fault(&app) == NSM_FAULT_CONFIG_INVALID && cfg.tx_frames_per_tick < 2u) all_sends_accepted = 0;
+#endif
     if (st == NSM_APP_FAULT) {
         chk.clean_fault_ticks = all_sends_accepted && (chk.fault_ticks == 1u || chk.clean_fault_ticks > 0u)
                                   ? chk.clean_fault_ticks + 1u

@@ -43,11 +43,12 @@ proto("status", 0x03, b"\x00", bytes([4, 0, 0x30, 0, 0x10, 0x27, 0, 0]))
 proto("telemetry", 0x0B, b"\x01", struct.pack("<hhhh", 100, -100, 5, -5))
 proto("raw_wrong_dlc", 0x04, u32(0x029), b"\x09" + f32(float("nan")) + f32(1.0), dlc=None)
 
-# ---- fuzz_app: [c0][c1][wild gains if c1 bit 7] then tick records
+# ---- fuzz_app: [c0][c1][c2][wild gains if c1 bit 7] then tick records
 # c0: bits 0-1 approach {1,5,20,2000} ms, bits 2-3 hold {0,1,10,500} ms, bits 4-5 path (0 circle forever,
 #     1 one 20 ms lap, 2 two 5 ms laps, 3 20 ms laps forever), bit 6 feedback_hold_ticks 0, bit 7 invalid config.
 # c1: bits 0-1 law, bit 2 keep weights, bit 3 heartbeat timeout 5, bit 4 enable timeout 20,
 #     bit 5 status/telemetry every tick, bit 6 toy plant, bit 7 wild gains (12 more bytes).
+# c2: bits 0-2 tx_frames_per_tick {3, 2, 4, 8, 1 (invalid), 0 (invalid), 3, 3}.
 # record: [op][reps if op bit 7][tx room if op bit 5][frames if op bit 3][event if op bit 4]
 # op bits: 0 heartbeats, 1 encoder 1, 2 encoder 2, 3 extra frames, 4 event, 5 tx room, 6 double samples, 7 repeat.
 NOMINAL = 0x07
@@ -66,11 +67,11 @@ def event(ev, args=b""):
     return bytes([0x10 | NOMINAL]) + bytes([ev]) + args
 
 
-write("fuzz_app", "track_to_stopped", b"\x14\x40" + run(120))
-write("fuzz_app", "estop_then_clear", b"\x04\x00" + run(30) + event(0) + run(8) + event(1) + run(40))
-write("fuzz_app", "nan_position", b"\x00\x00" + run(20) + bytes([0x08 | NOMINAL, 0x00, 0x0B]) + u32(0x7FC00000) + run(4))
-write("fuzz_app", "config_invalid", b"\x80\x00" + run(6) + event(1) + run(4))
-write("fuzz_app", "tx_refused", b"\x04\x00" + run(25) + bytes([0xA0 | NOMINAL, 11, 0x00]) + run(10))
-write("fuzz_app", "bus_off", b"\x05\x00" + run(25) + event(3, b"\x01\x10\x20") + run(3) + event(4) + event(1) + run(30))
-write("fuzz_app", "drive_error", b"\x04\x08" + run(25) + event(5, u32(0x800)) + run(5) + event(12) + event(1) + run(30))
-write("fuzz_app", "wild_gains", b"\x01\x80" + bytes([12, 4, 8, 9, 3, 8, 15, 8, 0x40, 0xC0, 0x80, 0x60]) + run(40))
+write("fuzz_app", "track_to_stopped", b"\x14\x40\x00" + run(120))
+write("fuzz_app", "estop_then_clear", b"\x04\x00\x00" + run(30) + event(0) + run(8) + event(1) + run(40))
+write("fuzz_app", "nan_position", b"\x00\x00\x00" + run(20) + bytes([0x08 | NOMINAL, 0x00, 0x0B]) + u32(0x7FC00000) + run(4))
+write("fuzz_app", "config_invalid", b"\x80\x00\x00" + run(6) + event(1) + run(4))
+write("fuzz_app", "tx_refused", b"\x04\x00\x00" + run(25) + bytes([0xA0 | NOMINAL, 11, 0x00]) + run(10))
+write("fuzz_app", "bus_off", b"\x05\x00\x01" + run(25) + event(3, b"\x01\x10\x20") + run(3) + event(4) + event(1) + run(30))
+write("fuzz_app", "drive_error", b"\x04\x08\x02" + run(25) + event(5, u32(0x800)) + run(5) + event(12) + event(1) + run(30))
+write("fuzz_app", "wild_gains", b"\x01\x80\x00" + bytes([12, 4, 8, 9, 3, 8, 15, 8, 0x40, 0xC0, 0x80, 0x60]) + run(40))

@@ -340,7 +340,7 @@ def test_with_breaks_puts_nan_between_segments() -> None:
     y = np.arange(5.0)
     tb, yb = T.with_breaks(t, y, 0.003)
     assert tb.size == 6 and np.isnan(yb[3]) and np.array_equal(yb[[0, 1, 2, 4, 5]], y)
-    tb2, yb2 = T.with_breaks(t, np.column_stack((y, y)), 0.003)
+    _tb2, yb2 = T.with_breaks(t, np.column_stack((y, y)), 0.003)
     assert np.isnan(yb2[3]).all()
     assert T.with_breaks(t[:3], y[:3], 0.003)[1].size == 3
 
@@ -348,7 +348,7 @@ def test_with_breaks_puts_nan_between_segments() -> None:
 def test_torque_gap_is_not_bridged_in_the_metrics(tmp_path: Path) -> None:
     td = T.read_trace(write(tmp_path / "tg.log", synth(drop={"Axis1_Set_Input_Torque": (2.2, 2.3)})))
     ph = T.tracking_phase(td)
-    t, _, tau, _, mask = T.metric_arrays(td, ph)
+    t, _, tau, _, _mask = T.metric_arrays(td, ph)
     hole = (t > 2.204) & (t < 2.3)
     assert np.isnan(tau[hole, 0]).all() and not np.isnan(tau[hole, 1]).any()
     doc = A.analyze(td)

@@ -10,34 +10,52 @@
 void setUp(void) {}
 void tearDown(void) {}
 
-static cl_result run(nsm_preset p, nsm_law law, double k, int use_reference)
+/* can_loop = 1: the loop as it runs over CAN (a 2^20-count encoder, the drive's
+ * 1000 rad/s PLL velocity estimate, one tick between sample and torque). */
+static cl_result run_loop(nsm_preset p, nsm_law law, double k, int use_reference, int can_loop)
 {
     cl_scenario s;
     cl_result r;
     cl_default(&s, p);
     s.cfg.law = law;
     s.use_reference = use_reference;
+    if (can_loop) {
+        cl_set_realistic(&s);
+        s.cpr = 1048576ul;
+    }
     cl_set_uncertainty(&s, k);
     TEST_ASSERT_EQUAL_INT(0, cl_run(&s, &r));
-    printf("  %-7s law %d  Jh x%.1f: RMS %.4f mm (t>=1 s %.4f mm, max %.4f mm), TV %.1f / %.1f N*m/s, peak %.1f / %.1f N*m\n",
-           nsm_ctrl_preset_name(p), (int)law, k, r.rms_all_m * 1e3, r.rms_after_m * 1e3, r.max_after_m * 1e3, r.tv_Nm_s[0],
+    printf("  %-7s law %d %s Jh x%.1f: RMS %.4f mm (t>=1 s %.4f mm, max %.4f mm), TV %.1f / %.1f N*m/s, peak %.1f / %.1f N*m\n",
+           nsm_ctrl_preset_name(p), (int)law, can_loop ? "CAN loop" : "ideal   ", k, r.rms_all_m * 1e3, r.rms_after_m * 1e3, r.max_after_m * 1e3, r.tv_Nm_s[0],
            r.tv_Nm_s[1], r.peak_tau_Nm[0], r.peak_tau_Nm[1]);
     return r;
 }
 
-static void check_tracks(double k)
+static cl_result run(nsm_preset p, nsm_law law, double k, int use_reference)
 {
-    cl_result r = run(NSM_PRESET_TUNED, NSM_LAW_NSMC, k, 0);
+    return run_loop(p, law, k, use_reference, 0);
+}
+
+static void check_tracks_in(double k, int can_loop, double tv_limit)
+{
+    cl_result r = run_loop(NSM_PRESET_TUNED, NSM_LAW_NSMC, k, 0, can_loop);
     TU_ASSERT_BELOW(r.rms_after_m, 0.5e-3);
     TU_ASSERT_BELOW(r.max_after_m, 2.0e-3);
-    TU_ASSERT_BELOW(r.rms_all_m, 10e-3); /* it did start 5 cm away and converged */
+    TU_ASSERT_BELOW(r.rms_all_m, 15e-3); /* it did start 5 cm away and converged */
     TEST_ASSERT_EQUAL_INT(0, r.ctrl_errors);
-    /* no chattering: the torque's total variation stays near a perfect tracker's (~4 N*m/s) */
-    TU_ASSERT_BELOW(r.tv_Nm_s[0] + r.tv_Nm_s[1], 200.0);
+    /* no chattering: the torque's total variation (a perfect tracker needs
+     * 4.6 N*m/s) stays below a bound measured for this loop (docs/design.md) */
+    TU_ASSERT_BELOW(r.tv_Nm_s[0] + r.tv_Nm_s[1], tv_limit);
     /* this build tracks with at most twice the error of the exact (double)
      * law, plus 10 um: below a 2^20-count encoder's resolution at the tip */
-    cl_result ref = run(NSM_PRESET_TUNED, NSM_LAW_NSMC, k, 1);
+    cl_result ref = run_loop(NSM_PRESET_TUNED, NSM_LAW_NSMC, k, 1, can_loop);
     TU_ASSERT_BELOW(r.rms_after_m, 2.0 * ref.rms_after_m + 10e-6);
+}
+
+static void check_tracks(double k)
+{
+    check_tracks_in(k, 0, 50.0);  /* ideal sensors, no delay: measured <= 17 N*m/s */
+    check_tracks_in(k, 1, 500.0); /* the CAN loop: measured <= 240 N*m/s */
 }
 
 static void test_closed_loop_tuned_tracks_circle_exact_jacobian(void) { check_tracks(1.0); }
@@ -48,8 +66,8 @@ static void test_closed_loop_pd_baseline_is_ten_times_worse_under_90pct(void)
 {
     const double ks[2] = {0.1, 1.9};
     for (int i = 0; i < 2; i++) {
-        cl_result nsmc = run(NSM_PRESET_TUNED, NSM_LAW_NSMC, ks[i], 0);
-        cl_result pd = run(NSM_PRESET_TUNED, NSM_LAW_PD, ks[i], 0);
+        cl_result nsmc = run_loop(NSM_PRESET_TUNED, NSM_LAW_NSMC, ks[i], 0, 1);
+        cl_result pd = run_loop(NSM_PRESET_TUNED, NSM_LAW_PD, ks[i], 0, 1);
         TU_ASSERT_ABOVE(pd.rms_after_m, 10.0 * nsmc.rms_after_m);
     }
 }

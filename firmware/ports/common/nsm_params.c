@@ -48,6 +48,7 @@ static const key keys[] = {
     REAL("ki2", "m/s^2", "K_i, y sliding-integral gain", ctrl.ki[1], 0, 1e3, 0, 1),
     REAL("kappa", "1/s", "kappa, decay rate of S_d", ctrl.kappa, 0, 1e3, 0, 1),
     REAL("gamma", "1", "Gamma, ADALINE learning rate", ctrl.gamma, 0, 1e4, 0, 1),
+    REAL("gamma_norm", "1/unit^2", "mu of the normalised ADALINE update (1 + mu |x|^2), 0 = eq. 26 as printed", ctrl.gamma_norm, 0, 1e4, 0, 1),
     REAL("lambda", "s/m", "lambda, slope of tanh(lambda S_e)", ctrl.lambda, 0, 1e4, 1, 1),
     {"sigma_smooth", "1", "0: sigma' = sgn(S_e) (paper), 1: tanh(lambda S_e)", K_INT, OFF(ctrl.sigma_smooth), 1.0,
      0, 1, 0, 1, 1},

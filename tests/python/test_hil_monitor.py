@@ -1,0 +1,55 @@
+"""host.monitor on the stand-in board's pty (python-can slcan): text mode, recording, clean Ctrl-C."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from hil.standin import StandIn, build, executable
+from host import trace as T
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="session")
+def nsm_linux() -> Path:
+    exe = executable("float")
+    if not exe.exists():
+        ok, out = build("float")
+        if not ok:
+            pytest.skip(f"{exe} missing and `make ports-linux-float` failed: {out[-500:]}")
+    return exe
+
+
+def test_monitor_records_and_stops_cleanly_on_ctrl_c(nsm_linux: Path, tmp_path: Path) -> None:
+    rec = tmp_path / "live.log"
+    with StandIn() as board:
+        p = subprocess.Popen([sys.executable, "-u", "-m", "host.monitor", "--interface", "slcan", "--channel",
+                              board.channel, "--no-gui", "--record", str(rec)], cwd=REPO, stdout=subprocess.PIPE,
+                             stderr=subprocess.PIPE, text=True)
+        n, t_end = 0, time.monotonic() + 20.0
+        assert p.stdout is not None
+        head = ""
+        while n < 2 and time.monotonic() < t_end:  # two status lines (two seconds), then Ctrl-C
+            line = p.stdout.readline()
+            if not line:
+                break
+            head += line
+            n += "| board " in line
+        p.send_signal(signal.SIGINT)
+        out, err = p.communicate(timeout=20)
+        out = head + out
+    assert p.returncode == 130, err
+    assert "stopped (Ctrl-C)" in err and f"recorded {rec}" in err
+    lines = [ln for ln in out.splitlines() if "| board " in ln]
+    assert len(lines) >= 2, out
+    assert "board WAIT_DRIVES" in lines[0] or "board FAULT" in lines[0], out
+    assert "d1 --" in lines[0]  # no drives on this bus
+    td = T.read_trace(rec)  # flushed and complete: every line parses
+    assert td.counts["Board_Status"] >= 150 and td.counts["Board_Telemetry"] >= 700
+    assert td.gaps == [] or all(g.stream.startswith("Board") for g in td.gaps)
