@@ -307,8 +307,8 @@ def run_gui(state: LiveState, rec: Recorder, duration_s: float | None) -> None:
 
     fig = plt.figure(figsize=(10, 7))
     fig.canvas.manager.set_window_title("nsm-monitor")  # type: ignore[union-attr]
-    ax_e = fig.add_axes((0.08, 0.58, 0.62, 0.36))
-    ax_t = fig.add_axes((0.08, 0.12, 0.62, 0.36), sharex=ax_e)
+    ax_e = fig.add_axes((0.1, 0.58, 0.6, 0.36))
+    ax_t = fig.add_axes((0.1, 0.12, 0.6, 0.36), sharex=ax_e)
     ax_p = fig.add_axes((0.73, 0.20, 0.26, 0.74))
     ax_p.axis("off")
     ax_b = fig.add_axes((0.76, 0.05, 0.2, 0.07))
@@ -349,14 +349,14 @@ def run_gui(state: LiveState, rec: Recorder, duration_s: float | None) -> None:
             pairs = [(t - now, max(v, 1e-4)) for t, v in zip(et, ev, strict=True) if t >= now - w]
             if pairs:
                 xs, ys = zip(*pairs, strict=True)
-                l_e.set_data(xs, ys)
+                l_e.set_data(*T.with_breaks(xs, ys, T.GAP_FACTOR * 2e-3))  # a gap shows as a break
                 ax_e.set_ylim(max(min(ys) * 0.5, 1e-4), max(ys) * 2.0)
         lo, hi = 0.0, 0.0
         for a in range(2):
             pairs = [(t - now, v) for t, v in zip(tt[a], tv[a], strict=True) if t >= now - w]
             if pairs:
                 xs, ys = zip(*pairs, strict=True)
-                l_t[a].set_data(xs, ys)
+                l_t[a].set_data(*T.with_breaks(xs, ys, T.GAP_FACTOR * 1e-3))
                 lo, hi = min(lo, min(ys)), max(hi, max(ys))
         span = max(hi - lo, 0.1)
         ax_t.set_ylim(lo - 0.1 * span, hi + 0.1 * span)

@@ -155,6 +155,7 @@ FIRMWARE_KEYS: dict[str, tuple[float, float]] = {
     "kappa": (0.0, 1e3),
     "gamma": (0.0, 1e4),
     "lambda": (0.0, 1e4),
+    "gamma_norm": (0.0, 1e4),
     "sigma_smooth": (0, 1),
     "est_scale": (0.0, 10.0),
     "l1_est": (0.0, 10.0),
