@@ -762,7 +762,7 @@ def hold_last(t_ref: FloatArray, v_ref: FloatArray, t: npt.ArrayLike, max_age_s:
     out = np.full(tq.shape, np.nan)
     if t_ref.size == 0:
         return out
-    k = np.searchsorted(t_ref, tq + 1e-9, side="left") - 1
+    k = np.searchsorted(t_ref, tq - 1e-9, side="left") - 1
     ok = k >= 0
     kk = np.maximum(k, 0)
     ok &= (tq - t_ref[kk]) <= max_age_s + 1e-9

@@ -18,8 +18,8 @@ fi
 if ! cmp -s requirements.txt "$venv/.requirements.txt"; then
   echo "setup: installing pinned Python packages (requirements.txt)"
   "$venv/bin/pip" install -q --disable-pip-version-check -r requirements.txt
-  "$venv/bin/pip" install -q --disable-pip-version-check --no-deps --no-build-isolation -e . 2>/dev/null || \
-    "$venv/bin/pip" install -q --disable-pip-version-check --no-deps -e .
+  # the package itself (console scripts nsm-sil, nsm-plot, ...), built with the pinned setuptools
+  "$venv/bin/pip" install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
   cp requirements.txt "$venv/.requirements.txt"
 fi
 if [ -n "${UNITY_DIR_OVERRIDE:-}" ]; then unity=$UNITY_DIR_OVERRIDE; fi

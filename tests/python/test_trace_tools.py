@@ -396,3 +396,13 @@ def test_plot_trace_writes_the_figures_with_compare(tmp_path: Path, synth_log: P
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert PT.main([str(other), "--out", str(out / "single")]) == 0
     assert "gap: Board_Status" in capsys.readouterr().out
+
+
+def test_torque_in_force_is_the_command_sent_before_the_sample(synth_log: Path) -> None:
+    """The drives apply the board's command of tick i - 1 over [t_i, t_i+1) (as the SIL's applied torque)."""
+    td = T.read_trace(synth_log)
+    t, _, tau, _, _ = T.metric_arrays(td, T.tracking_phase(td))
+    i = np.round(t * 1000).astype(int)
+    sel = i >= 102  # commands from tick 100 on: joint 1 sends 1 N m on even ticks, 2 N m on odd ones
+    assert np.array_equal(tau[sel, 0], np.where(i[sel] % 2 == 0, 2.0, 1.0))
+    assert np.isnan(tau[i <= 100, 0]).all()  # before the first command: none in force (not 0)
