@@ -286,7 +286,7 @@ class Bench:
         for axis in P.AXES:
             self.command(axis, "Estop")
         for axis in P.AXES:
-            pass
+            self.command(axis, "Set_Axis_State", Axis_Requested_State=P.AXIS_STATE_IDLE)
         self.sup.armed = False
         self.run(0.3)
         for a, h in enumerate(self.sup.seen.hb):

@@ -14,7 +14,7 @@ import os
 import random
 import subprocess
 
-KS = "0.1,0.2,0.3,0.45,0.7,1,1.3,1.6,1.9"
+KS = os.environ.get("KS", "0.1,0.2,0.3,0.45,0.7,1,1.3,1.6,1.9")
 TV_LIMIT = 15.0
 
 

@@ -49,9 +49,9 @@ int main(int argc, char **argv)
             if (*p == ',') p++;
         }
     }
-    s.duration_s = 6.0;
-    printf("# variant %s, cpr %lu, pll %.0f rad/s, delay %d tick(s), 6 s from 5 cm off, metrics over t >= 1 s\n",
-           NSM_VARIANT_NAME, s.cpr, s.pll_bw_rad_s, s.delay_ticks);
+    s.duration_s = getenv("DUR") != NULL ? atof(getenv("DUR")) : 6.0;
+    printf("# variant %s, cpr %lu, pll %.0f rad/s, delay %d tick(s), %.0f s from 5 cm off, metrics over t >= 1 s\n",
+           NSM_VARIANT_NAME, s.cpr, s.pll_bw_rad_s, s.delay_ticks, s.duration_s);
     for (int i = 0; i < nk; i++) {
         cl_scenario t = s;
         cl_result r;

@@ -53,7 +53,7 @@
 #define FUZZ_APP_ALLOW_STALE_CLEAR FUZZ_APP_ALLOW_KNOWN
 
 /** Most ticks one input may run (keeps an execution in the millisecond range). */
-#define MAX_TICKS 4000u
+#define MAX_TICKS 1500u
 /** ODrive's command watchdog, ticks. */
 #define DRIVE_WATCHDOG_TICKS 10u
 

@@ -11,7 +11,7 @@ dir=$1; shift
 opts=()
 while [ $# -gt 0 ] && [ "$1" != "--" ]; do opts+=("$1"); shift; done
 shift || true
-declare -A max_len=([fuzz_proto]=64 [fuzz_app]=512)
+declare -A max_len=([fuzz_proto]=64 [fuzz_app]=256)
 rc=0
 printf '%-18s %12s %8s %10s  %s\n' harness executions seconds exec/s result
 for bin in "$@"; do

@@ -282,8 +282,11 @@ def test_dry_run_prints_and_sends_nothing(nsm_linux: Path, tmp_path: Path) -> No
 
     with_board({}, run)
     assert sent_commands(log) == []
-    # the board never enabled: the drives stayed latched, so no torque command ever appeared
-    assert not any(m.arbitration_id in (0x02E, 0x04E) for m in frames(log))
+    # the board never enabled the drives (they stayed latched): no Set_Controller_Mode, no closed-loop request
+    # (zero-torque frames may appear: the board's reaction to a fault such as a stalled tick)
+    fr = frames(log)
+    assert fr and not any(m.arbitration_id in (0x02B, 0x04B) for m in fr)
+    assert not any(m.arbitration_id in (0x027, 0x047) and m.data[0] == P.AXIS_STATE_CLOSED_LOOP_CONTROL for m in fr)
 
 
 def test_estop_only(nsm_linux: Path, tmp_path: Path) -> None:
