@@ -14,6 +14,8 @@
 FUZZ_CC ?= clang
 FUZZ_SECONDS ?= 60
 FUZZ_RUNS ?= 10000000
+FUZZ_JOBS ?= 1
+FUZZ_LONG_JOBS ?= 2
 FUZZ_DIR := $(BUILD)/fuzz
 FUZZ_HARNESSES := fuzz_proto fuzz_app
 FUZZ_BINS := $(foreach h,$(FUZZ_HARNESSES),$(foreach v,$(VARIANTS),$(FUZZ_DIR)/bin/$(h)_$(v)))
@@ -74,10 +76,10 @@ $(FUZZ_DIR)/bin/%_fixed: tests/fuzz/%.c $(FUZZ_DEPS) $(FUZZ_FLAGS_STAMP)
 fuzz-build: $(FUZZ_BINS) ## Build the libFuzzer harnesses (proto, app x float, fixed) in build/fuzz/bin
 
 fuzz: $(FUZZ_BINS) ## Fuzz each harness FUZZ_SECONDS (60) s; print executions; fail on a crash
-	@bash tests/fuzz/run_fuzz.sh "$(FUZZ_DIR)" -max_total_time=$(FUZZ_SECONDS) -- $(FUZZ_BINS)
+	@FUZZ_JOBS=$(FUZZ_JOBS) bash tests/fuzz/run_fuzz.sh "$(FUZZ_DIR)" -max_total_time=$(FUZZ_SECONDS) -- $(FUZZ_BINS)
 
-fuzz-long: $(FUZZ_BINS) ## Fuzz each harness for FUZZ_RUNS (10^7) executions; fail on a crash
-	@bash tests/fuzz/run_fuzz.sh "$(FUZZ_DIR)" -runs=$(FUZZ_RUNS) -- $(FUZZ_BINS)
+fuzz-long: $(FUZZ_BINS) ## Fuzz each harness for FUZZ_RUNS (10^7) executions, FUZZ_LONG_JOBS (2) at a time; fail on a crash
+	@FUZZ_JOBS=$(FUZZ_LONG_JOBS) bash tests/fuzz/run_fuzz.sh "$(FUZZ_DIR)" -runs=$(FUZZ_RUNS) -- $(FUZZ_BINS)
 
 fuzz-replay: $(FUZZ_BINS) ## Re-run every seed and every saved corpus entry once (regression check, seconds)
 	@bash tests/fuzz/run_fuzz.sh "$(FUZZ_DIR)" -runs=0 -- $(FUZZ_BINS)

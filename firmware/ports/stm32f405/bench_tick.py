@@ -29,6 +29,7 @@ instruction at 168 MHz.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import struct
 import subprocess
@@ -254,6 +255,7 @@ def main(argv: list[str] | None = None) -> int:
     import can
 
     from sim import protocol
+    from sim.model import TABLE1
     from sim.plant import Plant
 
     telemetry = protocol.load_db().get_message_by_name("Board_Telemetry")
@@ -264,7 +266,8 @@ def main(argv: list[str] | None = None) -> int:
     channel = f"bench-{uuid.uuid4().hex}"
     board_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     plant_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
-    plant = Plant(plant_bus, q0_rad=tuple(args.q0))
+    # the paper's experiment: a horizontal plane (the tuned preset is not tuned against gravity)
+    plant = Plant(plant_bus, params=dataclasses.replace(TABLE1, gravity=False), q0_rad=tuple(args.q0))
 
     per_state: dict[str, list[int]] = defaultdict(list)
     verified = []

@@ -102,7 +102,7 @@ $(BUILD)/stm32-$(1)/bench/nsmc-bench.elf: $(BUILD)/stm32-$(1)/obj/$(STM32_DIR)/b
 
 stm32-bench-elf-$(1): $(BUILD)/stm32-$(1)/bench/nsmc-bench.elf
 
--include $$(STM32_OBJ_$(1):.o=.d)
+-include $$(STM32_OBJ_$(1):.o=.d) $(BUILD)/stm32-$(1)/obj/$(STM32_DIR)/bench/bench_main.d
 endef
 $(foreach v,$(STM32_VARIANTS),$(eval $(call stm32_variant_rules,$(v))))
 
