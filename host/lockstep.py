@@ -170,6 +170,41 @@ class LockstepResult:
         return m
 
 
+# --------------------------------------------------------------------------- fault-injection hook
+
+
+class FrameInjector:
+    """Hook between the firmware and the drives; this base class does nothing.
+
+    ``run_lockstep(..., injector=...)`` calls, once: ``start(lib, plant)`` before the
+    first tick and ``finish()`` after the last; per tick ``i``: ``before_plant(i)``
+    (before the plant step), ``to_board(i, frames)`` (the drives' frames read from the
+    bus, in order; returns those the firmware receives), ``before_tick(i)`` (just before
+    ``nsm_sil_tick``), ``to_drives(i, frames)`` (the firmware's frames; returns those
+    that go on the bus). The trace records what the firmware received and what it sent
+    (before ``to_drives``). The implementation is :class:`host.faults.Injector`
+    (docs/faults.md).
+    """
+
+    def start(self, lib: SilLib, plant: Plant) -> None:
+        pass
+
+    def before_plant(self, i: int) -> None:
+        pass
+
+    def to_board(self, i: int, frames: list[can.Message]) -> list[can.Message]:
+        return frames
+
+    def before_tick(self, i: int) -> None:
+        pass
+
+    def to_drives(self, i: int, frames: list[can.Message]) -> list[can.Message]:
+        return frames
+
+    def finish(self) -> None:
+        pass
+
+
 # --------------------------------------------------------------------------- the loop
 
 
@@ -183,11 +218,13 @@ def run_lockstep(
     lib: SilLib | None = None,
     progress: ProgressFn | None = None,
     profile: bool = False,
+    injector: FrameInjector | None = None,
 ) -> LockstepResult:
     """Run ``scn`` in lockstep with the firmware library ``variant``; optionally write the trace.
 
     :param profile: time the plant, bus and firmware parts of every tick
         (``result.timing_s``; adds a little overhead).
+    :param injector: fault-injection hook (:class:`FrameInjector`; ``None``: none).
     """
     lib = lib or SilLib(variant)
     fw_params = configure_library(lib, scn)
@@ -200,7 +237,11 @@ def run_lockstep(
         plant = Plant(plant_bus, params, q0_rad=start_pose(scn, params), drive_configs=drive_configs(scn))
         n = round(scn.values["run"]["duration_s"] * 1e6 / TICK_US)
         delay_s = scn.values["run"]["transport_delay_ms"] * 1e-3
-        res = _loop(lib, plant, fw_bus, plant_bus, writer, n, progress, profile, delay_s)
+        if injector is not None:
+            injector.start(lib, plant)
+        res = _loop(lib, plant, fw_bus, plant_bus, writer, n, progress, profile, delay_s, injector)
+        if injector is not None:
+            injector.finish()
     finally:
         writer.close()
         fw_bus.shutdown()
@@ -248,6 +289,7 @@ def _loop(
     progress: ProgressFn | None,
     profile: bool,
     delay_s: float = 1e-3,
+    injector: FrameInjector | None = None,
 ) -> tuple[Any, ...]:
     arm_state = plant.arm.state
     step = plant.step_1ms
@@ -302,6 +344,8 @@ def _loop(
         t = i * 1e-3
         if profile:
             a = pc()
+        if injector is not None:
+            injector.before_plant(i)
         st = arm_state()
         q_add(st)
         if split:
@@ -316,10 +360,15 @@ def _loop(
         if profile:
             b = pc()
             t_plant += b - a
+        rx: list[can.Message] = []
         while True:
             msg = recv(0.0)
             if msg is None:
                 break
+            rx.append(msg)
+        if injector is not None:
+            rx = injector.to_board(i, rx)
+        for msg in rx:
             rx_push(msg.arbitration_id, msg.dlc, bytes(msg.data))
             msg.timestamp = t
             msg.channel = chan
@@ -329,6 +378,8 @@ def _loop(
             c = pc()
             t_bus += c - b
         set_time(i * TICK_US)
+        if injector is not None:
+            injector.before_tick(i)
         tick()
         out: list[can.Message] = []
         while tx_pop(fid_ref, fdlc_ref, fbuf) == 1:
@@ -351,9 +402,12 @@ def _loop(
             e = pc()
             t_fw += e - c
         for m in out:
-            send(m)
             buf_add(m)
             dlc_add(m.dlc)
+        if injector is not None:
+            out = injector.to_drives(i, out)
+        for m in out:
+            send(m)
         if profile:
             t_bus += pc() - e
         if split:

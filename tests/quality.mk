@@ -133,14 +133,25 @@ analyse: ## cppcheck and clang-tidy
 	@rc=0; $(MAKE) --no-print-directory cppcheck || rc=1; $(MAKE) --no-print-directory clang-tidy || rc=1; exit $$rc
 
 # ---------------------------------------------------------------- coverage (gcc --coverage, gcovr)
-coverage: $(STAMP_SETUP) $(UNITY_DIR)/src/unity.c ## Unity tests with --coverage; gcovr of firmware/core (text + build/coverage/index.html); fail below 90% lines
+# One report per variant: gcovr 5.2 (Debian 12) cannot merge the two builds (functions
+# defined on different lines under #if NSM_FIXED trip its merge assertion), and each
+# variant's figure counts only the lines compiled in that variant.
+coverage: $(STAMP_SETUP) $(UNITY_DIR)/src/unity.c ## Unity tests with --coverage; gcovr of firmware/core per variant (text + build/coverage/); fail below 90% lines
 	@mkdir -p $(COV_OUT); find $(COV_BUILD) -name '*.gcda' -delete 2>/dev/null; rc=0; \
 	$(MAKE) --no-print-directory BUILD=$(COV_BUILD) UNITY_DIR=$(UNITY_DIR) STAMP_SETUP=$(STAMP_SETUP) \
-	  OPT="-O0 -g" EXTRA_CFLAGS="--coverage" test-unity || { rc=1; echo "coverage: some tests failed (report below still made)"; }; \
-	$(GCOVR) -r . --filter '$(CORE_DIR)/' --object-directory $(COV_BUILD) \
-	  --txt $(COV_OUT)/coverage.txt --html-details $(COV_OUT)/index.html --print-summary \
-	  --fail-under-line $(COVERAGE_MIN) $(COV_BUILD) || rc=1; \
-	cat $(COV_OUT)/coverage.txt; echo "HTML: $(COV_OUT)/index.html"; exit $$rc
+	  OPT="-O0 -g" EXTRA_CFLAGS="--coverage" test-unity > $(COV_OUT)/tests.log 2>&1 \
+	  || { rc=1; echo "coverage: some tests failed (see $(COV_OUT)/tests.log; report below still made):"; \
+	       grep -E '^FAILED|:FAIL' $(COV_OUT)/tests.log | head -20; }; \
+	echo '<html><body><h1>firmware/core line coverage</h1><ul>' > $(COV_OUT)/index.html; \
+	for v in $(VARIANTS); do \
+	  mkdir -p $(COV_OUT)/$$v; echo "== coverage of $(CORE_DIR) ($$v build)"; \
+	  $(GCOVR) -r . --filter '$(CORE_DIR)/' --object-directory $(COV_BUILD)/host-$$v \
+	    --txt $(COV_OUT)/$$v/coverage.txt --html-details $(COV_OUT)/$$v/index.html \
+	    --fail-under-line $(COVERAGE_MIN) $(COV_BUILD)/host-$$v || { rc=1; echo "coverage ($$v): below $(COVERAGE_MIN)% of lines"; }; \
+	  cat $(COV_OUT)/$$v/coverage.txt; \
+	  echo "<li><a href=\"$$v/index.html\">$$v build</a></li>" >> $(COV_OUT)/index.html; \
+	done; echo '</ul></body></html>' >> $(COV_OUT)/index.html; \
+	echo "HTML: $(COV_OUT)/index.html"; exit $$rc
 
 quality: ## test-sanitize, analyse, coverage and a short fuzz run (FUZZ_SECONDS=10)
 	@rc=0; for t in test-sanitize analyse coverage; do $(MAKE) --no-print-directory $$t || rc=1; done; \

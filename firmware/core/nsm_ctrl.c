@@ -50,13 +50,13 @@ int nsm_ctrl_preset(nsm_preset p, nsm_ctrl_config *cfg)
         cfg->gamma = NSM_R(100.0);
         return NSM_OK;
     case NSM_PRESET_TUNED: /* docs/design.md, "The tuned preset" (make tune SEARCH=1) */
-        cfg->kd[0] = NSM_R(17.7);    cfg->kd[1] = NSM_R(1.86);
-        cfg->alpha[0] = NSM_R(28.2); cfg->alpha[1] = NSM_R(28.2);
-        cfg->ki[0] = NSM_R(1.87);    cfg->ki[1] = NSM_R(1.87);
-        cfg->kappa = NSM_R(5.4);
-        cfg->gamma = NSM_R(2.8);
-        cfg->gamma_norm = NSM_R(0.12);
-        cfg->lambda = NSM_R(33.6);
+        cfg->kd[0] = NSM_R(18.4);    cfg->kd[1] = NSM_R(1.82);
+        cfg->alpha[0] = NSM_R(51.2); cfg->alpha[1] = NSM_R(51.2);
+        cfg->ki[0] = NSM_R(0.92);    cfg->ki[1] = NSM_R(0.92);
+        cfg->kappa = NSM_R(5.1);
+        cfg->gamma = NSM_R(2.5);
+        cfg->gamma_norm = NSM_R(0.18);
+        cfg->lambda = NSM_R(34.4);
         cfg->sigma_smooth = 1;
         return NSM_OK;
     case NSM_PRESET_COUNT:

@@ -35,6 +35,8 @@ int main(int argc, char **argv)
     if (getenv("PLL") != NULL) s.pll_bw_rad_s = atof(getenv("PLL"));
     if (getenv("DELAY") != NULL) s.delay_ticks = atoi(getenv("DELAY"));
     if (getenv("MU") != NULL) s.cfg.gamma_norm = tu_r(atof(getenv("MU")));
+    if (getenv("WMAX") != NULL) s.cfg.w_max = tu_r(atof(getenv("WMAX")));
+    if (getenv("SMAX") != NULL) s.cfg.sigma_max_s = tu_r(atof(getenv("SMAX")));
     if (getenv("KD_ONLY") == NULL && argc >= 12) s.cfg.gamma_norm = tu_r(atof(argv[11]));
     if (argc > 9 && atol(argv[9]) >= 0) s.cpr = strtoul(argv[9], NULL, 10);
     if (argc > 10) s.cfg.law = (nsm_law)atoi(argv[10]);

@@ -153,7 +153,7 @@ static void test_ctrl_nsmc_step_matches_double_reference_on_state_grid(void)
             double vd[2] = {v[0] + tu_uniform(&rng, -0.002, 0.002), v[1] + tu_uniform(&rng, -0.002, 0.002)};
             double ad[2] = {tu_uniform(&rng, -0.7, 0.7), tu_uniform(&rng, -0.7, 0.7)};
             ref_state rs;
-            set_state(&c, &rs, &rng, ks[kk], 0.9, v);
+            set_state(&c, &rs, &rng, ks[kk], tu_d(cfg.ki[0]), v);
             nsm_meas m;
             nsm_traj_sample r;
             nsm_ctrl_out o;

@@ -35,8 +35,8 @@ static void test_params_defaults_read_as_short_decimals(void)
     nsm_params_init(&p);
     TEST_ASSERT_EQUAL_DOUBLE(2.0, get("preset"));
     TEST_ASSERT_EQUAL_DOUBLE(0.0, get("law"));
-    TEST_ASSERT_EQUAL_DOUBLE(17.7, get("kd1"));
-    TEST_ASSERT_EQUAL_DOUBLE(1.87, get("ki1"));
+    TEST_ASSERT_EQUAL_DOUBLE(18.4, get("kd1"));
+    TEST_ASSERT_EQUAL_DOUBLE(0.92, get("ki1"));
     TEST_ASSERT_EQUAL_DOUBLE(0.35, get("l2_est"));
     TEST_ASSERT_EQUAL_DOUBLE(1.0, get("est_scale"));
     TEST_ASSERT_EQUAL_DOUBLE(-3.1, get("q1_min"));
@@ -286,7 +286,7 @@ static void test_params_describe_writes_one_line_with_default_and_range(void)
     nsm_params_init(&p);
     TEST_ASSERT_TRUE(nsm_params_describe(&p, nsm_params_index("kd1"), line, sizeof line) > 0);
     TEST_ASSERT_NOT_NULL(strstr(line, "kd1"));
-    TEST_ASSERT_NOT_NULL(strstr(line, "17.7"));
+    TEST_ASSERT_NOT_NULL(strstr(line, "18.4"));
     TEST_ASSERT_NOT_NULL(strstr(line, "N*m*s/rad"));
     TEST_ASSERT_NULL(strchr(line, '\n'));
     TEST_ASSERT_EQUAL_INT(-1, nsm_params_describe(&p, NSM_PARAMS_COUNT, line, sizeof line));
