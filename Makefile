@@ -90,7 +90,7 @@ test-unity: $(UNITY_BINS) ## Build and run the Unity tests (float and fixed buil
 	  tail -n 3 $$out | grep -E 'Tests' | sed "s|^|  $$v/$$n: |"; \
 	done; exit $$rc
 
-test-python: $(STAMP_SETUP) ## Run the pytest suite
+test-python: $(STAMP_SETUP) ports-host ## Run the pytest suite (builds the host ports it tests first)
 	@mkdir -p $(BUILD)/results
 	$(PY) -m pytest tests/python -q --junitxml=$(BUILD)/results/pytest.xml
 

@@ -56,7 +56,7 @@ TIDY_STM32_float := -mfpu=fpv4-sp-d16 -mfloat-abi=hard
 TIDY_LINUX_CHECKS := --checks=-cert-err33-c
 TIDY_STM32_fixed := -mfloat-abi=soft -DNSM_FIXED=1
 
-.PHONY: fuzz fuzz-long fuzz-build fuzz-replay test-sanitize cppcheck clang-tidy analyse coverage quality
+.PHONY: fuzz fuzz-long fuzz-build fuzz-replay fuzz-repro test-sanitize cppcheck clang-tidy analyse coverage quality
 
 # ---------------------------------------------------------------- fuzzing (libFuzzer, clang)
 # The binaries are rebuilt when the flags change (e.g. FUZZ_EXTRA_CFLAGS=-DFUZZ_APP_ALLOW_KNOWN=1).
@@ -83,6 +83,15 @@ fuzz-long: $(FUZZ_BINS) ## Fuzz each harness for FUZZ_RUNS (10^7) executions, FU
 
 fuzz-replay: $(FUZZ_BINS) ## Re-run every seed and every saved corpus entry once (regression check, seconds)
 	@bash tests/fuzz/run_fuzz.sh "$(FUZZ_DIR)" -runs=0 -- $(FUZZ_BINS)
+
+# Reproducers of the firmware findings (plain programs over the fuzz HAL, gcc + sanitizers).
+REPRO_BINS := $(foreach v,$(VARIANTS),$(FUZZ_DIR)/repro/repro_app_$(v))
+$(FUZZ_DIR)/repro/repro_app_%: tests/fuzz/repro/repro_app.c $(FUZZ_DEPS)
+	@mkdir -p $(@D)
+	$(CC) $(WARN) -O1 -g $(SAN_FLAGS) $(call variant_flags,$*) -I$(CORE_DIR) -Itests/fuzz $< $(FUZZ_SRC) -lm -o $@
+
+fuzz-repro: $(REPRO_BINS) ## Run the reproducers of the fuzzers' firmware findings (K1..K5); fails while one is present
+	@rc=0; for b in $(REPRO_BINS); do $(SAN_ENV) $$b || rc=1; done; exit $$rc
 
 # ---------------------------------------------------------------- sanitizers (gcc, Unity tests)
 # The Unity rules of the top-level Makefile in a separate BUILD; EXTRA_CFLAGS reaches

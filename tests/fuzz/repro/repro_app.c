@@ -19,7 +19,7 @@ static int findings;
 
 static void report(const char *name, int bug, const char *what)
 {
-    printf("  %-4s %-8s %s\n", name, bug ? "FINDING" : "ok", what);
+    printf("  %-4s %-8s expected: %s\n", name, bug ? "FINDING" : "ok", what);
     if (bug) findings++;
 }
 
