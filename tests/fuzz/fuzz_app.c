@@ -332,8 +332,10 @@ static void check_after_tick(int all_sends_accepted)
     FUZZ_CHECK((st == NSM_APP_FAULT) == (fault != NSM_FAULT_NONE));
     FUZZ_CHECK(nsm_app_get_fault_axis(&app) <= 2u);
     FUZZ_CHECK(fuzz_hal.tx_overflow == 0u);
-    /* Never more frames offered to the HAL in one tick than the budget (bxCAN's mailboxes). */
-    FUZZ_CHECK(fuzz_hal.tx_count + fuzz_hal.tx_refused <= cfg.tx_frames_per_tick);
+    /* Never more frames offered to the HAL in one tick than the budget (bxCAN's mailboxes); a rejected
+     * configuration may use a safe budget of its own, up to the 3 mailboxes. */
+    FUZZ_CHECK(fuzz_hal.tx_count + fuzz_hal.tx_refused
+               <= (fault == NSM_FAULT_CONFIG_INVALID && cfg.tx_frames_per_tick < 3u ? 3u : cfg.tx_frames_per_tick));
     FUZZ_CHECK(fuzz_hal.fault_calls == chk.prev_fault_calls + 1u);
     FUZZ_CHECK(fuzz_hal.fault_level == (st == NSM_APP_FAULT ? 1 : 0));
     FUZZ_CHECK(fuzz_hal.watchdog == chk.prev_watchdog + 1u);
