@@ -241,7 +241,9 @@ class FaultSpec:
             if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v < 0:
                 raise FaultSpecError(f"{where}: {k} must be a finite number >= 0, got {v!r}")
         if self.rate is not None and (
-            isinstance(self.rate, bool) or not isinstance(self.rate, int | float) or not 0.0 <= self.rate <= 1.0
+            isinstance(self.rate, bool)
+            or not isinstance(self.rate, int | float)
+            or not 0.0 <= self.rate <= 1.0
         ):
             raise FaultSpecError(f"{where}: rate must be in 0..1, got {self.rate!r}")
         for k, lo, hi in (("ticks", 0, 100000), ("bits", 1, 64), ("count", 1, 255), ("seed", 0, 2**63)):
@@ -255,23 +257,33 @@ class FaultSpec:
         if self.type == "delay" and self.ticks == 0:
             raise FaultSpecError(f"{where}: delay needs ticks >= 1")
         if self.error is not None and (
-            isinstance(self.error, bool) or not isinstance(self.error, int) or not 0 < self.error <= 0xFFFFFFFF
+            isinstance(self.error, bool)
+            or not isinstance(self.error, int)
+            or not 0 < self.error <= 0xFFFFFFFF
         ):
-            raise FaultSpecError(f"{where}: error must be a non-zero 32-bit Axis_Error bit field, got {self.error!r}")
+            raise FaultSpecError(
+                f"{where}: error must be a non-zero 32-bit Axis_Error bit field, got {self.error!r}"
+            )
         if self.direction is not None and self.direction not in _DIRECTIONS:
-            raise FaultSpecError(f"{where}: direction must be one of {', '.join(_DIRECTIONS)}, got {self.direction!r}")
+            raise FaultSpecError(
+                f"{where}: direction must be one of {', '.join(_DIRECTIONS)}, got {self.direction!r}"
+            )
         if self.mode is not None and self.mode not in ("bits", "dlc", "id"):
             raise FaultSpecError(f"{where}: mode must be bits, dlc or id, got {self.mode!r}")
         if self.xor is not None:
             try:
                 x = bytes.fromhex(self.xor)
             except (TypeError, ValueError) as e:
-                raise FaultSpecError(f"{where}: xor must be hex bytes (e.g. '00000040'), got {self.xor!r}") from e
+                raise FaultSpecError(
+                    f"{where}: xor must be hex bytes (e.g. '00000040'), got {self.xor!r}"
+                ) from e
             if not 1 <= len(x) <= 8:
                 raise FaultSpecError(f"{where}: xor must be 1..8 bytes")
         if self.field is not None and self.field not in ("pos", "vel"):
             raise FaultSpecError(f"{where}: field must be pos or vel, got {self.field!r}")
-        if self.value is not None and (isinstance(self.value, bool) or not isinstance(self.value, int | float)):
+        if self.value is not None and (
+            isinstance(self.value, bool) or not isinstance(self.value, int | float)
+        ):
             raise FaultSpecError(f"{where}: value must be a number, got {self.value!r}")
         if self.silence is not None and not isinstance(self.silence, bool):
             raise FaultSpecError(f"{where}: silence must be true or false")
@@ -311,16 +323,17 @@ class FaultSpec:
             elif r.type == "corrupt":
                 extra = f" {r.mode}" + (f" xor {r.xor}" if r.mode == "bits" and r.xor else "")
             d = "" if r.direction == "both" else f" {r.direction}"
-            rate = f"{r.rate * 100:g}%" if r.rate < 1 else "all"
+            rate = f"{(r.rate or 0.0) * 100:g}%" if (r.rate or 0.0) < 1 else "all"
             return f"{r.type}{extra}: {rate} of {r.target}{d}, {ms}"
         if r.type == "silence":
             return f"silence {r.target}, {ms}"
         if r.type == "nan":
-            v = "NaN" if math.isnan(r.value) else f"{r.value:g}"
+            val = math.nan if r.value is None else r.value
+            v = "NaN" if math.isnan(val) else f"{val:g}"
             n = r.end_tick - r.start_tick
             return f"{r.target} encoder {r.field} = {v}, {n} frame{'s' if n > 1 else ''}"
         if r.type == "drive_error":
-            return f"{r.target} Axis_Error {axis_error_names(r.error)}, {ms}"
+            return f"{r.target} Axis_Error {axis_error_names(r.error or 0)}, {ms}"
         if r.type == "drive_idle":
             return f"{r.target} goes IDLE (no error)"
         if r.type == "bus_off":
@@ -328,7 +341,7 @@ class FaultSpec:
         if r.type == "error_passive":
             return f"error-passive, TEC {r.tx_errors}, {ms}"
         if r.type == "overrun":
-            return f"{r.count} tick overrun{'s' if r.count > 1 else ''}"
+            return f"{r.count} tick overrun{'s' if (r.count or 1) > 1 else ''}"
         return r.type
 
 
@@ -352,7 +365,9 @@ def parse_target(target: str, where: str = "fault") -> tuple[int | None, int | N
     msg = None
     if msg_s:
         if msg_s not in MESSAGES:
-            raise FaultSpecError(f"{where}: unknown message {msg_s!r} in target; known: {', '.join(MESSAGES)}")
+            raise FaultSpecError(
+                f"{where}: unknown message {msg_s!r} in target; known: {', '.join(MESSAGES)}"
+            )
         msg = MESSAGES[msg_s]
         board_msg = msg_s in ("status", "telemetry")
         if (node == BOARD_NODE) != board_msg and node is not None:
@@ -372,7 +387,9 @@ def as_specs(faults: Iterable[FaultSpec | Mapping[str, Any]]) -> list[FaultSpec]
 # --------------------------------------------------------------------------- frame handling
 
 
-def _copy(m: can.Message, arbitration_id: int | None = None, data: bytes | None = None, dlc: int | None = None) -> can.Message:
+def _copy(
+    m: can.Message, arbitration_id: int | None = None, data: bytes | None = None, dlc: int | None = None
+) -> can.Message:
     d = bytes(m.data) if data is None else data
     return can.Message(
         timestamp=m.timestamp,
@@ -410,12 +427,18 @@ class _FrameFault:
             elif tgt == "board":
                 self.dirs = ("to_drives",)
         elif t == "nan":
-            self.node, self.msg, self.dirs = NODES[spec.target or "drive1"], MESSAGES["encoder"], ("to_board",)
+            self.node, self.msg, self.dirs = (
+                NODES[spec.target or "drive1"],
+                MESSAGES["encoder"],
+                ("to_board",),
+            )
         else:
             self.node, self.msg = parse_target(spec.target or "all")
             if spec.direction != "both":
                 self.dirs = (spec.direction,)  # type: ignore[assignment]
-        self.pending: list[tuple[int, int, can.Message]] = []  # (due tick, order, frame): delay, lagged copies
+        self.pending: list[
+            tuple[int, int, can.Message]
+        ] = []  # (due tick, order, frame): delay, lagged copies
         self.held: list[tuple[int, can.Message]] = []  # reorder: (tick held, frame)
         self.seq = 0
 
@@ -542,7 +565,9 @@ class Injector(L.FrameInjector):
     :param record: keep a :class:`Tap` of every frame (the fault analysis needs it).
     """
 
-    def __init__(self, faults: Iterable[FaultSpec | Mapping[str, Any]] = (), seed: int = 0, record: bool = True) -> None:
+    def __init__(
+        self, faults: Iterable[FaultSpec | Mapping[str, Any]] = (), seed: int = 0, record: bool = True
+    ) -> None:
         self.specs = [s.resolved() for s in as_specs(faults)]
         self.seed = seed
         self.record = record
@@ -624,7 +649,9 @@ class Injector(L.FrameInjector):
         h = (tec, rec, off, passive)
         if h != self._health:
             lib.set_health(tx_errors=tec, rx_errors=rec, bus_off=off, error_passive=passive)
-            self.events.append((i, -1, f"health tec={tec} rec={rec} bus_off={int(off)} error_passive={int(passive)}"))
+            self.events.append(
+                (i, -1, f"health tec={tec} rec={rec} bus_off={int(off)} error_passive={int(passive)}")
+            )
             self._health = h
 
     def _apply(self, i: int, frames: list[can.Message], faults: list[_FrameFault]) -> list[can.Message]:
@@ -696,12 +723,16 @@ def load_scenario(
     if not isinstance(faults_raw, list) or not all(isinstance(x, dict) for x in faults_raw):
         raise S.ScenarioError(f"{path}: faults must be [[faults]] tables")
     try:
-        specs = [FaultSpec.from_dict(d, where=f"{path} [[faults]] #{k + 1}") for k, d in enumerate(faults_raw)]
+        specs = [
+            FaultSpec.from_dict(d, where=f"{path} [[faults]] #{k + 1}") for k, d in enumerate(faults_raw)
+        ]
     except FaultSpecError as e:
         raise S.ScenarioError(str(e)) from e
     for ov in overrides:
         S.apply_override(raw, ov)
-    scn = S.validate(raw, name=path.stem, source=path, overrides=list(overrides), firmware_names=firmware_names)
+    scn = S.validate(
+        raw, name=path.stem, source=path, overrides=list(overrides), firmware_names=firmware_names
+    )
     return scn, specs
 
 
@@ -793,8 +824,11 @@ class Outcome:
     nonfinite_torques: int  # Set_Input_Torque frames with NaN/Inf (whole run)
     torque_frames: int
     zero_torque_ticks: int  # ticks in [onset, onset + 1 s) (to the clear) with both torques 0
+    peak_tau_Nm: float  # max |commanded torque| from the onset to the detection (or 1 s)
     applied_off_tick: int | None  # detected: from here on the drives apply 0 N m (to the clear)
-    drives_end: list[tuple[str, str]]  # per drive: (Axis_State, Axis_Error) of its last heartbeat before the clear
+    drives_end: list[
+        tuple[str, str]
+    ]  # per drive: (Axis_State, Axis_Error) of its last heartbeat before the clear
     states: list[str]  # Board_Status Ctrl_State sequence from the onset (repeats collapsed)
     kept_tracking: bool  # every Board_Status from the onset on says TRACKING
     rms_mm: float | None  # true tracking error, RMS over [onset, onset + 1 s) (if tracking throughout)
@@ -808,13 +842,16 @@ class Outcome:
         return None if tick is None else float(tick - self.onset_tick)
 
 
-def analyze(res: L.LockstepResult, inj: Injector) -> Outcome:
-    """Measure an injected run from the frames on the bus (see :class:`Outcome`)."""
+def analyze(res: L.LockstepResult, inj: Injector, onset_tick: int | None = None) -> Outcome:
+    """Measure an injected run from the frames on the bus (see :class:`Outcome`).
+
+    :param onset_tick: default: the first tick of the earliest fault.
+    """
     bv = BusView.from_tap(inj.tap)
     faults = [s for s in inj.specs if s.type != "clear_faults"]
     clears = [s.start_tick for s in inj.specs if s.type == "clear_faults"]
     n = res.t_s.size
-    onset = min((s.start_tick for s in faults), default=0)
+    onset = onset_tick if onset_tick is not None else min((s.start_tick for s in faults), default=0)
     end = max((s.end_tick for s in faults), default=onset)
     clear = min((c for c in clears if c >= onset), default=None)
     ep_end = clear if clear is not None else n  # the fault episode: [onset, ep_end)
@@ -846,6 +883,9 @@ def analyze(res: L.LockstepResult, inj: Injector) -> Outcome:
         nzt = np.unique(bv.torque_tick[win & (bv.torque_Nm != 0.0)])
         zt = int(ticks.size - nzt.size)
     nonfinite = int(np.count_nonzero(~np.isfinite(bv.torque_Nm)))
+    pk_end = detect if detect is not None else w_end
+    pk = (bv.torque_tick >= onset) & (bv.torque_tick < max(pk_end, onset + 1))
+    peak = float(np.max(np.abs(bv.torque_Nm[pk]))) if pk.any() else 0.0
 
     drives_end: list[tuple[str, str]] = []
     for ax in P.AXES:
@@ -908,6 +948,7 @@ def analyze(res: L.LockstepResult, inj: Injector) -> Outcome:
         nonfinite_torques=nonfinite,
         torque_frames=int(bv.torque_Nm.size),
         zero_torque_ticks=zt,
+        peak_tau_Nm=peak,
         applied_off_tick=applied_off,
         drives_end=drives_end,
         states=seq,
@@ -933,6 +974,10 @@ ONSET_S = 3.0
 CLEAR_AFTER_S = 0.05
 
 
+#: Cases the firmware does not detect and that degrade tracking (no RMS bound; see docs/faults.md).
+DEGRADED = ("delay-1tick-sustained", "delay-2ticks-sustained", "corrupt-bits-1pct")
+
+
 @dataclass(frozen=True)
 class Case:
     """One row of the matrix: the faults, the documented outcome and its time bounds (ms from the onset).
@@ -955,6 +1000,10 @@ class Case:
     def latched(self) -> bool:
         return self.expect != "NONE"
 
+    @property
+    def self_clearing(self) -> bool:
+        return not self.latched and self.name not in DEGRADED
+
     def specs(self) -> list[FaultSpec]:
         """The faults, plus the operator's clear 50 ms after the window for a latched one."""
         out = list(self.faults)
@@ -971,56 +1020,189 @@ def _f(type_: str, start_s: float = ONSET_S, duration_s: float = 0.0, **kw: Any)
 _FB = "encoder sample > feedback_timeout_ticks (3) old: FEEDBACK_TIMEOUT; zero torque from age 2"
 _NOW = "checked on the tick of the request / frame; zero torque on the fault tick"
 CASES: tuple[Case, ...] = (
+    Case("none", (), "NONE", rule="reference: the same run without a fault"),
     # --- faults that clear themselves (docs/protocol.md "Torque and data freshness")
-    Case("drop-2pct", (_f("drop", duration_s=1.0, rate=0.02, seed=1),), "NONE",
-         rule="a lost frame: the next one is fresh; torque held for age 1, zero for age 2..3"),
-    Case("drop-encoder-3ms", (_f("drop", duration_s=0.003, target="drive1.encoder"),), "NONE",
-         rule="3 missing samples: age 3 = feedback_timeout_ticks, not above it"),
-    Case("duplicate-5pct", (_f("duplicate", duration_s=1.0, rate=0.05, seed=2),), "NONE",
-         rule="a same-tick copy is the same sample"),
-    Case("reorder-5pct", (_f("reorder", duration_s=1.0, rate=0.05, seed=3),), "NONE",
-         rule="swapped frames arrive at most one tick late (hold)"),
-    Case("delay-1tick-both", (_f("delay", duration_s=1.0, ticks=1),), "NONE",
-         rule="1 ms later each way: 1 hold tick, then a loop delay of 3 ms instead of 1"),
-    Case("delay-2ticks-encoders", (_f("delay", duration_s=0.5, ticks=2, target="all.encoder"),), "NONE",
-         rule="gap of 2 ticks (hold, zero), then 2 ms old samples used as fresh"),
-    Case("corrupt-dlc-5pct", (_f("corrupt", duration_s=1.0, rate=0.05, mode="dlc", seed=4),), "NONE",
-         rule="wrong DLC: dropped (rx_malformed / the drive's wrong_dlc), as a lost frame"),
-    Case("corrupt-id-5pct", (_f("corrupt", duration_s=1.0, rate=0.05, mode="id", seed=5),), "NONE",
-         rule="unknown id: dropped (rx_unknown / foreign_id), as a lost frame"),
-    Case("heartbeat-gap-30ms", (_f("drop", duration_s=0.03, target="drive2.heartbeat"),), "NONE",
-         rule="heartbeat age below heartbeat_timeout_ticks (50)"),
-    Case("error-passive", (_f("error_passive", duration_s=1.0, tx_errors=130),), "NONE",
-         rule="CAN_ERROR_PASSIVE is not raised (docs/protocol.md); TEC reported in Board_Status"),
+    Case(
+        "drop-2pct",
+        (_f("drop", duration_s=1.0, rate=0.02, seed=1),),
+        "NONE",
+        rule="a lost frame: the next one is fresh; torque held for age 1, zero for age 2..3",
+    ),
+    Case(
+        "drop-encoder-3ms",
+        (_f("drop", duration_s=0.003, target="drive1.encoder"),),
+        "NONE",
+        rule="3 missing samples: age 3 = feedback_timeout_ticks, not above it",
+    ),
+    Case(
+        "duplicate-5pct",
+        (_f("duplicate", duration_s=1.0, rate=0.05, seed=2),),
+        "NONE",
+        rule="a same-tick copy is the same sample",
+    ),
+    Case(
+        "duplicate-late-5pct",
+        (_f("duplicate", duration_s=1.0, rate=0.05, ticks=1, seed=6),),
+        "NONE",
+        rule="a copy one tick later overrides that tick's sample: 1 ms stale data used as fresh",
+    ),
+    Case(
+        "reorder-5pct",
+        (_f("reorder", duration_s=1.0, rate=0.05, seed=3),),
+        "NONE",
+        rule="swapped frames arrive at most one tick late (hold); an older sample may win",
+    ),
+    Case(
+        "delay-jitter-5pct",
+        (_f("delay", duration_s=1.0, ticks=1, rate=0.05, seed=7),),
+        "NONE",
+        rule="one late frame is ordinary jitter: torque held for one tick",
+    ),
+    Case(
+        "delay-2ticks-50ms",
+        (_f("delay", duration_s=0.05, ticks=2, target="all.encoder"),),
+        "NONE",
+        rule="gap of 2 ticks (hold, zero), then 2 ms old samples used as fresh for 50 ms",
+    ),
+    Case(
+        "corrupt-dlc-5pct",
+        (_f("corrupt", duration_s=1.0, rate=0.05, mode="dlc", seed=4),),
+        "NONE",
+        rule="wrong DLC: dropped (rx_malformed / the drive's wrong_dlc), as a lost frame",
+    ),
+    Case(
+        "corrupt-id-5pct",
+        (_f("corrupt", duration_s=1.0, rate=0.05, mode="id", seed=5),),
+        "NONE",
+        rule="unknown id: dropped (rx_unknown / foreign_id), as a lost frame",
+    ),
+    Case(
+        "heartbeat-gap-30ms",
+        (_f("drop", duration_s=0.03, target="drive2.heartbeat"),),
+        "NONE",
+        rule="heartbeat age below heartbeat_timeout_ticks (50)",
+    ),
+    Case(
+        "error-passive",
+        (_f("error_passive", duration_s=1.0, tx_errors=130),),
+        "NONE",
+        rule="CAN_ERROR_PASSIVE is not raised (docs/protocol.md); TEC reported in Board_Status",
+    ),
+    # --- not detected by design (no sequence counter, no plausibility check): degradation only
+    Case(
+        "delay-1tick-sustained",
+        (_f("delay", duration_s=1.0, ticks=1),),
+        "NONE",
+        rule="every frame 1 ms later each way for 1 s: loop delay 3 ms instead of 1, not detectable",
+    ),
+    Case(
+        "delay-2ticks-sustained",
+        (_f("delay", duration_s=0.5, ticks=2, target="all.encoder"),),
+        "NONE",
+        rule="encoder stream 2 ms late for 0.5 s: stale samples used as fresh, not detectable",
+    ),
+    Case(
+        "corrupt-bits-1pct",
+        (_f("corrupt", duration_s=1.0, rate=0.01, target="all.encoder", seed=1),),
+        "NONE",
+        rule="one random payload bit per corrupted sample: finite in-range values are used",
+    ),
     # --- latched faults
-    Case("drop-encoder-4ms", (_f("drop", duration_s=0.004, target="drive1.encoder"),), "FEEDBACK_TIMEOUT",
-         3, 1, _FB),
-    Case("delay-5ticks", (_f("delay", duration_s=0.02, ticks=5, direction="to_board"),), "FEEDBACK_TIMEOUT",
-         3, 1, _FB),
+    Case(
+        "drop-encoder-4ms",
+        (_f("drop", duration_s=0.004, target="drive1.encoder"),),
+        "FEEDBACK_TIMEOUT",
+        3,
+        1,
+        _FB,
+    ),
+    Case(
+        "delay-5ticks",
+        (_f("delay", duration_s=0.02, ticks=5, direction="to_board"),),
+        "FEEDBACK_TIMEOUT",
+        3,
+        1,
+        _FB,
+    ),
     Case("silence-drive1", (_f("silence", duration_s=0.02, target="drive1"),), "FEEDBACK_TIMEOUT", 3, 1, _FB),
     Case("silence-drive2", (_f("silence", duration_s=0.02, target="drive2"),), "FEEDBACK_TIMEOUT", 3, 1, _FB),
-    Case("silence-bus", (_f("silence", duration_s=0.02, target="bus"),), "FEEDBACK_TIMEOUT", 3, 1,
-         _FB + "; the drives never get it: their 10 ms watchdog stops them"),
-    Case("silence-board", (_f("silence", duration_s=0.03, target="board"),), "DRIVE_ERROR", 21, 21,
-         "drive watchdog (10 ms) -> WATCHDOG_TIMER_EXPIRED in the next heartbeat (<= 10 ms)"),
-    Case("heartbeat-loss", (_f("drop", duration_s=0.08, target="drive1.heartbeat"),), "HEARTBEAT_TIMEOUT",
-         51, 51, "heartbeat older than heartbeat_timeout_ticks (50)"),
-    Case("corrupt-encoder-exponent", (_f("corrupt", target="drive2.encoder", xor="00000040"),),
-         "BAD_MEASUREMENT", 0, 0, "flipped exponent bit: position out of the DBC range -> " + _NOW),
-    Case("nan-pos", (_f("nan", target="drive1", field="pos"),), "BAD_MEASUREMENT", 0, 0, "NaN sample: " + _NOW),
-    Case("nan-vel", (_f("nan", target="drive2", field="vel"),), "BAD_MEASUREMENT", 0, 0, "NaN sample: " + _NOW),
-    Case("drive-error", (_f("drive_error", start_s=ONSET_S + 0.003, duration_s=0.02, target="drive1"),),
-         "DRIVE_ERROR", 10, 10, "Axis_Error in the next heartbeat (10 ms period)"),
-    Case("drive-idle", (_f("drive_idle", start_s=ONSET_S + 0.003, target="drive2"),),
-         "DRIVE_LEFT_CLOSED_LOOP", 10, 10, "Axis_State in the next heartbeat (10 ms period)"),
+    Case(
+        "silence-bus",
+        (_f("silence", duration_s=0.02, target="bus"),),
+        "FEEDBACK_TIMEOUT",
+        3,
+        1,
+        _FB + "; the drives never get it: their 10 ms watchdog stops them",
+    ),
+    Case(
+        "silence-board",
+        (_f("silence", duration_s=0.03, target="board"),),
+        "DRIVE_ERROR",
+        21,
+        21,
+        "drive watchdog (10 ms) -> WATCHDOG_TIMER_EXPIRED in the next heartbeat (<= 10 ms)",
+    ),
+    Case(
+        "heartbeat-loss",
+        (_f("drop", duration_s=0.08, target="drive1.heartbeat"),),
+        "HEARTBEAT_TIMEOUT",
+        51,
+        51,
+        "heartbeat older than heartbeat_timeout_ticks (50)",
+    ),
+    Case(
+        "corrupt-encoder-exponent",
+        (_f("corrupt", target="drive2.encoder", xor="00000040"),),
+        "BAD_MEASUREMENT",
+        0,
+        0,
+        "flipped exponent bit: position out of the DBC range -> " + _NOW,
+    ),
+    Case(
+        "nan-pos", (_f("nan", target="drive1", field="pos"),), "BAD_MEASUREMENT", 0, 0, "NaN sample: " + _NOW
+    ),
+    Case(
+        "nan-vel", (_f("nan", target="drive2", field="vel"),), "BAD_MEASUREMENT", 0, 0, "NaN sample: " + _NOW
+    ),
+    Case(
+        "drive-error",
+        (_f("drive_error", start_s=ONSET_S + 0.003, duration_s=0.02, target="drive1"),),
+        "DRIVE_ERROR",
+        10,
+        10,
+        "Axis_Error in the next heartbeat (10 ms period)",
+    ),
+    Case(
+        "drive-idle",
+        (_f("drive_idle", start_s=ONSET_S + 0.003, target="drive2"),),
+        "DRIVE_LEFT_CLOSED_LOOP",
+        10,
+        10,
+        "Axis_State in the next heartbeat (10 ms period)",
+    ),
     Case("estop", (_f("estop"),), "ESTOP", 0, 0, _NOW + "; Estop to both drives 2 ticks later"),
-    Case("bus-off", (_f("bus_off", duration_s=0.02),), "CAN_BUS_OFF", 0, 0,
-         _NOW + "; off the bus, the drives stop on their 10 ms watchdog"),
+    Case(
+        "bus-off",
+        (_f("bus_off", duration_s=0.02),),
+        "CAN_BUS_OFF",
+        0,
+        0,
+        _NOW + "; off the bus, the drives stop on their 10 ms watchdog",
+    ),
     Case("tick-overrun", (_f("overrun"),), "TICK_OVERRUN", 0, 0, _NOW),
 )
 CASE_NAMES = tuple(c.name for c in CASES)
 #: The representative cases also run on the fixed-point build (tests and ``--variant fixed``).
-FIXED_CASES = ("drop-2pct", "delay-2ticks-encoders", "silence-drive1", "nan-pos", "drive-error", "estop", "bus-off")
+FIXED_CASES = (
+    "none",
+    "drop-2pct",
+    "delay-2ticks-50ms",
+    "silence-drive1",
+    "nan-pos",
+    "drive-error",
+    "estop",
+    "bus-off",
+)
 
 
 def case(name: str) -> Case:
@@ -1057,7 +1239,8 @@ def run_case(
     inj = Injector(c.specs())
     t0 = time.perf_counter()
     res = L.run_lockstep(scn, variant, trace_path=trace_path, lib=lib, injector=inj)
-    return CaseRun(c, variant, res, inj, analyze(res, inj), time.perf_counter() - t0)
+    onset = None if c.faults else round(ONSET_S / TICK_S)
+    return CaseRun(c, variant, res, inj, analyze(res, inj, onset), time.perf_counter() - t0)
 
 
 def _num(v: float | None, nd: int = 0) -> str:
@@ -1067,21 +1250,20 @@ def _num(v: float | None, nd: int = 0) -> str:
 
 
 MATRIX_HEADER = (
-    "| fault | injected (from t = 3 s) | expected | detected | fault tick (ms) | zero torque from (ms) "
-    "| max \\|tau\\| cmd after detection (N m) | NaN/Inf commanded | drives stop (ms) | drives at clear "
-    "| recovered | RMS 1 s after (mm) |",
-    "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    (
+        "| fault | injected (from t = 3 s) | expected | detected | fault tick (ms) | zero torque from (ms) "
+        "| max \\|tau\\| cmd after detection (N m) | peak \\|tau\\| cmd until detection or 1 s (N m) | NaN/Inf commanded "
+        "| drives apply 0 from (ms) | drives at clear | recovered | RMS 1 s after (mm) |"
+    ),
+    "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
 )
 
 
 def matrix_row(r: CaseRun) -> str:
     o, c = r.outcome, r.case
-    spec = "; ".join(f.label() for f in c.faults)
+    spec = "; ".join(f.label() for f in c.faults) or "nothing (reference)"
     if c.latched:
-        drives = ", ".join(
-            f"{s}{'' if e == 'NONE' else ' ' + e}".replace("_CONTROL", "").replace("CLOSED_LOOP", "CLOSED_LOOP")
-            for s, e in o.drives_end
-        )
+        drives = ", ".join(f"{s}{'' if e == 'NONE' else ' ' + e}" for s, e in o.drives_end)
         rec = "yes" if o.recovered else "no"
         if o.recovered and o.retrack_ms is not None:
             rec += f" ({o.retrack_ms:.0f} ms to TRACKING)"
@@ -1092,13 +1274,17 @@ def matrix_row(r: CaseRun) -> str:
             rec += f" ({o.zero_torque_ticks} zero-torque tick{'s' if o.zero_torque_ticks > 1 else ''})"
     return (
         f"| {c.name} | {spec} | {c.expect} | {o.code} | {_num(o.ms(o.detect_tick))} | {_num(o.ms(o.zero_tick))} "
-        f"| {_num(o.max_tau_after_detect_Nm, 3)} | {'never' if o.nonfinite_torques == 0 else o.nonfinite_torques} "
+        f"| {_num(o.max_tau_after_detect_Nm, 3)} | {_num(o.peak_tau_Nm, 2)} "
+        f"| {'never' if o.nonfinite_torques == 0 else o.nonfinite_torques} "
         f"| {_num(o.ms(o.applied_off_tick))} | {drives} | {rec} | {_num(o.rms_mm, 3)} |"
     )
 
 
 def run_matrix(
-    variant: str = "float", names: Sequence[str] | None = None, scenario: str = MATRIX_SCENARIO, progress: bool = True
+    variant: str = "float",
+    names: Sequence[str] | None = None,
+    scenario: str = MATRIX_SCENARIO,
+    progress: bool = True,
 ) -> list[CaseRun]:
     scn = matrix_scenario(scenario)
     lib = SilLib(variant)
@@ -1126,12 +1312,16 @@ def _cmd_matrix(a: argparse.Namespace) -> int:
         names = list(FIXED_CASES)
     t0 = time.perf_counter()
     runs = run_matrix(a.variant, names, a.scenario, progress=not a.quiet)
-    print(f"Fault matrix, {a.scenario} ({a.variant} build), {MATRIX_DURATION_S:g} s runs; times in ms after the "
-          f"injection at t = {ONSET_S:g} s; `python -m host.faults matrix --variant {a.variant}`\n")
+    print(
+        f"Fault matrix, {a.scenario} ({a.variant} build), {MATRIX_DURATION_S:g} s runs; times in ms after the "
+        f"injection at t = {ONSET_S:g} s; `python -m host.faults matrix --variant {a.variant}`\n"
+    )
     print(matrix_markdown(runs))
     bad = [r.case.name for r in runs if r.outcome.code != r.case.expect or r.outcome.nonfinite_torques]
-    print(f"\n{len(runs)} cases in {time.perf_counter() - t0:.1f} s wall"
-          + (f"; NOT as expected: {', '.join(bad)}" if bad else "; all as expected"))
+    print(
+        f"\n{len(runs)} cases in {time.perf_counter() - t0:.1f} s wall"
+        + (f"; NOT as expected: {', '.join(bad)}" if bad else "; all as expected")
+    )
     return 1 if bad else 0
 
 
@@ -1159,13 +1349,19 @@ def _cmd_types(a: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m host.faults", description="SIL fault injection (docs/faults.md)")
+    ap = argparse.ArgumentParser(
+        prog="python -m host.faults", description="SIL fault injection (docs/faults.md)"
+    )
     sub = ap.add_subparsers(dest="cmd", required=True)
     p = sub.add_parser("matrix", help="run the fault matrix and print it as Markdown")
     p.add_argument("--variant", choices=("float", "fixed"), default="float")
     p.add_argument("--scenario", default=MATRIX_SCENARIO)
     p.add_argument("--cases", help=f"comma-separated subset of: {', '.join(CASE_NAMES)}")
-    p.add_argument("--all", action="store_true", help="with --variant fixed: every case (default: the representative ones)")
+    p.add_argument(
+        "--all",
+        action="store_true",
+        help="with --variant fixed: every case (default: the representative ones)",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(fn=_cmd_matrix)
     p = sub.add_parser("run", help="run a scenario TOML with [[faults]] tables and print the outcome")

@@ -19,10 +19,22 @@ TV_LIMIT = 15.0
 
 
 def run(binary: str, p: list[float]) -> list[tuple[float, float]]:
-    """Worst-case metrics of one gain set over the KS sweep: [(rms_mm, tv_Nm_s), ...]."""
+    """Metrics of one gain set over the KS sweep and every loop of COND: [(rms_mm, tv_Nm_s), ...].
+
+    COND (environment) is a ';'-separated list of loop models, each a space-separated list of
+    tune.c's variables (e.g. "REAL=1 CPR=1048576;DELAY=1;DELAY=0"); empty: the environment as is.
+    """
+    res: list[tuple[float, float]] = []
+    for cond in os.environ.get("COND", "").split(";"):
+        extra = dict(kv.split("=", 1) for kv in cond.split())
+        res += run_one(binary, p, extra)
+    return res
+
+
+def run_one(binary: str, p: list[float], extra: dict[str, str]) -> list[tuple[float, float]]:
     args = [*map(str, p[:7]), "1", "-1", "0", str(p[7])]  # sigma_smooth, keep cpr, law NSMC, mu
     out = subprocess.run([binary, *args], capture_output=True, text=True,
-                         env={**os.environ, "KS": KS}, check=True).stdout
+                         env={**os.environ, **extra, "KS": KS}, check=True).stdout
     res = []
     for line in out.splitlines():
         if "rms>1s=" not in line:

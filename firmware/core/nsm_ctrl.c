@@ -121,7 +121,8 @@ int nsm_ctrl_init(nsm_ctrl *c, const nsm_ctrl_config *cfg)
     c->inv_l_est[0] = nsm_div(NSM_ONE, cfg->geom_est.l1_m);
     c->inv_l_est[1] = nsm_div(NSM_ONE, cfg->geom_est.l2_m);
     c->sd_decay = NSM_ONE;
-    c->sd_decay_dt_us = 0;
+    c->dt_s = 0;
+    c->dt_us = 0;
     nsm_ctrl_reset(c);
     return NSM_OK;
 }
@@ -191,8 +192,16 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
     nsm_mat2 j, jh, jh_inv, jh_dot, jh_inv_dot;
     nsm_vec2 xd, tmp;
     nsm_wvec2 xw, dxw, adxw, xrw; /* X, Delta X, alpha Delta X, Xr_dot in the accumulator format */
-    nsm_acc dt = nsm_acc_from_us(dt_us);
+    nsm_acc dt;
 
+    /* dt-dependent constants, recomputed only when dt changes (a 64-bit
+     * division and an exponential: not every tick on a Cortex-M3) */
+    if (dt_us != c->dt_us) {
+        c->dt_us = dt_us;
+        c->dt_s = nsm_acc_from_us(dt_us);
+        c->sd_decay = nsm_exp_neg(nsm_neg(nsm_mul(cfg->kappa, nsm_acc_to_real(c->dt_s))));
+    }
+    dt = c->dt_s;
     zero_out(o);
     /* Cartesian state from the nominal kinematics: X = f(q), Xdot = J(q) qdot */
     nsm_kin_trig(&m->q_rad, &tr);
@@ -273,10 +282,6 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
         for (int i = 0; i < 2; i++) c->sd[i] = nsm_acc_from_real(o->sx_m_s.v[i]);
         c->started = 1;
     } else {
-        if (dt_us != c->sd_decay_dt_us) {
-            c->sd_decay = nsm_exp_neg(nsm_neg(nsm_mul(cfg->kappa, nsm_acc_to_real(dt))));
-            c->sd_decay_dt_us = dt_us;
-        }
         for (int i = 0; i < 2; i++) c->sd[i] = nsm_acc_scale(c->sd[i], c->sd_decay);
     }
     nsm_vec2 sd, th, xdd_cont;

@@ -69,7 +69,8 @@ typedef struct {
     nsm_acc sd[2];                        /**< S_d, m/s */
     nsm_real inv_l_est[2];                /**< 1/l1h, 1/l2h, 1/m (for the closed-form Jh^-1) */
     nsm_real sd_decay;                    /**< exp(-kappa dt) for the last dt */
-    uint32_t sd_decay_dt_us;              /**< dt the decay factor was computed for */
+    nsm_acc dt_s;                         /**< the last dt, s (accumulator format) */
+    uint32_t dt_us;                       /**< dt that sd_decay and dt_s were computed for (0: none yet) */
     nsm_acc sigma[2];                     /**< sliding integral sigma, s */
     nsm_acc w[2][NSM_ADALINE_INPUTS];     /**< ADALINE weights, W(0) = 0 */
     nsm_acc theta[NSM_REGRESSOR_PARAMS];  /**< Theorem 1 parameter estimates */

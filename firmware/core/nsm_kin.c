@@ -5,11 +5,10 @@
 void nsm_kin_trig(const nsm_wvec2 *q_rad, nsm_trig *t)
 {
     nsm_acc q12 = nsm_acc_add(q_rad->v[0], q_rad->v[1]);
-    t->s1w = nsm_sin_acc(q_rad->v[0]);
-    t->c1w = nsm_cos_acc(q_rad->v[0]);
-    t->s12w = nsm_sin_acc(q12);
-    t->c12w = nsm_cos_acc(q12);
-    t->s2w = nsm_sin_acc(q_rad->v[1]);
+    nsm_acc c2w;
+    nsm_sincos_acc(q_rad->v[0], &t->s1w, &t->c1w);
+    nsm_sincos_acc(q12, &t->s12w, &t->c12w);
+    nsm_sincos_acc(q_rad->v[1], &t->s2w, &c2w);
     t->s1 = nsm_acc_to_real(t->s1w);
     t->c1 = nsm_acc_to_real(t->c1w);
     t->s12 = nsm_acc_to_real(t->s12w);

@@ -102,6 +102,13 @@ static uint32_t phase_of_acc(nsm_acc x)
 
 nsm_acc nsm_sin_acc(nsm_acc x_rad) { return (nsm_acc)sin_of_phase_q30(phase_of_acc(x_rad)) * 4; }
 
+void nsm_sincos_acc(nsm_acc x_rad, nsm_acc *s, nsm_acc *c)
+{
+    uint32_t ph = phase_of_acc(x_rad);
+    *s = (nsm_acc)sin_of_phase_q30(ph) * 4;
+    *c = (nsm_acc)sin_of_phase_q30(ph + (UINT32_C(1) << 30)) * 4;
+}
+
 nsm_acc nsm_cos_acc(nsm_acc x_rad)
 {
     return (nsm_acc)sin_of_phase_q30(phase_of_acc(x_rad) + (UINT32_C(1) << 30)) * 4;
@@ -304,9 +311,54 @@ static uint32_t f32_bits(float f)
     return b;
 }
 
-nsm_real nsm_sin(nsm_real x_rad) { return sinf(x_rad); }
+/* pi/2 in three parts (Cody-Waite): k * P1 and k * P2 are exact for |k| < 2^12. */
+#define PIO2_P1 1.5703125f
+#define PIO2_P2 4.837512969970703125e-4f
+#define PIO2_P3 7.54978995489188216e-8f
+#define TWO_OVER_PI 0.63661977236758134f
+#define SINCOS_FAST_MAX 6000.0f
 
-nsm_real nsm_cos(nsm_real x_rad) { return cosf(x_rad); }
+/* sin and cos of x with one range reduction: x = k pi/2 + r, |r| <= pi/4, then
+ * the single-precision minimax polynomials of Cephes' sinf/cosf on r. About a
+ * quarter of newlib's sinf + cosf on a Cortex-M4F; |x| beyond 6000 rad falls
+ * back to libm. */
+static void sincos_f(float x, float *s, float *c)
+{
+    if (!(x > -SINCOS_FAST_MAX && x < SINCOS_FAST_MAX)) {
+        *s = sinf(x);
+        *c = cosf(x);
+        return;
+    }
+    float kf = x * TWO_OVER_PI;
+    float k = (float)(int32_t)(kf >= 0.0f ? kf + 0.5f : kf - 0.5f); /* VCVT, not libm's rintf */
+    float r = ((x - k * PIO2_P1) - k * PIO2_P2) - k * PIO2_P3;
+    float z = r * r;
+    float sr = ((-1.9515295891e-4f * z + 8.3321608736e-3f) * z - 1.6666654611e-1f) * z * r + r;
+    float cr = ((2.443315711809948e-5f * z - 1.388731625493765e-3f) * z + 4.166664568298827e-2f) * z * z - 0.5f * z + 1.0f;
+    int q = (int)k & 3; /* two's complement: also right for negative k */
+    switch (q) {
+    case 0: *s = sr; *c = cr; break;
+    case 1: *s = cr; *c = -sr; break;
+    case 2: *s = -sr; *c = -cr; break;
+    default: *s = -cr; *c = sr; break;
+    }
+}
+
+nsm_real nsm_sin(nsm_real x_rad)
+{
+    float s, c;
+    sincos_f(x_rad, &s, &c);
+    return s;
+}
+
+nsm_real nsm_cos(nsm_real x_rad)
+{
+    float s, c;
+    sincos_f(x_rad, &s, &c);
+    return c;
+}
+
+void nsm_sincos_acc(nsm_acc x_rad, nsm_acc *s, nsm_acc *c) { sincos_f(x_rad, s, c); }
 
 nsm_real nsm_tanh(nsm_real x) { return tanhf(x); }
 

@@ -212,6 +212,8 @@ nsm_acc nsm_mul_wide(nsm_real a, nsm_real b);
 nsm_acc nsm_sin_acc(nsm_acc x_rad);
 /** cos(x) of a wide angle (accumulator format, rad); |error| <= 1e-6. */
 nsm_acc nsm_cos_acc(nsm_acc x_rad);
+/** sin(x) and cos(x) of a wide angle with one range reduction (same bounds as above). */
+void nsm_sincos_acc(nsm_acc x_rad, nsm_acc *s, nsm_acc *c);
 /** IEEE-754 binary32 bit pattern to the accumulator format; *ok = 0 for NaN/Inf (result 0). */
 nsm_acc nsm_acc_from_f32_bits(uint32_t bits, int *ok);
 /** Host/test helper: double to the accumulator format. */

@@ -55,8 +55,8 @@ double nsm_acc_to_double(nsm_acc a) { return (double)a / 4294967296.0; }
 #include <math.h>
 
 nsm_acc nsm_mul_wide(nsm_real a, nsm_real b) { return a * b; }
-nsm_acc nsm_sin_acc(nsm_acc x_rad) { return sinf(x_rad); }
-nsm_acc nsm_cos_acc(nsm_acc x_rad) { return cosf(x_rad); }
+nsm_acc nsm_sin_acc(nsm_acc x_rad) { return nsm_sin(x_rad); }
+nsm_acc nsm_cos_acc(nsm_acc x_rad) { return nsm_cos(x_rad); }
 nsm_acc nsm_acc_from_f32_bits(uint32_t bits, int *ok) { return nsm_from_f32_bits(bits, ok); }
 nsm_acc nsm_acc_from_double(double d) { return (float)d; }
 double nsm_acc_to_double(nsm_acc a) { return (double)a; }

@@ -103,7 +103,8 @@ static void eval_circle(const nsm_traj *tr, uint64_t t_us, nsm_traj_sample *out)
     nsm_acc frac = ratio_wide(t_us % period, period);
     nsm_acc ph = nsm_acc_add(nsm_acc_from_real(tr->phase0_rad), nsm_acc_scale(frac, NSM_TWO_PI));
     nsm_real w = nsm_mul(NSM_TWO_PI, inv_seconds(period)); /* rad/s */
-    nsm_acc sw = nsm_sin_acc(ph), cw = nsm_cos_acc(ph);
+    nsm_acc sw, cw;
+    nsm_sincos_acc(ph, &sw, &cw);
     nsm_real s = nsm_acc_to_real(sw), c = nsm_acc_to_real(cw);
     nsm_real rw = nsm_mul(tr->radius_m, w), rw2 = nsm_mul(rw, w);
     out->x_m.v[0] = nsm_acc_add(nsm_acc_from_real(tr->p0_m.v[0]), nsm_acc_scale(cw, tr->radius_m));

@@ -14,10 +14,15 @@
  * harness checks (and aborts on violation):
  *  - every frame the board sends is a protocol frame with the DBC's DLC, and
  *    only a message the board is the sender of;
+ *  - at most tx_frames_per_tick frames are offered to the HAL per tick;
  *  - every Set_Input_Torque decodes, is finite and |tau| <= tau_max_Nm of its
  *    joint; at most one per drive per tick;
  *  - torque frames only in ENABLING (zero), APPROACH / HOLD / TRACKING /
  *    STOPPED, and FAULT (zero, on the fault tick and the one after only);
+ *  - a non-zero torque only while both drives' latest heartbeats (as the
+ *    harness decoded them) are recent, error-free and in closed loop, both
+ *    samples at most feedback_hold_ticks old, none bad this tick, and the
+ *    latest positions inside the joint limits;
  *  - state and fault agree (FAULT <=> fault code != NONE), the latched fault
  *    code never changes while in FAULT, CONFIG_INVALID is never left, the
  *    fault output follows the state, the watchdog is refreshed once per tick;
@@ -26,11 +31,12 @@
  *    (and Estop for ESTOP) reach both drives within 2 (3) ticks of the fault
  *    tick when the HAL accepts every frame;
  *  - Set_Controller_Mode / Set_Axis_State(CLOSED_LOOP) only in ENABLING,
- *    Clear_Errors only in WAIT_DRIVES.
+ *    Clear_Errors only in WAIT_DRIVES;
  *  - FAULT is left only after a clear requested while in FAULT and after the
  *    last estop / overrun / bus-off (a clear never undoes a later estop).
- * See docs/quality.md for the input format; -DFUZZ_APP_ALLOW_KNOWN=1 accepts
- * the deviations reported to the lead (see below) until the fix lands.
+ * Input format: tests/fuzz/make_seeds.py. -DFUZZ_APP_ALLOW_KNOWN=1 accepts
+ * the deviations reported to the lead (K1..K6 below, docs/quality.md) until
+ * the fixes land; tests/fuzz/repro/repro_app.c reproduces each one.
  */
 #include <math.h>
 #include <stddef.h>
@@ -46,7 +52,10 @@
  *  K1 a clear requested just before (or in the same tick as) an estop / overrun / bus-off clears that fault;
  *  K2 Set_Controller_Mode / Set_Axis_State(CLOSED_LOOP) sent in the tick a fault is then detected (ENABLING);
  *  K3 WAIT_DRIVES -> ENABLING on heartbeats older than the queued Clear_Errors (sent in the same tick);
- *  K4 CONFIG_INVALID with tx_frames_per_tick 0 or 1: the zero-torque / IDLE / Estop frames do not all go out. */
+ *  K4 CONFIG_INVALID with tx_frames_per_tick 0 or 1: the zero-torque / IDLE / Estop frames do not all go out;
+ *  K6 a hold tick re-sends the previous torque although a new sample is beyond the joint limits.
+ * (K5, tau_max_Nm above the codec's range accepted at init, needs no tolerance here: it only latches
+ *  NONFINITE_OUTPUT and nothing out of range is ever sent.) */
 #ifndef FUZZ_APP_ALLOW_KNOWN
 #define FUZZ_APP_ALLOW_KNOWN 0
 #endif
@@ -96,7 +105,63 @@ static float tau_limit(unsigned axis) { return nsm_to_float(cfg.ctrl.tau_max_Nm[
 
 /* ---------------------------------------------------------------- frames the drives send */
 
-static void push(const nsm_can_frame *f) { (void)fuzz_hal_push_rx(f); }
+/* What the board has received from each drive (decoded here with the codec, in drain order): the
+ * torque checks compare against it. Ages count ticks like nsm_app_drive's (0 = this tick). */
+typedef struct {
+    uint32_t hb_age, enc_age;
+    uint32_t hb_error;
+    uint8_t hb_state;
+    int enc_bad;  /* a NaN/Inf/out-of-range sample arrived this tick */
+    double q_rad; /* latest valid position */
+} rx_model;
+
+static rx_model rxm[2];
+
+static void rx_model_reset(void)
+{
+    unsigned i;
+    for (i = 0; i < 2u; i++) {
+        memset(&rxm[i], 0, sizeof rxm[i]);
+        rxm[i].hb_age = rxm[i].enc_age = UINT32_MAX;
+    }
+}
+
+static void rx_model_new_tick(void)
+{
+    unsigned i;
+    for (i = 0; i < 2u; i++) {
+        if (rxm[i].hb_age != UINT32_MAX) rxm[i].hb_age++;
+        if (rxm[i].enc_age != UINT32_MAX) rxm[i].enc_age++;
+        rxm[i].enc_bad = 0;
+    }
+}
+
+static void rx_model_take(const nsm_can_frame *f)
+{
+    nsm_proto_heartbeat hb;
+    nsm_proto_encoder e;
+    uint8_t ax;
+    int rc;
+    if (nsm_proto_decode_heartbeat(f, &ax, &hb) == NSM_OK) {
+        rxm[ax - 1u].hb_age = 0u;
+        rxm[ax - 1u].hb_error = hb.axis_error;
+        rxm[ax - 1u].hb_state = hb.axis_state;
+        return;
+    }
+    rc = nsm_proto_decode_encoder(f, &ax, &e);
+    if (rc == NSM_OK) {
+        rxm[ax - 1u].enc_age = 0u;
+        rxm[ax - 1u].q_rad = nsm_acc_to_double(e.pos_rad);
+    } else if (rc == NSM_ERR_VALUE) {
+        nsm_proto_addr a;
+        if (nsm_proto_classify(f->id, &a) == NSM_OK) rxm[a.axis - 1u].enc_bad = 1;
+    }
+}
+
+static void push(const nsm_can_frame *f)
+{
+    if (fuzz_hal_push_rx(f) == 0) rx_model_take(f);
+}
 
 static void push_heartbeat(uint8_t axis, uint32_t error, uint8_t state, uint8_t proc)
 {
@@ -428,7 +493,22 @@ static void check_after_tick(int all_sends_accepted)
         FUZZ_CHECK(st == NSM_APP_ENABLING || controlled_state(st) || st == NSM_APP_FAULT);
         if (st == NSM_APP_FAULT) FUZZ_CHECK(chk.fault_ticks <= NSM_APP_FAULT_ZERO_TORQUE_TICKS);
     }
-    if (torque_nonzero) FUZZ_CHECK(controlled_state(st));
+    if (torque_nonzero) {
+        unsigned i;
+        FUZZ_CHECK(controlled_state(st));
+        /* Never computed from, or held on, data older than feedback_hold_ticks; never with a drive whose
+         * heartbeat is missing, reports an error or is not in closed loop, or with a bad sample. */
+        for (i = 0; i < 2u; i++) {
+            FUZZ_CHECK(rxm[i].enc_age <= cfg.feedback_hold_ticks);
+            FUZZ_CHECK(!rxm[i].enc_bad);
+            FUZZ_CHECK(rxm[i].hb_age <= cfg.heartbeat_timeout_ticks);
+            FUZZ_CHECK(rxm[i].hb_error == 0u && rxm[i].hb_state == NSM_AXIS_STATE_CLOSED_LOOP_CONTROL);
+#if !FUZZ_APP_ALLOW_KNOWN /* K6: a hold tick does not check the new sample against the joint limits */
+            FUZZ_CHECK(rxm[i].q_rad >= (double)nsm_to_float(cfg.q_min_rad[i]) - 1e-3
+                       && rxm[i].q_rad <= (double)nsm_to_float(cfg.q_max_rad[i]) + 1e-3);
+#endif
+        }
+    }
     tc = nsm_app_torque_cmd(&app);
     FUZZ_CHECK(isfinite(nsm_to_float(tc.v[0])) && isfinite(nsm_to_float(tc.v[1])));
     FUZZ_CHECK(fabsf(nsm_to_float(tc.v[0])) <= tau_limit(0) * (1.0f + 1e-6f));
@@ -571,6 +651,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
     unsigned ticks = 0u;
     tick_no = 0u;
     fuzz_hal_reset();
+    rx_model_reset();
     make_config(&in);
     reset_emulation();
     start_app();
@@ -585,6 +666,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         }
         for (r = 0; r < reps && ticks < MAX_TICKS; r++, ticks++) {
             unsigned i;
+            rx_model_new_tick();
             for (i = 0; i < 2u; i++) {
                 if (op & 0x01u) push_heartbeat((uint8_t)(i + 1u), drv[i].error, drv[i].state, 0u);
                 if (op & (0x02u << i)) push_emu_encoder(i);

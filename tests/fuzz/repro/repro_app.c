@@ -50,10 +50,30 @@ static void push_healthy(void)
     push_encoder(2u, 1.2);
 }
 
+/* Both drives in closed loop, fresh samples at (q1, q2). */
+static void push_closed_loop(double q1, double q2)
+{
+    push_heartbeat(1u, 0u, NSM_AXIS_STATE_CLOSED_LOOP_CONTROL);
+    push_heartbeat(2u, 0u, NSM_AXIS_STATE_CLOSED_LOOP_CONTROL);
+    push_encoder(1u, q1);
+    push_encoder(2u, q2);
+}
+
 static void tick(void)
 {
     fuzz_hal_tx_clear();
     nsm_app_tick(&app);
+}
+
+static double torque_sent(uint8_t axis)
+{
+    size_t i;
+    for (i = 0; i < fuzz_hal.tx_count; i++) {
+        uint8_t ax;
+        nsm_real tau;
+        if (nsm_proto_decode_torque(&fuzz_hal.tx[i], &ax, &tau) == NSM_OK && ax == axis) return (double)nsm_to_float(tau);
+    }
+    return 0.0;
 }
 
 static unsigned sent(uint8_t axis, uint8_t cmd)
@@ -159,6 +179,26 @@ static void k5_torque_limit_above_the_wire_range_is_accepted(void)
     report("K5", nsm_app_init(&app, &cfg) == NSM_OK, "tau_max_Nm = 2000 (> 1000 on the wire) rejected at init");
 }
 
+/* K6 (observation): on a hold tick (one drive's sample one tick late) the previous torque is sent
+ * again without checking the other drive's new sample against the joint limits; JOINT_LIMIT latches
+ * on the next tick with both samples. */
+static void k6_hold_tick_ignores_a_new_out_of_limit_sample(void)
+{
+    unsigned i;
+    double tau;
+    start();
+    for (i = 0; i < 20u && nsm_app_get_state(&app) != NSM_APP_TRACKING; i++) {
+        push_closed_loop(0.3, 1.2);
+        tick();
+    }
+    push_heartbeat(1u, 0u, NSM_AXIS_STATE_CLOSED_LOOP_CONTROL);
+    push_encoder(1u, 3.5); /* beyond q_max_rad[0] = 3.1; drive 2's sample is late */
+    tick();
+    tau = torque_sent(1u) + torque_sent(2u);
+    report("K6", nsm_app_get_state(&app) != NSM_APP_FAULT && tau != 0.0,
+           "no non-zero torque after a sample beyond the joint limit (JOINT_LIMIT first)");
+}
+
 int main(void)
 {
     printf("repro_app (%s):\n", NSM_VARIANT_NAME);
@@ -167,6 +207,7 @@ int main(void)
     k3_enable_on_heartbeats_older_than_clear_errors();
     k4_config_invalid_with_no_tx_budget_sends_nothing();
     k5_torque_limit_above_the_wire_range_is_accepted();
+    k6_hold_tick_ignores_a_new_out_of_limit_sample();
     printf("repro_app (%s): %d finding(s) present\n", NSM_VARIANT_NAME, findings);
     return findings ? 1 : 0;
 }

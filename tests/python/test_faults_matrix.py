@@ -1,0 +1,219 @@
+"""The SIL fault matrix (host/faults.py, docs/faults.md): every fault type injected in the paper's
+90% scenario (tuned NSMC, est_scale 0.1) after TRACKING is reached (t = 3 s), 4.3 s runs.
+
+Everything is judged from the frames on the bus (the injector's tap: the board's Set_Input_Torque,
+Set_Axis_State, Estop, Clear_Errors and Board_Status frames, the drives' heartbeats), except the
+tracking error (the plant's true position). Float build: every case; fixed build: the
+representative ones (host.faults.FIXED_CASES).
+
+(a) torque commands are zero from the fault tick on and stop after the documented 2 ticks, and the
+    fault tick is within the documented bound of the injection (feedback timeout: 3 ticks);
+(b) no NaN/Inf torque is ever commanded;
+(c) the expected Fault_Code is in Board_Status (none for the faults that clear themselves);
+(d) self-clearing faults: the arm keeps TRACKING, RMS error < 1 mm over the second after the onset;
+    latched faults: FAULT, both drives IDLE in their heartbeats, and after nsm_sil_clear_faults the
+    app goes back through WAIT_DRIVES to APPROACH and TRACKING.
+"""
+
+from __future__ import annotations
+
+import subprocess
+from collections.abc import Iterator
+from functools import cache
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from host import faults as F
+from host.sil_lib import library_path
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def libraries() -> Iterator[None]:
+    if not all(library_path(v).exists() for v in ("float", "fixed")):
+        r = subprocess.run(["make", "-s", "ports-sil"], cwd=REPO, capture_output=True, text=True, check=False)
+        assert r.returncode == 0, f"make ports-sil failed:\n{r.stdout}\n{r.stderr}"
+    yield
+
+
+@cache
+def _scenario() -> F.S.Scenario:
+    return F.matrix_scenario()
+
+
+@cache
+def run(name: str, variant: str) -> F.CaseRun:
+    """One run per (case, variant) in this session; every test below reads it."""
+    return F.run_case(name, variant, _scenario())
+
+
+def _params(pred) -> list:  # type: ignore[no-untyped-def]
+    out = [pytest.param(c.name, "float", id=c.name) for c in F.CASES if pred(c)]
+    out += [pytest.param(n, "fixed", id=f"fixed-{n}") for n in F.FIXED_CASES if pred(F.case(n))]
+    return out
+
+
+ALL = _params(lambda c: True)
+LATCHED = _params(lambda c: c.latched)
+SELF_CLEARING = _params(lambda c: c.self_clearing)
+DEGRADED = _params(lambda c: c.name in F.DEGRADED)
+#: The drives stop on their own command watchdog when the board's frames cannot reach them.
+BOARD_CUT_OFF = ("silence-bus", "silence-board", "bus-off")
+DRIVE_WATCHDOG_TICKS = (
+    11  # watchdog_ms = 10: expires on the first step more than 10 ms after the last command
+)
+
+
+def test_every_fault_type_is_in_the_matrix() -> None:
+    used = {f.type for c in F.CASES for f in c.faults}
+    assert used | {"clear_faults"} == set(F.FAULT_TYPES), set(F.FAULT_TYPES) - used
+
+
+@pytest.mark.parametrize(("name", "variant"), ALL)
+def test_b_no_nonfinite_torque_is_ever_commanded(name: str, variant: str) -> None:
+    o = run(name, variant).outcome
+    assert o.torque_frames > 3000, "too few Set_Input_Torque frames decoded"
+    assert o.nonfinite_torques == 0
+
+
+@pytest.mark.parametrize(("name", "variant"), ALL)
+def test_c_fault_code_in_board_status_is_the_expected_one(name: str, variant: str) -> None:
+    r = run(name, variant)
+    o, c = r.outcome, r.case
+    assert o.code == c.expect, (
+        f"{name}: Board_Status says {o.code} ({' > '.join(o.states)}); expected {c.expect}"
+    )
+    if c.latched:
+        # the status frames agree with the fault tick seen on the bus (Set_Axis_State IDLE)
+        assert o.detect_tick is not None and o.status_fault_tick is not None
+        assert 0 <= o.status_fault_tick - o.detect_tick < 10, (o.status_fault_tick, o.detect_tick)
+        # and with the firmware's own state (the analysis reads the bus correctly)
+        st = r.result.state
+        assert st[o.detect_tick] == F.STATE_FAULT and st[o.detect_tick - 1] != F.STATE_FAULT
+    else:
+        assert o.detect_tick is None and "FAULT" not in o.states
+
+
+@pytest.mark.parametrize(("name", "variant"), LATCHED)
+def test_a_torque_is_zero_within_the_documented_bound(name: str, variant: str) -> None:
+    r = run(name, variant)
+    o, c = r.outcome, r.case
+    assert o.detect_tick is not None and c.detect_ms is not None and c.zero_ms is not None
+    detect_ms = o.detect_tick - o.onset_tick
+    assert detect_ms <= c.detect_ms, (
+        f"fault tick {detect_ms} ms after the injection, bound {c.detect_ms} ({c.rule})"
+    )
+    assert o.zero_tick is not None
+    assert o.zero_tick - o.onset_tick <= c.zero_ms, (
+        f"zero torque from {o.zero_tick - o.onset_tick} ms, bound {c.zero_ms}"
+    )
+    assert o.zero_tick <= o.detect_tick, "a non-zero torque was commanded on or after the fault tick"
+    assert o.max_tau_after_detect_Nm == 0.0
+    # zero torque on the fault tick and the next one (NSM_APP_FAULT_ZERO_TORQUE_TICKS), then none
+    assert o.last_torque_tick is not None and o.last_torque_tick <= o.detect_tick + 1
+    # what the drives apply (plant): zero one step after the board's zero torque, or on their
+    # own watchdog when the board's frames cannot reach them
+    bound = o.detect_tick + 1
+    if name in BOARD_CUT_OFF:
+        bound = max(bound, o.onset_tick + DRIVE_WATCHDOG_TICKS)
+    assert o.applied_off_tick is not None and o.applied_off_tick <= bound, (o.applied_off_tick, bound)
+
+
+@pytest.mark.parametrize(("name", "variant"), LATCHED)
+def test_d_latched_fault_idles_the_drives_and_recovers_after_clear(name: str, variant: str) -> None:
+    r = run(name, variant)
+    o = r.outcome
+    assert "FAULT" in o.states
+    assert [s for s, _ in o.drives_end] == ["IDLE", "IDLE"], o.drives_end
+    if r.case.expect == "ESTOP":
+        assert o.estops_sent == 2
+        assert all("ESTOP_REQUESTED" in e for _, e in o.drives_end), o.drives_end
+    if name in BOARD_CUT_OFF:
+        assert all("WATCHDOG_TIMER_EXPIRED" in e for _, e in o.drives_end), o.drives_end
+    assert o.recovered, f"no recovery after clear_faults: {' > '.join(o.states)}"
+    assert o.retrack_ms is not None and o.retrack_ms < 800
+    assert r.result.final_state == "TRACKING"
+
+
+@pytest.mark.parametrize(("name", "variant"), SELF_CLEARING)
+def test_d_self_clearing_fault_keeps_tracking_within_1mm(name: str, variant: str) -> None:
+    r = run(name, variant)
+    o = r.outcome
+    if r.case.faults:
+        assert sum(r.injector.affected()) > 0 or r.case.faults[0].type == "error_passive", (
+            "the fault did nothing"
+        )
+    assert o.kept_tracking, " > ".join(o.states)
+    assert o.rms_mm is not None and o.rms_mm < 1.0, f"RMS over the second after the onset {o.rms_mm:.3f} mm"
+
+
+@pytest.mark.parametrize(("name", "variant"), DEGRADED)
+def test_undetected_faults_degrade_tracking_but_stay_bounded(name: str, variant: str) -> None:
+    """Sustained delays and in-range corrupted samples are not detectable (no sequence counter, no
+    plausibility check): no fault, the arm keeps TRACKING and the error returns once they stop."""
+    r = run(name, variant)
+    o = r.outcome
+    assert o.kept_tracking and o.code == "NONE"
+    assert o.rms_mm is not None and o.rms_mm < 2.0
+    ref = run("none", variant).result
+    from host import metrics as M
+
+    params = F.L.arm_params(r.result.scenario)
+    tail = slice(4100, 4300)  # 0.1 s after the longest window
+    e = M.error_norm_m(M.ee_position(r.result.q_rad[tail], params), r.result.xd_m[tail])
+    e0 = M.error_norm_m(M.ee_position(ref.q_rad[tail], params), ref.xd_m[tail])
+    assert M.rms(e) < 1.5 * M.rms(e0) + 1e-4
+
+
+def test_error_passive_has_no_reaction_but_the_counters_are_reported() -> None:
+    """CAN error-passive: no fault (docs/protocol.md: not raised), Board_Status carries the TEC."""
+    r = run("error-passive", "float")
+    o = r.outcome
+    assert o.code == "NONE" and o.kept_tracking
+    assert o.max_tec == 130
+    assert abs(o.rms_mm - run("none", "float").outcome.rms_mm) < 1e-6  # type: ignore[operator]
+
+
+def test_feedback_timeout_boundary_is_three_missing_samples() -> None:
+    three, four = run("drop-encoder-3ms", "float").outcome, run("drop-encoder-4ms", "float").outcome
+    assert three.code == "NONE" and three.zero_torque_ticks == 2  # ages 2 and 3: zero torque, age 1: held
+    assert four.code == "FEEDBACK_TIMEOUT" and four.detect_tick == four.onset_tick + 3
+
+
+def test_fixed_and_float_builds_agree_on_the_outcome() -> None:
+    for n in F.FIXED_CASES:
+        a, b = run(n, "float").outcome, run(n, "fixed").outcome
+        assert (a.code, a.detect_tick, a.zero_tick, a.recovered, a.kept_tracking) == (
+            b.code,
+            b.detect_tick,
+            b.zero_tick,
+            b.recovered,
+            b.kept_tracking,
+        ), n
+
+
+def test_no_fault_commands_a_torque_after_its_bound() -> None:
+    """Summary over the float matrix: after every detected fault the commanded torque is 0 from the
+    fault tick and absent 2 ticks later (what the drives still apply is the watchdog's business)."""
+    late = []
+    for c in F.CASES:
+        o = run(c.name, "float").outcome
+        if o.detect_tick is None:
+            continue
+        if o.max_tau_after_detect_Nm or (o.last_torque_tick or 0) > o.detect_tick + 1:
+            late.append(c.name)
+    assert not late
+
+
+def test_matrix_markdown_has_one_row_per_case() -> None:
+    runs = [run(c.name, "float") for c in F.CASES]
+    md = F.matrix_markdown(runs).splitlines()
+    assert len(md) == 2 + len(F.CASES)
+    cols = md[0].replace("\\|", "").count("|")
+    assert md[0].startswith("| fault |") and all(
+        line.replace("\\|", "").count("|") == cols for line in md[1:]
+    )
+    assert np.all(["never" in line for line in md[2:]])
