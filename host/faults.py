@@ -317,14 +317,15 @@ class FaultSpec:
         if r.type in ("drop", "delay", "duplicate", "reorder", "corrupt"):
             extra = ""
             if r.type == "delay":
-                extra = f" by {r.ticks} ticks"
+                extra = f" by {_ticks(r.ticks)}"
             elif r.type == "duplicate" and r.ticks:
-                extra = f", copy {r.ticks} ticks later"
+                extra = f", copy {_ticks(r.ticks)} later"
             elif r.type == "corrupt":
                 extra = f" {r.mode}" + (f" xor {r.xor}" if r.mode == "bits" and r.xor else "")
             d = "" if r.direction == "both" else f" {r.direction}"
-            rate = f"{(r.rate or 0.0) * 100:g}%" if (r.rate or 0.0) < 1 else "all"
-            return f"{r.type}{extra}: {rate} of {r.target}{d}, {ms}"
+            rate = f"{(r.rate or 0.0) * 100:g}%"
+            tgt = "all frames" if r.target == "all" else r.target
+            return f"{r.type}{extra}: {rate} of {tgt}{d}, {ms}"
         if r.type == "silence":
             return f"silence {r.target}, {ms}"
         if r.type == "nan":
@@ -343,6 +344,10 @@ class FaultSpec:
         if r.type == "overrun":
             return f"{r.count} tick overrun{'s' if (r.count or 1) > 1 else ''}"
         return r.type
+
+
+def _ticks(n: int | None) -> str:
+    return f"{n} tick{'' if n == 1 else 's'}"
 
 
 def _check_type(t: Any, where: str) -> None:

@@ -5,7 +5,7 @@ Format (every key, its type, range and default: :data:`SCHEMA`; docs/sil.md)::
     description = "..."                 # required
 
     [firmware]                          # parameters of the firmware (nsm_sil_param_set)
-    preset = "tuned"                    # paper-a | paper-b | tuned (or 0, 1, 2); applied first
+    preset = "tuned"                    # paper-a | paper-b | tuned | robust (or 0..3); applied first
     law = "nsmc"                        # nsmc | adaptive | pd | jt_pd (or 0..3)
     # any other firmware parameter by its name, e.g. kd1 = 300.0, lambda = 220.0
 

@@ -26,7 +26,7 @@ REPO_ROOT: Path = Path(__file__).resolve().parent.parent
 VARIANTS: tuple[str, ...] = ("float", "fixed")
 
 #: Firmware preset and law names (firmware/ports/common/nsm_params.c; DBC Ctrl_Law).
-PRESETS: dict[str, int] = {"paper-a": 0, "paper-b": 1, "tuned": 2}
+PRESETS: dict[str, int] = {"paper-a": 0, "paper-b": 1, "tuned": 2, "robust": 3}
 LAWS: dict[str, int] = {"nsmc": 0, "adaptive": 1, "pd": 2, "jt_pd": 3}
 #: Ctrl_State values of Board_Status (nsm_app.h; DBC VAL_ 513 Ctrl_State).
 STATES: dict[int, str] = {
@@ -61,6 +61,7 @@ FAULTS: dict[int, str] = {
     14: "ESTOP",
     15: "ASSERT",
     16: "CONFIG_INVALID",
+    17: "HEARTBEAT_TIMEOUT",
 }
 
 

@@ -6,9 +6,11 @@
 # coverage/, analysis/); the source tree is never written. docs/quality.md
 # describes each target and the measured results.
 #
-# Targets: fuzz, fuzz-long, fuzz-build, fuzz-replay, test-sanitize, cppcheck,
-# clang-tidy, analyse, coverage, quality (all of them, short fuzz).
-# Variables: FUZZ_SECONDS=60, FUZZ_RUNS=10000000, FUZZ_CC=clang, CPPCHECK,
+# Targets: fuzz, fuzz-long, fuzz-build, fuzz-replay, fuzz-repro, test-sanitize,
+# cppcheck, clang-tidy, analyse, coverage, quality (all of them, short fuzz),
+# quality-clean.
+# Variables: FUZZ_SECONDS=60, FUZZ_RUNS=10000000, FUZZ_JOBS=1, FUZZ_LONG_JOBS=2,
+# FUZZ_CC=clang, FUZZ_EXTRA_CFLAGS (e.g. -DFUZZ_APP_ALLOW_KNOWN=1), CPPCHECK,
 # CLANG_TIDY, GCOVR, COVERAGE_MIN=90.
 
 FUZZ_CC ?= clang
@@ -56,7 +58,7 @@ TIDY_STM32_float := -mfpu=fpv4-sp-d16 -mfloat-abi=hard
 TIDY_LINUX_CHECKS := --checks=-cert-err33-c
 TIDY_STM32_fixed := -mfloat-abi=soft -DNSM_FIXED=1
 
-.PHONY: fuzz fuzz-long fuzz-build fuzz-replay fuzz-repro test-sanitize cppcheck clang-tidy analyse coverage quality
+.PHONY: fuzz fuzz-long fuzz-build fuzz-replay fuzz-repro test-sanitize cppcheck clang-tidy analyse coverage quality quality-clean
 
 # ---------------------------------------------------------------- fuzzing (libFuzzer, clang)
 # The binaries are rebuilt when the flags change (e.g. FUZZ_EXTRA_CFLAGS=-DFUZZ_APP_ALLOW_KNOWN=1).
@@ -161,6 +163,9 @@ coverage: $(STAMP_SETUP) $(UNITY_DIR)/src/unity.c ## Unity tests with --coverage
 	  echo "<li><a href=\"$$v/index.html\">$$v build</a></li>" >> $(COV_OUT)/index.html; \
 	done; echo '</ul></body></html>' >> $(COV_OUT)/index.html; \
 	echo "HTML: $(COV_OUT)/index.html"; exit $$rc
+
+quality-clean: ## Remove the outputs of these targets (build/fuzz, san, cov, coverage, analysis)
+	rm -rf $(FUZZ_DIR) $(SAN_BUILD) $(COV_BUILD) $(COV_OUT) $(ANALYSIS_DIR)
 
 quality: ## test-sanitize, analyse, coverage and a short fuzz run (FUZZ_SECONDS=10)
 	@rc=0; for t in test-sanitize analyse coverage; do $(MAKE) --no-print-directory $$t || rc=1; done; \

@@ -4,7 +4,7 @@
 
 #include <stddef.h>
 
-static const char *const preset_names[NSM_PRESET_COUNT] = {"paper-a", "paper-b", "tuned"};
+static const char *const preset_names[NSM_PRESET_COUNT] = {"paper-a", "paper-b", "tuned", "robust"};
 
 /* Table 1 of the paper: l1 = 0.5 m, l2 = 0.35 m */
 #define L1_M NSM_R(0.5)
@@ -57,6 +57,16 @@ int nsm_ctrl_preset(nsm_preset p, nsm_ctrl_config *cfg)
         cfg->gamma = NSM_R(2.5);
         cfg->gamma_norm = NSM_R(0.18);
         cfg->lambda = NSM_R(34.4);
+        cfg->sigma_smooth = 1;
+        return NSM_OK;
+    case NSM_PRESET_ROBUST: /* docs/design.md, "The tuned preset": stable in all loop models */
+        cfg->kd[0] = NSM_R(26.3);    cfg->kd[1] = NSM_R(2.18);
+        cfg->alpha[0] = NSM_R(57.5); cfg->alpha[1] = NSM_R(57.5);
+        cfg->ki[0] = NSM_R(0.67);    cfg->ki[1] = NSM_R(0.67);
+        cfg->kappa = NSM_R(3.96);
+        cfg->gamma = NSM_R(2.05);
+        cfg->gamma_norm = NSM_R(0.14);
+        cfg->lambda = NSM_R(46.7);
         cfg->sigma_smooth = 1;
         return NSM_OK;
     case NSM_PRESET_COUNT:

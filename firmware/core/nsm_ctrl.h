@@ -58,8 +58,9 @@ typedef struct {
 typedef enum {
     NSM_PRESET_PAPER_A = 0, /**< Table 2, first row (figures 3-4, 75% uncertainty) */
     NSM_PRESET_PAPER_B = 1, /**< Table 2, second row (figures 5-7, 90% uncertainty) */
-    NSM_PRESET_TUNED = 2,   /**< this project's tuning for 90% uncertainty (docs/design.md) */
-    NSM_PRESET_COUNT = 3
+    NSM_PRESET_TUNED = 2,   /**< this project's tuning for 90% uncertainty over CAN (docs/design.md) */
+    NSM_PRESET_ROBUST = 3,  /**< a gentler tuning that stays stable in every loop model tried (docs/design.md) */
+    NSM_PRESET_COUNT = 4
 } nsm_preset;
 
 /** Controller state (caller-allocated). */
@@ -105,7 +106,7 @@ typedef struct {
 
 /** Fill cfg with a named preset (law NSMC, Table 1 geometry, no uncertainty). Returns NSM_ERR_ARG for an unknown preset. */
 int nsm_ctrl_preset(nsm_preset p, nsm_ctrl_config *cfg);
-/** Name of a preset ("paper-a", "paper-b", "tuned"), or NULL. */
+/** Name of a preset ("paper-a", "paper-b", "tuned", "robust"), or NULL. */
 const char *nsm_ctrl_preset_name(nsm_preset p);
 /** Check a configuration (positive gains and lengths, finite values); NSM_OK or NSM_ERR_CONFIG. */
 int nsm_ctrl_config_check(const nsm_ctrl_config *cfg);

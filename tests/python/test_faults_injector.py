@@ -249,7 +249,7 @@ def test_spec_validation_messages() -> None:
     assert s.resolved().target == "all" and s.resolved().rate == 1.0
     assert s.as_dict() == {"type": "delay", "start_s": 3, "duration_s": 0.02, "ticks": 5}
     assert (s.start_tick, s.end_tick) == (3000, 3020)
-    assert s.label() == "delay by 5 ticks: all of all, 20 ms"
+    assert s.label() == "delay by 5 ticks: 100% of all frames, 20 ms"
 
 
 def _write_scenario(tmp_path: Path, faults: str, name: str = "with-faults") -> Path:

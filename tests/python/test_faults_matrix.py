@@ -217,3 +217,23 @@ def test_matrix_markdown_has_one_row_per_case() -> None:
         line.replace("\\|", "").count("|") == cols for line in md[1:]
     )
     assert np.all(["never" in line for line in md[2:]])
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_random_encoder_bit_flips_end_safely(seed: int) -> None:
+    """1 % of the encoder frames with one random payload bit flipped, for 1 s: whatever a seed leads
+    to (nothing, BAD_MEASUREMENT, JOINT_LIMIT, WORKSPACE_LIMIT, SINGULARITY), a detected fault has the
+    same reaction as every other: zero torque from the fault tick, none after 2 ticks, drives IDLE."""
+    spec = F.FaultSpec("corrupt", start_s=3.0, duration_s=1.0, rate=0.01, target="all.encoder", seed=seed)
+    o = F.run_case(F.Case(f"bits-{seed}", (spec,), "NONE"), "float", _scenario()).outcome
+    assert o.nonfinite_torques == 0
+    limits = {"BAD_MEASUREMENT", "JOINT_LIMIT", "WORKSPACE_LIMIT", "SINGULARITY", "NONFINITE_OUTPUT"}
+    assert o.code in {"NONE"} | limits
+    if o.code == "NONE":
+        assert o.kept_tracking
+        return
+    assert o.detect_tick is not None and o.zero_tick is not None and o.last_torque_tick is not None
+    assert o.zero_tick <= o.detect_tick and o.max_tau_after_detect_Nm == 0.0
+    assert o.last_torque_tick <= o.detect_tick + 1
+    assert o.applied_off_tick is not None and o.applied_off_tick <= o.detect_tick + 1
+    assert [s for s, _ in o.drives_end] == ["IDLE", "IDLE"]

@@ -109,7 +109,7 @@ static void test_params_rejects_unknown_key_and_bad_values_leaving_the_set_uncha
     TEST_ASSERT_EQUAL_INT(NSM_PARAMS_ERR_VALUE, nsm_params_set(&p, "law", 4));
     TEST_ASSERT_EQUAL_INT(NSM_PARAMS_ERR_VALUE, nsm_params_set(&p, "law", 1.5));
     TEST_ASSERT_NOT_NULL(strstr(nsm_params_error(&p), "integer"));
-    TEST_ASSERT_EQUAL_INT(NSM_PARAMS_ERR_VALUE, nsm_params_set(&p, "preset", 3));
+    TEST_ASSERT_EQUAL_INT(NSM_PARAMS_ERR_VALUE, nsm_params_set(&p, "preset", NSM_PRESET_COUNT));
     TEST_ASSERT_EQUAL_INT(NSM_PARAMS_ERR_VALUE, nsm_params_set(&p, "kd1", NAN));
     TEST_ASSERT_EQUAL_INT(NSM_PARAMS_ERR_VALUE, nsm_params_set(&p, "kd1", INFINITY));
     TEST_ASSERT_EQUAL_INT(NSM_PARAMS_ERR_VALUE, nsm_params_set(&p, "approach_s", 0.0));

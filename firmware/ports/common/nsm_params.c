@@ -37,7 +37,7 @@ typedef struct {
 
 /* The order is the order of nsm_params.v, of enumeration and of --help-params. */
 static const key keys[] = {
-    {"preset", "1", "gain preset: 0 paper-a, 1 paper-b, 2 tuned (reloads every gain and limit; keeps law, l*_est)",
+    {"preset", "1", "gain preset: 0 paper-a, 1 paper-b, 2 tuned, 3 robust (reloads every gain and limit; keeps law, l*_est)",
      K_PRESET, 0, 1.0, 0, NSM_PRESET_COUNT - 1, 0, 1, 0},
     {"law", "1", "control law: 0 nsmc, 1 adaptive, 2 pd, 3 jt_pd", K_LAW, OFF(ctrl.law), 1.0, 0, 3, 0, 1, 0},
     REAL("kd1", "N*m*s/rad", "K_d, joint 1 damping on S_q", ctrl.kd[0], 0, 1e4, 0, 1),
