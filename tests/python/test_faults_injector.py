@@ -375,7 +375,7 @@ def test_stale_sample_semantics_as_documented(variant: str) -> None:
     reason="firmware: a replayed (bit-identical) encoder sample is taken as fresh and feeds a second "
     "controller step with the reference 1 ms further on (docs/protocol.md promises 'each sample feeds "
     "at most one step'); the protocol has no sequence counter and FEEDBACK_STALE is never raised. "
-    "Measured: a 0.13 N m torque becomes 5.5 N m for one tick.",
+    "Measured: a 0.13 N m torque becomes about 5.4 N m for one tick.",
 )
 @pytest.mark.parametrize("variant", ["float", "fixed"])
 def test_replayed_encoder_sample_does_not_feed_a_second_step(variant: str) -> None:
@@ -396,7 +396,7 @@ def test_replayed_encoder_sample_does_not_feed_a_second_step(variant: str) -> No
 @pytest.mark.xfail(
     strict=True,
     reason="firmware: no plausibility check on encoder samples: one in-range corrupted position "
-    "(a 3 mrad jump in 1 ms, 6x the motion the reported velocity gives) is used as is and commands 31 N m "
+    "(a 3 mrad jump in 1 ms, 6x the motion the reported velocity gives) is used as is and commands about 31 N m "
     "(no-fault peak in the same second: 2 N m); only NaN/Inf/out-of-range values raise BAD_MEASUREMENT.",
 )
 def test_implausible_position_jump_is_not_used() -> None:
