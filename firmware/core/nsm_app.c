@@ -98,6 +98,7 @@ static int config_valid(const nsm_app_config *c)
         if (!nsm_is_finite(c->q_min_rad[i]) || !nsm_is_finite(c->q_max_rad[i])) return 0;
         if (!(c->q_min_rad[i] < c->q_max_rad[i])) return 0;
         if (!nsm_is_finite(c->start_offset_m.v[i])) return 0;
+        if (c->ctrl.tau_max_Nm[i] > nsm_from_int(NSM_PROTO_TORQUE_MAX_NM)) return 0; /* not sendable */
     }
     if (!nsm_is_finite(c->r_min_m) || !nsm_is_finite(c->r_max_m)) return 0;
     if (!(c->r_min_m >= 0 && c->r_min_m < c->r_max_m)) return 0;
@@ -134,7 +135,9 @@ int nsm_app_init(nsm_app *app, const nsm_app_config *cfg)
         app->track_ticks = div_ceil_u64((uint64_t)cfg->laps * cfg->path.duration_us, cfg->tick_us);
     }
     if (!ok) {
-        /* Latched until re-init; the first ticks send zero torque and IDLE like any fault. */
+        /* Latched until re-init; the first ticks send zero torque and IDLE like any fault, which
+         * needs a budget of both frames per tick whatever the rejected configuration says. */
+        if (app->cfg.tx_frames_per_tick < 2u) app->cfg.tx_frames_per_tick = 2u;
         app->state = NSM_APP_FAULT;
         app->fault = NSM_FAULT_CONFIG_INVALID;
         app->fault_zero_left = NSM_APP_FAULT_ZERO_TORQUE_TICKS;
@@ -221,6 +224,9 @@ static void flush_pending(nsm_app *app, uint32_t carried)
 
 static void enter_fault(nsm_app *app, nsm_fault code)
 {
+    /* Only a clear requested while this fault is latched may clear it: drop any request from before
+     * it, or taken in the same tick as the event that latched it. */
+    app->clear_seen = app->clear_requests;
     if (app->state == NSM_APP_FAULT) {
         if (code == NSM_FAULT_ESTOP) app->pending |= P_ESTOP1 | P_ESTOP2;
         return;
@@ -380,6 +386,12 @@ static int drive_ok_for_enable(const nsm_app *app, unsigned i)
         && d->enc_seen && d->enc_age_ticks <= app->cfg.feedback_timeout_ticks;
 }
 
+static int joint_ok(const nsm_app *app, unsigned i)
+{
+    nsm_real q = nsm_acc_to_real(app->drive[i].enc.pos_rad);
+    return q >= app->cfg.q_min_rad[i] && q <= app->cfg.q_max_rad[i];
+}
+
 /* Faults common to ENABLING and the controlled states; returns 1 if one latched. */
 static int supervise_drives(nsm_app *app, int controlled)
 {
@@ -393,6 +405,8 @@ static int supervise_drives(nsm_app *app, int controlled)
         else if (d->enc_bad) fault_axis(app, NSM_FAULT_BAD_MEASUREMENT, i);
         else if (controlled && d->enc_age_ticks > app->cfg.feedback_timeout_ticks)
             fault_axis(app, NSM_FAULT_FEEDBACK_TIMEOUT, i);
+        else if (controlled && d->enc_age_ticks == 0u && !joint_ok(app, i))
+            fault_axis(app, NSM_FAULT_JOINT_LIMIT, i); /* every new sample, also on hold ticks */
         if (app->state == NSM_APP_FAULT) return 1;
     }
     return 0;
@@ -474,6 +488,15 @@ static void controlled_tick(nsm_app *app)
         app->cnt.torque_zeroed++;
     }
     advance_segment(app);
+}
+
+/* ENABLING, before the queued enable frames go out: latch now what this tick would latch anyway
+ * (a drive fault; the timeout while enable frames are still queued), so that they are dropped. */
+static void enabling_precheck(nsm_app *app)
+{
+    if (supervise_drives(app, 0)) return;
+    if ((app->pending & P_ENABLE) != 0u && app->state_ticks >= app->cfg.enable_timeout_ticks)
+        enter_fault(app, NSM_FAULT_ENABLE_TIMEOUT);
 }
 
 static void enabling_tick(nsm_app *app)
@@ -597,6 +620,7 @@ void nsm_app_tick(nsm_app *app)
     /* Without a controller output to protect (ENABLING, FAULT), queued commands
      * (mode, closed loop, IDLE, Estop) go first; the zero-torque frames take what
      * is left of the tick's budget. */
+    if (app->state == NSM_APP_ENABLING) enabling_precheck(app);
     flushed = app->state == NSM_APP_ENABLING || app->state == NSM_APP_FAULT;
     if (flushed) flush_pending(app, carried);
 
@@ -605,7 +629,9 @@ void nsm_app_tick(nsm_app *app)
         set_state(app, NSM_APP_WAIT_DRIVES);
         break;
     case NSM_APP_WAIT_DRIVES:
-        if (drive_ok_for_enable(app, 0u) && drive_ok_for_enable(app, 1u)) {
+        /* Not while Clear_Errors is still queued: the heartbeats must postdate it. */
+        if ((app->pending & (P_CLEAR1 | P_CLEAR2)) == 0u && drive_ok_for_enable(app, 0u)
+            && drive_ok_for_enable(app, 1u)) {
             set_state(app, NSM_APP_ENABLING);
             app->pending |= P_ENABLE;
             send_zero_torque(app);

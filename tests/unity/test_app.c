@@ -799,9 +799,9 @@ static void test_app_clear_faults_returns_to_wait_drives_and_reenables(void)
 {
     to_tracking();
     nsm_app_request_estop(&app);
-    nsm_app_clear_faults(&app); /* too early: honoured once the IDLE/Estop frames are out */
     sim_tick();
     assert_fault(NSM_FAULT_ESTOP);
+    nsm_app_clear_faults(&app); /* too early: honoured once the IDLE/Estop frames are out */
     sim_tick();
     assert_fault(NSM_FAULT_ESTOP);
     sim_tick(); /* Estop out on this tick */
@@ -817,6 +817,17 @@ static void test_app_clear_faults_returns_to_wait_drives_and_reenables(void)
     TEST_ASSERT_EQUAL_HEX32(0, drv[0].error | drv[1].error);
     run_until(NSM_APP_TRACKING, 200);
     TEST_ASSERT_EQUAL_UINT(2, drv[0].n_closed);
+}
+
+static void test_app_a_clear_from_before_the_estop_does_not_clear_it(void)
+{
+    to_tracking();
+    nsm_app_request_estop(&app);
+    nsm_app_clear_faults(&app); /* taken in the same tick as the estop: does not count */
+    run(30);
+    assert_fault(NSM_FAULT_ESTOP);
+    TEST_ASSERT_EQUAL_UINT(1, drv[0].n_closed);
+    TEST_ASSERT_EQUAL_UINT(0, drv[0].n_clear + drv[1].n_clear);
 }
 
 static void test_app_invalid_config_is_rejected_and_latched(void)
@@ -989,6 +1000,7 @@ int main(void)
     RUN_TEST(test_app_first_fault_stays_latched_but_estop_still_reaches_the_drives);
     RUN_TEST(test_app_fault_drops_a_queued_enable_request);
     RUN_TEST(test_app_clear_faults_returns_to_wait_drives_and_reenables);
+    RUN_TEST(test_app_a_clear_from_before_the_estop_does_not_clear_it);
     RUN_TEST(test_app_invalid_config_is_rejected_and_latched);
     RUN_TEST(test_app_status_frame_reports_state_and_fault);
     RUN_TEST(test_app_status_every_10_ticks_telemetry_every_2_never_together);
