@@ -980,7 +980,7 @@ CLEAR_AFTER_S = 0.05
 
 
 #: Cases the firmware does not detect and that degrade tracking (no RMS bound; see docs/faults.md).
-DEGRADED = ("delay-1tick-sustained", "delay-2ticks-sustained", "corrupt-bits-1pct")
+DEGRADED = ("delay-1tick-sustained", "delay-2ticks-sustained")
 
 
 @dataclass(frozen=True)
@@ -1026,6 +1026,14 @@ _FB = "encoder sample > feedback_timeout_ticks (3) old: FEEDBACK_TIMEOUT; zero t
 _NOW = "checked on the tick of the request / frame; zero torque on the fault tick"
 CASES: tuple[Case, ...] = (
     Case("none", (), "NONE", rule="reference: the same run without a fault"),
+    Case(
+        "error-passive",
+        (_f("error_passive", duration_s=0.15, tx_errors=130),),
+        "CAN_ERROR_PASSIVE",
+        detect_ms=101,
+        zero_ms=101,
+        rule="error-passive for more than error_passive_ticks (100) latches CAN_ERROR_PASSIVE",
+    ),
     # --- faults that clear themselves (docs/protocol.md "Torque and data freshness")
     Case(
         "drop-2pct",
@@ -1088,10 +1096,10 @@ CASES: tuple[Case, ...] = (
         rule="heartbeat age below heartbeat_timeout_ticks (50)",
     ),
     Case(
-        "error-passive",
-        (_f("error_passive", duration_s=1.0, tx_errors=130),),
+        "error-passive-50ms",
+        (_f("error_passive", duration_s=0.05, tx_errors=130),),
         "NONE",
-        rule="CAN_ERROR_PASSIVE is not raised (docs/protocol.md); TEC reported in Board_Status",
+        rule="error-passive shorter than error_passive_ticks (100): tolerated; TEC reported in Board_Status",
     ),
     # --- not detected by design (no sequence counter, no plausibility check): degradation only
     Case(
@@ -1106,13 +1114,16 @@ CASES: tuple[Case, ...] = (
         "NONE",
         rule="encoder stream 2 ms late for 0.5 s: stale samples used as fresh, not detectable",
     ),
-    Case(
-        "corrupt-bits-1pct",
-        (_f("corrupt", duration_s=1.0, rate=0.01, target="all.encoder", seed=1),),
-        "NONE",
-        rule="one random payload bit per corrupted sample: finite in-range values are used",
-    ),
     # --- latched faults
+    Case(
+        "corrupt-bits-5pct",
+        (_f("corrupt", duration_s=0.1, rate=0.05, target="all.encoder", seed=1),),
+        "BAD_MEASUREMENT",
+        detect_ms=100,
+        zero_ms=100,
+        rule="random payload bit flips: a jump the previous velocity cannot explain (|dq - qd dt| > max_jump_rad, "
+        "2 mrad) is a BAD_MEASUREMENT; flips below that are used, and harmless",
+    ),
     Case(
         "drop-encoder-4ms",
         (_f("drop", duration_s=0.004, target="drive1.encoder"),),

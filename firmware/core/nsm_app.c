@@ -31,6 +31,8 @@
 #include <string.h>
 
 #define AGE_MAX UINT32_MAX
+/* Least step per tick (rad) at which a repeated encoder frame is a replay. */
+#define REPLAY_MIN_STEP_RAD NSM_R(5e-5)
 
 /* Queued command frames; bit order is send order. */
 enum {
@@ -74,6 +76,8 @@ void nsm_app_default_config(nsm_app_config *cfg)
     cfg->status_period_ticks = 10u;
     cfg->telemetry_period_ticks = 2u;
     cfg->tx_frames_per_tick = 3u;
+    cfg->error_passive_ticks = 100u;
+    cfg->max_jump_rad = NSM_R(0.002);
     cfg->q_min_rad[0] = NSM_R(-3.1);
     cfg->q_max_rad[0] = NSM_R(3.1);
     cfg->q_min_rad[1] = NSM_R(-3.0);
@@ -91,6 +95,7 @@ static int config_valid(const nsm_app_config *c)
     if (c->feedback_hold_ticks >= c->feedback_timeout_ticks) return 0;
     if (c->status_period_ticks == 0u || c->telemetry_period_ticks == 0u) return 0;
     if (c->tx_frames_per_tick < 2u) return 0; /* both torque frames must fit in every tick */
+    if (c->error_passive_ticks == 0u || !nsm_is_finite(c->max_jump_rad) || !(c->max_jump_rad > 0)) return 0;
     if (c->path.kind != NSM_TRAJ_HOLD && c->path.kind != NSM_TRAJ_MOVE && c->path.kind != NSM_TRAJ_CIRCLE) return 0;
     if (c->laps > 0u && c->path.duration_us == 0u) return 0;
     if (c->reset_weights_at_tracking != 0 && c->reset_weights_at_tracking != 1) return 0;
@@ -118,6 +123,7 @@ int nsm_app_init(nsm_app *app, const nsm_app_config *cfg)
     if (app == NULL || cfg == NULL) return NSM_ERR_ARG;
     memset(app, 0, sizeof *app);
     app->cfg = *cfg;
+    app->tick_s = nsm_acc_to_real(nsm_acc_from_us(cfg->tick_us));
     ok = config_valid(cfg) && nsm_ctrl_init(&app->ctrl, &cfg->ctrl) == NSM_OK;
     for (i = 0; i < 2u; i++) {
         app->drive[i].hb_age_ticks = AGE_MAX;
@@ -291,10 +297,37 @@ static void drain(nsm_app *app)
                 app->cnt.rx_malformed++;
                 continue;
             }
-            app->drive[ax - 1u].enc = e;
-            app->drive[ax - 1u].enc_age_ticks = 0u;
-            app->drive[ax - 1u].enc_seen = 1u;
-            app->drive[ax - 1u].enc_fresh = 1u;
+            nsm_app_drive *d = &app->drive[ax - 1u];
+            /* The protocol has no sequence counter. A bit-identical repeat of the
+             * previous sample while the joint moves cannot be a new measurement
+             * (a replay or a duplicate): it does not count as fresh, so the hold,
+             * zero-torque and timeout rules apply to it. "Moves" means more than
+             * 50 urad per tick by its own velocity (0.05 rad/s; the circle needs
+             * 0.3-0.8): below that a coarse sender (a Q15.16 angle is 15 urad)
+             * may legitimately repeat a frame. */
+            if (d->enc_seen && nsm_abs(nsm_mul(e.vel_rad_s, app->tick_s)) > REPLAY_MIN_STEP_RAD
+                && memcmp(f.data, d->enc_raw, sizeof d->enc_raw) == 0) {
+                d->enc_replays++;
+                app->cnt.rx_replayed++;
+                continue;
+            }
+            /* Plausibility: the jump since the previous sample against what the
+             * previous velocity allows (a flipped bit, a mixed-up drive). */
+            if (d->enc_seen && d->enc_age_ticks <= app->cfg.feedback_timeout_ticks) {
+                nsm_real dq = nsm_acc_to_real(nsm_acc_sub(e.pos_rad, d->enc.pos_rad));
+                nsm_real pred = nsm_mul(d->enc.vel_rad_s, nsm_mul(nsm_from_int((int32_t)d->enc_age_ticks), app->tick_s));
+                if (nsm_abs(nsm_sub(dq, pred)) > app->cfg.max_jump_rad) {
+                    d->enc_bad = 1u;
+                    app->cnt.rx_implausible++;
+                    continue;
+                }
+            }
+            d->enc = e;
+            memcpy(d->enc_raw, f.data, sizeof d->enc_raw);
+            d->enc_age_ticks = 0u;
+            d->enc_seen = 1u;
+            d->enc_fresh = 1u;
+            d->enc_replays = 0u;
         } else {
             app->cnt.rx_ignored++;
         }
@@ -404,7 +437,7 @@ static int supervise_drives(nsm_app *app, int controlled)
             fault_axis(app, NSM_FAULT_DRIVE_LEFT_CLOSED_LOOP, i);
         else if (d->enc_bad) fault_axis(app, NSM_FAULT_BAD_MEASUREMENT, i);
         else if (controlled && d->enc_age_ticks > app->cfg.feedback_timeout_ticks)
-            fault_axis(app, NSM_FAULT_FEEDBACK_TIMEOUT, i);
+            fault_axis(app, d->enc_replays > 0u ? NSM_FAULT_FEEDBACK_STALE : NSM_FAULT_FEEDBACK_TIMEOUT, i);
         else if (controlled && d->enc_age_ticks == 0u && !joint_ok(app, i))
             fault_axis(app, NSM_FAULT_JOINT_LIMIT, i); /* every new sample, also on hold ticks */
         if (app->state == NSM_APP_FAULT) return 1;
@@ -530,6 +563,10 @@ static void handle_requests(nsm_app *app)
         enter_fault(app, NSM_FAULT_ESTOP);
     }
     if (app->health.bus_off) enter_fault(app, NSM_FAULT_CAN_BUS_OFF);
+    /* error-passive: the board's frames still go out but the bus is failing; a
+     * short burst is tolerated, a persistent one latches a fault */
+    app->error_passive_age = app->health.error_passive ? sat_inc(app->error_passive_age) : 0u;
+    if (app->error_passive_age > app->cfg.error_passive_ticks) enter_fault(app, NSM_FAULT_CAN_ERROR_PASSIVE);
     if (n != 0u) enter_fault(app, NSM_FAULT_TICK_OVERRUN);
     if (app->clear_requests != app->clear_seen) {
         if (app->state == NSM_APP_FAULT && app->config_ok) {

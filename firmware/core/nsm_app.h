@@ -60,6 +60,9 @@ typedef struct {
     uint32_t feedback_hold_ticks;    /**< sample age up to which the previous torque is re-sent (default 1,
                                           must be < feedback_timeout_ticks; older: zero torque) */
     uint32_t enable_timeout_ticks;   /**< closed loop not reached within this faults (default 500) */
+    uint32_t error_passive_ticks;    /**< CAN error-passive for longer than this faults (default 100) */
+    nsm_real max_jump_rad;           /**< plausibility: |dq - qd dt| between consecutive samples above this is a
+                                          BAD_MEASUREMENT (default 0.002 rad; the path needs < 1e-5) */
     uint32_t status_period_ticks;    /**< Board_Status period (default 10) */
     uint32_t tx_frames_per_tick;     /**< most frames handed to the HAL per tick (default 3: bxCAN's TX
                                           mailboxes); torque first, then commands, then board frames */
@@ -81,7 +84,9 @@ typedef struct {
     uint32_t enc_age_ticks;   /**< ticks since it arrived (0 = this tick), saturating */
     uint8_t enc_seen;         /**< a valid sample arrived since init */
     uint8_t enc_fresh;        /**< the sample has not been used by a controller step yet */
-    uint8_t enc_bad;          /**< a NaN/Inf/out-of-range sample arrived this tick */
+    uint8_t enc_bad;          /**< a NaN/Inf/out-of-range or implausible sample arrived this tick */
+    uint8_t enc_raw[8];       /**< payload of the latest accepted encoder frame */
+    uint32_t enc_replays;     /**< bit-identical repeats (while moving) since the latest fresh sample */
 } nsm_app_drive;
 
 /** Counters (free-running, wrapping). */
@@ -92,6 +97,8 @@ typedef struct {
     uint32_t rx_unknown;       /**< id not in the protocol */
     uint32_t rx_ignored;       /**< protocol id the board does not consume (commands, board frames) */
     uint32_t rx_bad_value;     /**< encoder sample NaN/Inf/out of range */
+    uint32_t rx_replayed;      /**< encoder frames bit-identical to the previous one while moving (not used) */
+    uint32_t rx_implausible;   /**< encoder samples whose jump contradicts the previous velocity */
     uint32_t tx_frames;        /**< frames accepted by nsm_hal_can_send */
     uint32_t tx_failed;        /**< frames nsm_hal_can_send refused */
     uint32_t tx_deferred;      /**< frames held back by the per-tick budget (commands: next tick; board frames: skipped) */
@@ -128,6 +135,8 @@ typedef struct {
     nsm_real r2_min, r2_max;   /**< squared workspace radii, m^2 */
     uint32_t pending;          /**< queued command frames (bit set, internal order) */
     uint32_t tx_left;          /**< frames this tick may still hand to the HAL */
+    uint32_t error_passive_age; /**< consecutive ticks in CAN error-passive */
+    nsm_real tick_s;           /**< tick period, s */
     uint32_t status_phase, telemetry_phase;
     /* Requests from other contexts: each has one writer (see nsm_app.c). */
     volatile uint32_t estop_requests, estop_seen;

@@ -1,6 +1,6 @@
 """The fault injector (host/faults.py): frame semantics on synthetic frames, specs and TOML, the
 lockstep hook (no-op default, determinism, what the trace records), the CLI, and the stale-data and
-plausibility findings (xfail: firmware behaviour, docs/faults.md "Findings")."""
+plausibility checks (docs/faults.md "Findings": both fixed in the firmware since)."""
 
 from __future__ import annotations
 
@@ -370,13 +370,8 @@ def test_stale_sample_semantics_as_documented(variant: str) -> None:
     assert tq[3001] != tq[3000]  # tick 3001: the 1 ms old sample of 3000 -> a controller step
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="firmware: a replayed (bit-identical) encoder sample is taken as fresh and feeds a second "
-    "controller step with the reference 1 ms further on (docs/protocol.md promises 'each sample feeds "
-    "at most one step'); the protocol has no sequence counter and FEEDBACK_STALE is never raised. "
-    "Measured: a 0.13 N m torque becomes about 5.4 N m for one tick.",
-)
+# Formerly a strict xfail: the board now drops a bit-identical repeat of a moving drive's sample
+# (nsm_app.c, drain()); the hold / zero / timeout rules apply to it (FEEDBACK_STALE on a timeout).
 @pytest.mark.parametrize("variant", ["float", "fixed"])
 def test_replayed_encoder_sample_does_not_feed_a_second_step(variant: str) -> None:
     # tick 3001: both drives' fresh samples are lost and the samples of tick 3000 arrive again
@@ -393,12 +388,8 @@ def test_replayed_encoder_sample_does_not_feed_a_second_step(variant: str) -> No
     assert tq[3001] == tq[3000], "tick 3001 ran a controller step on the samples of tick 3000"
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="firmware: no plausibility check on encoder samples: one in-range corrupted position "
-    "(a 3 mrad jump in 1 ms, 6x the motion the reported velocity gives) is used as is and commands about 31 N m "
-    "(no-fault peak in the same second: 2 N m); only NaN/Inf/out-of-range values raise BAD_MEASUREMENT.",
-)
+# Formerly a strict xfail: the board now checks |dq - qd dt| between consecutive samples against
+# max_jump_rad (default 2 mrad) and latches BAD_MEASUREMENT.
 def test_implausible_position_jump_is_not_used() -> None:
     inj = F.Injector([spec("corrupt", start_s=3.0, duration_s=0.001, target="drive1.encoder", xor="000001")])
     r = L.run_lockstep(short(), "float", injector=inj)

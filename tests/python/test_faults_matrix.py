@@ -168,13 +168,14 @@ def test_undetected_faults_degrade_tracking_but_stay_bounded(name: str, variant:
     assert M.rms(e) < 1.5 * M.rms(e0) + 1e-4
 
 
-def test_error_passive_has_no_reaction_but_the_counters_are_reported() -> None:
-    """CAN error-passive: no fault (docs/protocol.md: not raised), Board_Status carries the TEC."""
-    r = run("error-passive", "float")
-    o = r.outcome
-    assert o.code == "NONE" and o.kept_tracking
-    assert o.max_tec == 130
-    assert abs(o.rms_mm - run("none", "float").outcome.rms_mm) < 1e-6  # type: ignore[operator]
+def test_error_passive_short_is_tolerated_long_latches() -> None:
+    """CAN error-passive: 50 ms is tolerated (TEC in Board_Status), more than 100 ticks latches."""
+    short = run("error-passive-50ms", "float").outcome
+    assert short.code == "NONE" and short.kept_tracking
+    assert short.max_tec == 130
+    assert abs(short.rms_mm - run("none", "float").outcome.rms_mm) < 1e-6  # type: ignore[operator]
+    long = run("error-passive", "float").outcome
+    assert long.code == "CAN_ERROR_PASSIVE" and long.detect_tick == long.onset_tick + 100
 
 
 def test_feedback_timeout_boundary_is_three_missing_samples() -> None:

@@ -214,9 +214,9 @@ static unsigned run_until(nsm_app_state s, unsigned max)
         sim_tick();
         if (nsm_app_get_state(&app) == s) return i;
     }
-    char msg[80];
-    (void)snprintf(msg, sizeof msg, "state %s not reached in %u ticks (now %s)", nsm_app_state_name(s), max,
-                   nsm_app_state_name(nsm_app_get_state(&app)));
+    char msg[120];
+    (void)snprintf(msg, sizeof msg, "state %s not reached in %u ticks (now %s, fault %d)", nsm_app_state_name(s), max,
+                   nsm_app_state_name(nsm_app_get_state(&app)), (int)nsm_app_get_fault(&app));
     TEST_FAIL_MESSAGE(msg);
     return 0;
 }
@@ -485,8 +485,10 @@ static void test_app_tracks_the_circle_on_the_arm_model(void)
     }
     TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
     sim_tick();
-    TEST_ASSERT_EQUAL_INT(NSM_APP_STOPPED, nsm_app_get_state(&app));
+    TEST_ASSERT_EQUAL_INT_MESSAGE(NSM_APP_STOPPED, nsm_app_get_state(&app), nsm_app_state_name(nsm_app_get_state(&app)));
+    TEST_ASSERT_EQUAL_INT(NSM_FAULT_NONE, nsm_app_get_fault(&app));
     run(1000);
+    TEST_ASSERT_EQUAL_INT(NSM_FAULT_NONE, nsm_app_get_fault(&app));
     TEST_ASSERT_EQUAL_INT(NSM_APP_STOPPED, nsm_app_get_state(&app));
     TEST_ASSERT_EQUAL_HEX32(0, drv[0].error | drv[1].error);
     TU_ASSERT_BELOW(worst, 1e-3); /* seen: 0.25 mm in both builds */
@@ -581,6 +583,45 @@ static void test_app_never_exceeds_the_tx_budget_and_always_sends_both_torques_w
     }
     TEST_ASSERT_EQUAL_UINT(1, drv[0].n_estop);
     TEST_ASSERT_EQUAL_UINT(1, drv[1].n_estop);
+}
+
+static void test_app_a_repeated_sample_of_a_moving_drive_is_stale(void)
+{
+    to_tracking();
+    /* drive 1 keeps sending the same position while its velocity says it moves */
+    drv[0].qd_rad_s = 0.5;
+    run(2); /* first frame with the new velocity is fresh; from the second on: replays */
+    uint32_t replays0 = nsm_app_get_counters(&app)->rx_replayed;
+    TU_ASSERT_ABOVE(replays0, 0.5);
+    unsigned n = run_until(NSM_APP_FAULT, 20);
+    TU_ASSERT_BELOW(n, cfg.feedback_timeout_ticks + 2u);
+    assert_fault(NSM_FAULT_FEEDBACK_STALE);
+    TEST_ASSERT_EQUAL_UINT8(1, nsm_app_get_fault_axis(&app));
+    assert_zero_torque_both();
+}
+
+static void test_app_an_implausible_position_jump_is_a_bad_measurement(void)
+{
+    to_tracking();
+    drv[1].q_rad += 0.005; /* 5 mrad in one tick while the velocity says 0 */
+    sim_tick();
+    assert_fault(NSM_FAULT_BAD_MEASUREMENT);
+    TEST_ASSERT_EQUAL_UINT8(2, nsm_app_get_fault_axis(&app));
+    TEST_ASSERT_EQUAL_UINT(1u, nsm_app_get_counters(&app)->rx_implausible);
+    assert_zero_torque_both();
+}
+
+static void test_app_error_passive_is_tolerated_briefly_then_latches(void)
+{
+    to_tracking();
+    nsm_can_health h = {130u, 0u, 0u, 1u};
+    fake_hal_set_health(&h);
+    run(cfg.error_passive_ticks);
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app)); /* a burst: tolerated */
+    sim_tick();
+    assert_fault(NSM_FAULT_CAN_ERROR_PASSIVE);
+    nsm_can_health ok = {0u, 0u, 0u, 0u};
+    fake_hal_set_health(&ok);
 }
 
 static void test_app_heartbeat_timeout_faults(void)
@@ -984,6 +1025,9 @@ int main(void)
     RUN_TEST(test_app_sends_zero_torque_when_the_sample_is_two_ticks_old);
     RUN_TEST(test_app_feedback_timeout_sends_zero_torque_then_idle);
     RUN_TEST(test_app_never_exceeds_the_tx_budget_and_always_sends_both_torques_when_controlled);
+    RUN_TEST(test_app_a_repeated_sample_of_a_moving_drive_is_stale);
+    RUN_TEST(test_app_an_implausible_position_jump_is_a_bad_measurement);
+    RUN_TEST(test_app_error_passive_is_tolerated_briefly_then_latches);
     RUN_TEST(test_app_heartbeat_timeout_faults);
     RUN_TEST(test_app_ignores_and_counts_malformed_frames);
     RUN_TEST(test_app_drains_at_most_32_frames_per_tick);
