@@ -9,6 +9,7 @@ transport, the board enables the drives and reaches TRACKING, the arm follows th
 from __future__ import annotations
 
 import subprocess
+import os
 from pathlib import Path
 
 import pytest
@@ -66,6 +67,8 @@ def test_realtime_over_slcan_pty_reaches_tracking_with_bounded_error(exe: Path, 
 def test_realtime_over_vcan(exe: Path, tmp_path: Path) -> None:
     ok, why = RT.vcan_available()
     if not ok:
+        if os.environ.get("NSM_REQUIRE_VCAN"):  # `make test-vcan` (the GitHub Actions vcan job)
+            pytest.fail(f"vcan0 required but not available: {why}")
         pytest.skip(f"vcan0 not available: {why}")
     rep = run_with_retries("vcan", tmp_path)
     assert rep.passed, RT.format_report(rep)
