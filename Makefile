@@ -39,7 +39,7 @@ STAMP_SETUP := $(BUILD)/.setup-done
 
 .SECONDARY:
 .PHONY: help setup venv unity test test-unity test-python test-vcan core-host cross check-portable \
-        tune clean lint
+        tune bench-native clean lint
 
 help: ## List the documented targets
 	@echo "nsmc-arm make targets:"
@@ -73,6 +73,8 @@ $(BUILD)/host-$(1)/obj/%.o: %.c $(CORE_HDR) $(wildcard tests/support/*.h) $(wild
 $(BUILD)/host-$(1)/tests/%: $(BUILD)/host-$(1)/obj/tests/unity/%.o $(patsubst %.c,$(BUILD)/host-$(1)/obj/%.o,$(CORE_SRC) $(SUPPORT_SRC)) $(BUILD)/host-$(1)/unity.o
 	@mkdir -p $$(@D)
 	$(CC) $(EXTRA_CFLAGS) $$^ -lm -o $$@
+$(BUILD)/host-$(1)/bench_step: $(BUILD)/host-$(1)/obj/tests/bench/bench_step.o $(patsubst %.c,$(BUILD)/host-$(1)/obj/%.o,$(CORE_SRC) $(SUPPORT_SRC))
+	$(CC) $$^ -lm -o $$@
 $(BUILD)/host-$(1)/tune: $(BUILD)/host-$(1)/obj/tests/bench/tune.o $(patsubst %.c,$(BUILD)/host-$(1)/obj/%.o,$(CORE_SRC) $(SUPPORT_SRC))
 	$(CC) $$^ -lm -o $$@
 endef
@@ -108,6 +110,9 @@ tune: $(BUILD)/host-float/tune $(BUILD)/host-fixed/tune ## Print the tuned prese
 	@KS=0.1,0.3,0.6,1,1.4,1.9 $(BUILD)/host-float/tune
 	@KS=0.1,0.3,0.6,1,1.4,1.9 $(BUILD)/host-fixed/tune
 	@if [ -n "$(SEARCH)" ]; then python3 scripts/tune_search.py $(BUILD)/host-float/tune; fi
+
+bench-native: $(STAMP_SETUP) $(BUILD)/host-float/bench_step $(BUILD)/host-fixed/bench_step ## Host cost of one controller step: C (float, fixed) vs a numpy implementation, as a ratio
+	@$(PY) -m host.bench_native
 
 # ---------------------------------------------------------------- cross builds of the portable core
 cross: $(STAMP_SETUP) ## Compile the portable core for Cortex-M4F (float) and Cortex-M3 (fixed)
