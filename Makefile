@@ -15,7 +15,7 @@ ARM_CC  ?= arm-none-eabi-gcc
 
 # Debian packages the project needs (installed by `make setup` when missing).
 APT_PACKAGES := gcc make python3 python3-venv gcc-arm-none-eabi libnewlib-arm-none-eabi \
-                qemu-system-arm clang cppcheck clang-tidy gcovr
+                qemu-system-arm clang libclang-rt-14-dev cppcheck clang-tidy gcovr
 
 CORE_DIR := firmware/core
 CORE_SRC := $(wildcard $(CORE_DIR)/*.c)
@@ -99,10 +99,16 @@ test-python: $(STAMP_SETUP) ports-host ## Run the pytest suite (builds the host 
 test-vcan: $(STAMP_SETUP) ## Run the SocketCAN (vcan0) tests; they fail instead of skipping when vcan0 is missing
 	NSM_REQUIRE_VCAN=1 $(PY) -m pytest tests/python -q -k vcan
 
-test: $(STAMP_SETUP) ## Set up if needed, run every test (Unity + pytest), print one summary line
-	@rc=0; $(MAKE) --no-print-directory check-portable cross || rc=1; \
+CI_FUZZ_SECONDS ?= 60
+test: $(STAMP_SETUP) ## Set up if needed, run every test (Unity, pytest, sanitizers, analysers, coverage, 60 s fuzzing), print one summary line
+	@mkdir -p $(BUILD)/results; rm -f $(BUILD)/results/gates.txt; rc=0; \
+	gate() { if $(MAKE) --no-print-directory "$$@"; then echo "PASS $$1" >> $(BUILD)/results/gates.txt; \
+	         else echo "FAIL $$1" >> $(BUILD)/results/gates.txt; rc=1; fi; }; \
+	gate check-portable; gate cross; gate stm32; \
 	$(MAKE) --no-print-directory test-unity || rc=1; \
 	$(MAKE) --no-print-directory test-python || rc=1; \
+	gate test-sanitize; gate analyse; gate coverage; \
+	gate fuzz FUZZ_SECONDS=$(CI_FUZZ_SECONDS) FUZZ_JOBS=2; \
 	$(PY) scripts/test_summary.py $(BUILD)/results || rc=1; exit $$rc
 
 # ---------------------------------------------------------------- tuning benchmark

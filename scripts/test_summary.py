@@ -2,7 +2,9 @@
 """Print the one summary line CI reads: `Tests: N passed, M failed`.
 
 Counts every Unity test (build/results/unity-*.txt, Unity's own
-"N Tests M Failures K Ignored" line) and every pytest test (JUnit XML).
+"N Tests M Failures K Ignored" line), every pytest test (JUnit XML) and each
+build gate of `make test` (build/results/gates.txt: cross builds, sanitizers,
+analysers, coverage, fuzzing) as one test.
 A Unity binary that crashed before its summary counts as one failure.
 Exit status 1 if anything failed or nothing ran.
 """
@@ -24,6 +26,15 @@ def main(results: Path) -> int:
         passed += n - fl - ig
         failed += fl
         skipped += ig
+    gates = results / "gates.txt"  # build gates of `make test`: cross builds, sanitizers, analysers, ...
+    if gates.exists():
+        for line in gates.read_text().splitlines():
+            verdict, _, name = line.partition(" ")
+            if verdict == "PASS":
+                passed += 1
+            else:
+                failed += 1
+                print(f"summary: gate failed: {name}")
     junit = results / "pytest.xml"
     if junit.exists():
         root = ET.parse(junit).getroot()
