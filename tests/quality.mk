@@ -54,9 +54,9 @@ TIDY_HOST_FLAGS := -std=c11 $(ANALYSIS_INC)
 TIDY_STM32_FLAGS := -std=c11 --target=arm-none-eabi -mcpu=cortex-m4 -mthumb -ffreestanding \
                     -isystem $(ARM_SYSROOT_INC) $(STM32_ANALYSIS_INC)
 TIDY_STM32_float := -mfpu=fpv4-sp-d16 -mfloat-abi=hard
+TIDY_STM32_fixed := -mfloat-abi=soft -DNSM_FIXED=1
 # The Linux port's command-line front end prints diagnostics with unchecked fprintf (cert-err33-c).
 TIDY_LINUX_CHECKS := --checks=-cert-err33-c
-TIDY_STM32_fixed := -mfloat-abi=soft -DNSM_FIXED=1
 
 .PHONY: fuzz fuzz-long fuzz-build fuzz-replay fuzz-repro test-sanitize cppcheck clang-tidy analyse coverage quality quality-clean
 
@@ -92,7 +92,7 @@ $(FUZZ_DIR)/repro/repro_app_%: tests/fuzz/repro/repro_app.c $(FUZZ_DEPS)
 	@mkdir -p $(@D)
 	$(CC) $(WARN) -O1 -g $(SAN_FLAGS) $(call variant_flags,$*) -I$(CORE_DIR) -Itests/fuzz $< $(FUZZ_SRC) -lm -o $@
 
-fuzz-repro: $(REPRO_BINS) ## Run the reproducers of the fuzzers' firmware findings (K1..K5); fails while one is present
+fuzz-repro: $(REPRO_BINS) ## Run the reproducers of the fuzzers' firmware findings (K1..K6, docs/quality.md); fails if one is back
 	@rc=0; for b in $(REPRO_BINS); do $(SAN_ENV) $$b || rc=1; done; exit $$rc
 
 # ---------------------------------------------------------------- sanitizers (gcc, Unity tests)

@@ -312,10 +312,12 @@ static void drain(nsm_app *app)
                 continue;
             }
             /* Plausibility: the jump since the previous sample against what the
-             * previous velocity allows (a flipped bit, a mixed-up drive). */
-            if (d->enc_seen && d->enc_age_ticks <= app->cfg.feedback_timeout_ticks) {
+             * previous velocity allows (a flipped bit, a mixed-up drive). Only
+             * between samples of consecutive ticks: frames carry no timestamp, and
+             * after a gap or within a burst the time between them is unknown. */
+            if (d->enc_seen && d->enc_age_ticks == 1u) {
                 nsm_real dq = nsm_acc_to_real(nsm_acc_sub(e.pos_rad, d->enc.pos_rad));
-                nsm_real pred = nsm_mul(d->enc.vel_rad_s, nsm_mul(nsm_from_int((int32_t)d->enc_age_ticks), app->tick_s));
+                nsm_real pred = nsm_mul(d->enc.vel_rad_s, app->tick_s);
                 if (nsm_abs(nsm_sub(dq, pred)) > app->cfg.max_jump_rad) {
                     d->enc_bad = 1u;
                     app->cnt.rx_implausible++;

@@ -35,8 +35,8 @@
  *  - FAULT is left only after a clear requested while in FAULT and after the
  *    last estop / overrun / bus-off (a clear never undoes a later estop).
  * Input format: tests/fuzz/make_seeds.py. -DFUZZ_APP_ALLOW_KNOWN=1 accepts
- * the deviations reported to the lead (K1..K6 below, docs/quality.md) until
- * the fixes land; tests/fuzz/repro/repro_app.c reproduces each one.
+ * the deviations K1..K6 below (docs/quality.md), fixed in 20fb013, e.g. to
+ * fuzz older revisions; tests/fuzz/repro/repro_app.c reproduces each one.
  */
 #include <math.h>
 #include <stddef.h>
@@ -48,7 +48,7 @@
 #include "nsm_app.h"
 #include "nsm_proto.h"
 
-/* 1: accept the deviations reported to the lead (docs/quality.md) until the firmware fix lands:
+/* 1: accept the deviations found by this harness and fixed in 20fb013 (docs/quality.md, "Findings"):
  *  K1 a clear requested just before (or in the same tick as) an estop / overrun / bus-off clears that fault;
  *  K2 Set_Controller_Mode / Set_Axis_State(CLOSED_LOOP) sent in the tick a fault is then detected (ENABLING);
  *  K3 WAIT_DRIVES -> ENABLING on heartbeats older than the queued Clear_Errors (sent in the same tick);
@@ -243,8 +243,13 @@ static void push_extra_frame(fuzz_in *in)
 static const uint32_t approach_opts[4] = {1000u, 5000u, 20000u, 2000000u};
 static const uint32_t hold_opts[4] = {0u, 1000u, 10000u, 500000u};
 
-/* Power-of-two scale of a gain, 2^-8 .. 2^7. */
-static nsm_real scale_gain(nsm_real g, uint8_t b) { return nsm_ldexp(g, (int)(b & 15u) - 8); }
+/* Power-of-two scale of a gain: 2^-8 .. 2^7, or with bit 7 set 2^-128 .. 2^112 (float overflow to
+ * Inf/NaN inside the controller; the fixed build saturates). */
+static nsm_real scale_gain(nsm_real g, uint8_t b)
+{
+    int e = (int)(b & 15u) - 8;
+    return nsm_ldexp(g, (b & 0x80u) ? 16 * e : e);
+}
 
 static void make_config(fuzz_in *in)
 {

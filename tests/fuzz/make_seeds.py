@@ -47,7 +47,8 @@ proto("raw_wrong_dlc", 0x04, u32(0x029), b"\x09" + f32(float("nan")) + f32(1.0),
 # c0: bits 0-1 approach {1,5,20,2000} ms, bits 2-3 hold {0,1,10,500} ms, bits 4-5 path (0 circle forever,
 #     1 one 20 ms lap, 2 two 5 ms laps, 3 20 ms laps forever), bit 6 feedback_hold_ticks 0, bit 7 invalid config.
 # c1: bits 0-1 law, bit 2 keep weights, bit 3 heartbeat timeout 5, bit 4 enable timeout 20,
-#     bit 5 status/telemetry every tick, bit 6 toy plant, bit 7 wild gains (12 more bytes).
+#     bit 5 status/telemetry every tick, bit 6 toy plant, bit 7 wild gains (12 more bytes: kd, alpha, ki, tau_max
+#     of joint 1 then 2, gamma, lambda, l1h, l2h; a gain byte scales by 2^((b & 15) - 8), x16 in the exponent if b & 0x80).
 # c2: bits 0-2 tx_frames_per_tick {3, 2, 4, 8, 1 (invalid), 0 (invalid), 3, 3}.
 # record: [op][reps if op bit 7][tx room if op bit 5][frames if op bit 3][event if op bit 4]
 # op bits: 0 heartbeats, 1 encoder 1, 2 encoder 2, 3 extra frames, 4 event, 5 tx room, 6 double samples, 7 repeat.
@@ -74,4 +75,9 @@ write("fuzz_app", "config_invalid", b"\x80\x00\x00" + run(6) + event(1) + run(4)
 write("fuzz_app", "tx_refused", b"\x04\x00\x00" + run(25) + bytes([0xA0 | NOMINAL, 11, 0x00]) + run(10))
 write("fuzz_app", "bus_off", b"\x05\x00\x01" + run(25) + event(3, b"\x01\x10\x20") + run(3) + event(4) + event(1) + run(30))
 write("fuzz_app", "drive_error", b"\x04\x08\x02" + run(25) + event(5, u32(0x800)) + run(5) + event(12) + event(1) + run(30))
+# ADAPTIVE law, toy plant, joint-2 kd ~ 1e34 and alpha ~ 3e35 (float): the controller's torque becomes NaN in
+# APPROACH -> NONFINITE_OUTPUT, nothing sent.
+write("fuzz_app", "huge_gains_nan_torque", bytes.fromhex(
+    "41d11300874605ffff3374404109090909090909090909090909090909090909090909090909090909090909090969090909090909090909090909090909090909"
+    "0909090909090909090909090909090909090909090909098909090949090909d1d10d2e0000050700070004ffffff0400010171747171e9b33004c30187059100d1"))  # found by the fuzzer
 write("fuzz_app", "wild_gains", b"\x01\x80\x00" + bytes([12, 4, 8, 9, 3, 8, 15, 8, 0x40, 0xC0, 0x80, 0x60]) + run(40))

@@ -1,10 +1,11 @@
 /**
  * @file repro_app.c
  * Minimal reproducers of the findings of the drive-link fuzzer (fuzz_app.c)
- * in firmware/core/nsm_app.c, over the fuzz HAL. Each scenario prints
- * "ok" or "FINDING" with what happened; the exit status is 1 while any
- * finding is still present. Built and run by `make fuzz-repro` (both
- * variants). See docs/quality.md, "Findings".
+ * in firmware/core/nsm_app.c, over the fuzz HAL (all fixed in 20fb013; now
+ * regression checks). Each scenario prints "ok" or "FINDING" and the
+ * expected behaviour; the exit status is 1 if any finding is present.
+ * Built and run by `make fuzz-repro` (both variants, ASan/UBSan). See
+ * docs/quality.md, "Findings".
  */
 #include <stdio.h>
 #include <string.h>
