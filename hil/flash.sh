@@ -45,5 +45,5 @@ if [[ ${DRY_RUN:-0} == 1 ]]; then
   printf '%q ' "${cmd[@]}"; echo
   exit 0
 fi
-command -v "${cmd[0]}" >/dev/null || { echo "flash.sh: ${cmd[0]} not installed (Debian: apt-get install openocd / stlink-tools; pyOCD: build/venv/bin/pip has it, use FLASH_TOOL=pyocd)" >&2; exit 127; }
+command -v "${cmd[0]}" >/dev/null || { echo "flash.sh: ${cmd[0]} not installed (Debian: apt-get install openocd / stlink-tools; or FLASH_TOOL=pyocd: pyOCD is in build/venv)" >&2; exit 127; }
 exec "${cmd[@]}"
