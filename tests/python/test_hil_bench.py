@@ -31,6 +31,9 @@ from sim import protocol as P
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "hil" / "bench_bringup.py"
+# The stand-in tests the scripts' interlocks, not the board's timing: on a loaded 2-core runner its
+# missed ticks are counted but do not latch TICK_OVERRUN (nsm_linux --overruns-tolerated).
+TOLERANT = ["--overruns-tolerated", "1000000"]
 RELAXED = {"feedback_timeout_ticks": 50, "heartbeat_timeout_ticks": 500}
 EMU = ["--emulate-drives", "--set", "drive.watchdog_ms=100", "--check-s", "0.5"]
 COMMAND_IDS = {0x022, 0x042, 0x027, 0x047, 0x038, 0x058, 0x02B, 0x04B, 0x02E, 0x04E}
@@ -63,7 +66,7 @@ def with_board(params: dict[str, float], run: Callable[[str], tuple[bool, str]],
     """Run ``run(channel)`` against a fresh stand-in board; repeat a run spoiled by TICK_OVERRUN."""
     why = ""
     for _ in range(attempts):
-        with StandIn({**RELAXED, **params}) as board:
+        with StandIn({**RELAXED, **params}, extra_args=TOLERANT) as board:
             ok, info = run(board.channel)
         if ok:
             return

@@ -23,6 +23,9 @@ from host import trace as T
 
 REPO = Path(__file__).resolve().parents[2]
 SCRIPT = REPO / "hil" / "plant_in_loop.py"
+# The stand-in tests the scripts' interlocks, not the board's timing: on a loaded 2-core runner its
+# missed ticks are counted but do not latch TICK_OVERRUN (nsm_linux --overruns-tolerated).
+TOLERANT = ["--overruns-tolerated", "1000000"]
 RELAXED = {"feedback_timeout_ticks": 50, "heartbeat_timeout_ticks": 500}
 # a short, well-conditioned run: exact Jacobian, 0.5 s approach, 0.2 s hold
 SETS = ["--set", "jacobian.uncertainty_pct=0", "--set", "path.approach_s=0.5", "--set", "path.hold_s=0.2",
@@ -101,7 +104,7 @@ def test_plant_in_loop_reaches_tracking_and_writes_trace_and_metrics(nsm_linux: 
     out = tmp_path / "out"
 
     def attempt() -> tuple[bool, str, StandIn]:
-        with StandIn({**params, **RELAXED}) as board:
+        with StandIn({**params, **RELAXED}, extra_args=TOLERANT) as board:
             r = script(["tuned-90-minus", *SETS, "-i", "slcan", "-c", board.channel, "--duration", "3.0",
                         "--out", str(out), "--no-plots"])
         m = json.loads((out / "metrics.json").read_text())["metrics"] if (out / "metrics.json").exists() else {}

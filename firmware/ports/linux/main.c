@@ -37,6 +37,7 @@ typedef struct {
     int quiet;
     int prio;
     int mlock;
+    unsigned long overruns_tolerated; /* missed ticks not reported to the app (a stand-in on a loaded host) */
 } options;
 
 static nsm_app g_app;
@@ -77,6 +78,9 @@ static void usage(FILE *out)
             "  --stats-json FILE        write the timing statistics as JSON at exit\n"
             "  --prio N                 SCHED_FIFO priority 1..99 (default 80; 0 = do not ask)\n"
             "  --no-mlock               do not call mlockall\n"
+            "  --overruns-tolerated N   count the first N missed ticks but do not report them to the\n"
+            "                           firmware (default 0: every missed tick latches TICK_OVERRUN; for a\n"
+            "                           stand-in board on a loaded machine, never for a real arm)\n"
             "  --quiet                  no status line every second on stderr\n"
             "  --help-params            list every parameter key with its default, unit and range\n"
             "  --help                   this text\n"
@@ -154,6 +158,10 @@ static int parse_args(int argc, char **argv, options *o)
         } else if ((v = opt_value(argc, argv, &i, "--stats-json")) != NULL) {
             if (*v == '\0') return bad("--stats-json needs a file%s", "");
             o->stats_json = v;
+        } else if ((v = opt_value(argc, argv, &i, "--overruns-tolerated")) != NULL) {
+            unsigned long n = strtoul(v, &end, 10);
+            if (*v == '\0' || *end != '\0' || v[0] == '-') return bad("--overruns-tolerated '%s': give a count >= 0", v);
+            o->overruns_tolerated = n;
         } else if ((v = opt_value(argc, argv, &i, "--prio")) != NULL) {
             long p = strtol(v, &end, 10);
             if (*v == '\0' || *end != '\0' || p < 0 || p > 99) return bad("--prio '%s': give 0..99", v);
@@ -306,7 +314,9 @@ static int run(const options *o, run_stats *r)
         expired += (uint64_t)e;
         jitter_add(&g_lat, (int64_t)(now_ns - ideal_ns));
         r->wakeups++;
-        for (int64_t k = 1; k < e; k++) nsm_app_report_overrun(&g_app);
+        for (int64_t k = 1; k < e; k++) {
+            if (r->missed + (uint64_t)k > (uint64_t)o->overruns_tolerated) nsm_app_report_overrun(&g_app);
+        }
         r->missed += (uint64_t)(e - 1);
 
         if (g_tr.poll(&g_tr, &hal->rx, now_us) != 0) {
