@@ -15,7 +15,7 @@ ARM_CC  ?= arm-none-eabi-gcc
 
 # Debian packages the project needs (installed by `make setup` when missing).
 APT_PACKAGES := gcc make python3 python3-venv gcc-arm-none-eabi libnewlib-arm-none-eabi \
-                qemu-system-arm clang libclang-rt-14-dev cppcheck clang-tidy gcovr
+                qemu-system-arm clang cppcheck clang-tidy gcovr
 
 CORE_DIR := firmware/core
 CORE_SRC := $(wildcard $(CORE_DIR)/*.c)

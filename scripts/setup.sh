@@ -11,6 +11,16 @@ if [ ${#missing[@]} -gt 0 ]; then
   $sudo_cmd apt-get update -qq
   DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
 fi
+# libFuzzer's runtime must match the installed clang's major version (14 on Debian 12, 18 on Ubuntu 24.04)
+if command -v clang >/dev/null 2>&1; then
+  clang_major=$(clang --version | sed -n 's/.*clang version \([0-9][0-9]*\).*/\1/p' | head -n 1)
+  rt="libclang-rt-${clang_major}-dev"
+  if [ -n "$clang_major" ] && ! dpkg -s "$rt" >/dev/null 2>&1; then
+    echo "setup: installing $rt (libFuzzer runtime of clang $clang_major)"
+    sudo_cmd=""; [ "$(id -u)" -eq 0 ] || sudo_cmd="sudo"
+    DEBIAN_FRONTEND=noninteractive $sudo_cmd apt-get install -y -qq --no-install-recommends "$rt" >/dev/null
+  fi
+fi
 if [ ! -x "$venv/bin/python" ]; then
   echo "setup: creating Python venv in $venv"
   python3 -m venv "$venv"
