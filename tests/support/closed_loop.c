@@ -67,30 +67,36 @@ static double quantise(double q_rad, unsigned long cpr)
     return floor(q_rad / step + 0.5) * step;
 }
 
+ref_cfg cl_ref_cfg(const nsm_ctrl_config *cfg)
+{
+    ref_cfg rc;
+    memset(&rc, 0, sizeof rc);
+    for (int i = 0; i < 2; i++) {
+        rc.kd[i] = tu_d(cfg->kd[i]);
+        rc.alpha[i] = tu_d(cfg->alpha[i]);
+        rc.ki[i] = tu_d(cfg->ki[i]);
+        rc.tau_max[i] = tu_d(cfg->tau_max_Nm[i]);
+    }
+    rc.kappa = tu_d(cfg->kappa);
+    rc.gamma = tu_d(cfg->gamma);
+    rc.gamma_norm = tu_d(cfg->gamma_norm);
+    rc.lambda = tu_d(cfg->lambda);
+    rc.sigma_smooth = cfg->sigma_smooth;
+    rc.l1 = tu_d(cfg->geom_nominal.l1_m);
+    rc.l2 = tu_d(cfg->geom_nominal.l2_m);
+    rc.l1h = tu_d(cfg->geom_est.l1_m);
+    rc.l2h = tu_d(cfg->geom_est.l2_m);
+    return rc;
+}
+
 int cl_run(const cl_scenario *s, cl_result *r)
 {
     static nsm_ctrl c; /* static: keeps the test's stack small; not re-entrant */
     nsm_traj circle;
     nsm_traj_paper_circle(&circle);
     if (nsm_ctrl_init(&c, &s->cfg) != NSM_OK) return -1;
-    ref_cfg rc;
-    memset(&rc, 0, sizeof rc);
+    ref_cfg rc = cl_ref_cfg(&s->cfg);
     ref_state rs = {0};
-    for (int i = 0; i < 2; i++) {
-        rc.kd[i] = tu_d(s->cfg.kd[i]);
-        rc.alpha[i] = tu_d(s->cfg.alpha[i]);
-        rc.ki[i] = tu_d(s->cfg.ki[i]);
-        rc.tau_max[i] = tu_d(s->cfg.tau_max_Nm[i]);
-    }
-    rc.kappa = tu_d(s->cfg.kappa);
-    rc.gamma = tu_d(s->cfg.gamma);
-    rc.gamma_norm = tu_d(s->cfg.gamma_norm);
-    rc.lambda = tu_d(s->cfg.lambda);
-    rc.sigma_smooth = s->cfg.sigma_smooth;
-    rc.l1 = tu_d(s->cfg.geom_nominal.l1_m);
-    rc.l2 = tu_d(s->cfg.geom_nominal.l2_m);
-    rc.l1h = tu_d(s->cfg.geom_est.l1_m);
-    rc.l2h = tu_d(s->cfg.geom_est.l2_m);
 
     nsm_traj_sample ref;
     nsm_traj_eval(&circle, 0, &ref);

@@ -10,6 +10,7 @@
 
 #include "arm_model.h"
 #include "nsm_ctrl.h"
+#include "ref_ctrl.h"
 
 /** One closed-loop experiment. */
 typedef struct {
@@ -43,6 +44,8 @@ void cl_default(cl_scenario *s, nsm_preset preset);
 void cl_set_uncertainty(cl_scenario *s, double k);
 /** The CAN loop as the SIL sees it: 2^16 counts per turn, PLL 1000 rad/s, 1 tick of delay. */
 void cl_set_realistic(cl_scenario *s);
+/** The double-precision reference's configuration for cfg (NSMC law). */
+ref_cfg cl_ref_cfg(const nsm_ctrl_config *cfg);
 /** Run the experiment; returns 0, or -1 if the configuration is rejected or the start point unreachable. */
 int cl_run(const cl_scenario *s, cl_result *r);
 

@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "arm_model.h"
+#include "closed_loop.h"
 #include "nsm_ctrl.h"
 #include "nsm_err.h"
 #include "ref_ctrl.h"
@@ -99,27 +100,6 @@ static void set_state(nsm_ctrl *fw, ref_state *rs, uint64_t *rng, double k, doub
     }
 }
 
-static ref_cfg ref_from(const nsm_ctrl_config *cfg)
-{
-    ref_cfg r;
-    for (int i = 0; i < 2; i++) {
-        r.kd[i] = tu_d(cfg->kd[i]);
-        r.alpha[i] = tu_d(cfg->alpha[i]);
-        r.ki[i] = tu_d(cfg->ki[i]);
-        r.tau_max[i] = tu_d(cfg->tau_max_Nm[i]);
-    }
-    r.kappa = tu_d(cfg->kappa);
-    r.gamma = tu_d(cfg->gamma);
-    r.gamma_norm = tu_d(cfg->gamma_norm);
-    r.lambda = tu_d(cfg->lambda);
-    r.sigma_smooth = cfg->sigma_smooth;
-    r.l1 = tu_d(cfg->geom_nominal.l1_m);
-    r.l2 = tu_d(cfg->geom_nominal.l2_m);
-    r.l1h = tu_d(cfg->geom_est.l1_m);
-    r.l2h = tu_d(cfg->geom_est.l2_m);
-    return r;
-}
-
 /* 10,000+ states over the workspace, 3 Jacobian uncertainties: the firmware
  * step (float or fixed) against the double-precision reference. The bound is
  * 0.5% of the torque limit, the fixed-vs-float target of the design. */
@@ -136,7 +116,7 @@ static void test_ctrl_nsmc_step_matches_double_reference_on_state_grid(void)
         cfg.geom_est.l2_m = tu_r(0.35 * ks[kk]);
         cfg.tau_max_Nm[0] = cfg.tau_max_Nm[1] = tu_r(20000.0); /* compare unsaturated torques */
         TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_init(&c, &cfg));
-        ref_cfg rc = ref_from(&cfg);
+        ref_cfg rc = cl_ref_cfg(&cfg);
         for (int it = 0; it < 3400; it++) {
             /* a tracking state of the circle task's neighbourhood: end effector within
              * 0.15 m of the circle's box, elbow down, Cartesian speed up to 0.3 m/s,

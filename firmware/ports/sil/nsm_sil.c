@@ -198,6 +198,23 @@ int nsm_sil_set_tx_capacity(uint32_t n)
 
 static double r2d(nsm_real x) { return (double)nsm_to_float(x); }
 
+/* The controller's outputs into a status struct (nsm_sil_status and
+ * nsm_sil_ctrl_state name these fields alike; their layouts are ctypes ABI). */
+#define COPY_CTRL_OUT(st, o)                                \
+    do {                                                    \
+        vec((st)->tau_Nm, &(o)->tau_Nm);                    \
+        vec((st)->x_m, &(o)->x_m);                          \
+        vec((st)->dx_m, &(o)->dx_m);                        \
+        vec((st)->dxd_m_s, &(o)->dxd_m_s);                  \
+        vec((st)->sx_m_s, &(o)->sx_m_s);                    \
+        vec((st)->se_m_s, &(o)->se_m_s);                    \
+        vec((st)->xr_dot_m_s, &(o)->xr_dot_m_s);            \
+        vec((st)->qr_dot_rad_s, &(o)->qr_dot_rad_s);        \
+        vec((st)->sq_rad_s, &(o)->sq_rad_s);                \
+        vec((st)->qdd_cont_rad_s2, &(o)->qdd_cont_rad_s2);  \
+        vec((st)->nn_Nm, &(o)->nn_Nm);                      \
+    } while (0)
+
 static void vec(double out[2], const nsm_vec2 *v)
 {
     out[0] = r2d(v->v[0]);
@@ -267,17 +284,7 @@ void nsm_sil_get_status(nsm_sil_status *st)
     st->flags = (int32_t)o->flags;
     tau = nsm_app_torque_cmd(&s.app);
     vec(st->tau_cmd_Nm, &tau);
-    vec(st->tau_Nm, &o->tau_Nm);
-    vec(st->x_m, &o->x_m);
-    vec(st->dx_m, &o->dx_m);
-    vec(st->dxd_m_s, &o->dxd_m_s);
-    vec(st->sx_m_s, &o->sx_m_s);
-    vec(st->se_m_s, &o->se_m_s);
-    vec(st->xr_dot_m_s, &o->xr_dot_m_s);
-    vec(st->qr_dot_rad_s, &o->qr_dot_rad_s);
-    vec(st->sq_rad_s, &o->sq_rad_s);
-    vec(st->qdd_cont_rad_s2, &o->qdd_cont_rad_s2);
-    vec(st->nn_Nm, &o->nn_Nm);
+    COPY_CTRL_OUT(st, o);
     r = nsm_app_last_reference(&s.app);
     st->ref_x_m[0] = nsm_acc_to_double(r->x_m.v[0]);
     st->ref_x_m[1] = nsm_acc_to_double(r->x_m.v[1]);
@@ -373,16 +380,6 @@ void nsm_sil_ctrl_get(nsm_sil_ctrl_state *st)
     memset(st, 0, sizeof *st);
     st->rc = s.bench_rc;
     st->flags = (int32_t)o->flags;
-    vec(st->tau_Nm, &o->tau_Nm);
-    vec(st->x_m, &o->x_m);
-    vec(st->dx_m, &o->dx_m);
-    vec(st->dxd_m_s, &o->dxd_m_s);
-    vec(st->sx_m_s, &o->sx_m_s);
-    vec(st->se_m_s, &o->se_m_s);
-    vec(st->xr_dot_m_s, &o->xr_dot_m_s);
-    vec(st->qr_dot_rad_s, &o->qr_dot_rad_s);
-    vec(st->sq_rad_s, &o->sq_rad_s);
-    vec(st->qdd_cont_rad_s2, &o->qdd_cont_rad_s2);
-    vec(st->nn_Nm, &o->nn_Nm);
+    COPY_CTRL_OUT(st, o);
     if (s.bench_ready) ctrl_internals(&s.bench, st->w, st->sigma_s, st->sd_m_s, st->theta);
 }
