@@ -79,7 +79,7 @@ STATE_APPROACH = 3
 
 
 class Interrupted(Exception):
-    """SIGINT / SIGTERM arrived."""
+    """SIGINT / SIGTERM arrived (raised by the 1 ms loop, never from inside a bus read or write)."""
 
 
 @dataclass
@@ -233,6 +233,7 @@ class Bench:
         self.dry_run = dry_run
         self.plant = plant
         self.sent_commands = 0
+        self.pending_signal: str | None = None  # set by the signal handler, acted on by run()
         self._k = 0
         self._start = time.monotonic()
         if plant is not None:
@@ -256,6 +257,11 @@ class Bench:
         end = time.monotonic() + seconds
         dt = 1e-3
         while True:
+            if self.pending_signal is not None:
+                # The handler only records the signal: an exception raised inside python-can's
+                # serial read would come out as CanOperationError and lose the reason.
+                name, self.pending_signal = self.pending_signal, None
+                raise Interrupted(name)
             now = time.monotonic()
             if now >= end or (until is not None and until()):
                 return
@@ -293,6 +299,16 @@ class Bench:
             if h is not None:
                 C.log(f"drive {a + 1}: {T.axis_state_name(h['Axis_State'])}, error "
                       f"{T.axis_error_names(int(h['Axis_Error']))}")
+
+
+def install_stop_signals(bench: Bench) -> None:
+    """Route SIGINT / SIGTERM to ``bench.pending_signal``; ``Bench.run`` turns it into ``Interrupted``."""
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        bench.pending_signal = signal.Signals(signum).name
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
 
 
 def run_checks(bench: Bench, seconds: float, limits: Limits) -> list[tuple[str, bool, str]]:
@@ -434,11 +450,7 @@ def main(argv: list[str] | None = None) -> int:
             d.axis_error = P.ESTOP_REQUESTED  # as real drives after the last stop
     bench = Bench(tap, sup, a.dry_run, plant)
 
-    def on_signal(signum: int, _frame: Any) -> None:
-        raise Interrupted(signal.Signals(signum).name)
-
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    install_stop_signals(bench)
     rc = C.EXIT_OK
     armed_once = [False]
     C.log(f"bench bring-up on {desc}{' (emulated drives)' if plant is not None else ''}"

@@ -165,6 +165,35 @@ def test_supervisor_interlocks() -> None:
     assert s.trip_reason is not None and "heartbeat lost" in s.trip_reason
 
 
+def test_ctrl_c_inside_a_bus_read_is_an_interrupt_not_a_bus_error() -> None:
+    """A SIGINT that lands inside python-can's read (which wraps every Exception in CanOperationError,
+    as the slcan interface does) must still stop the run as Ctrl-C. Regression: CI saw exit 1."""
+    import os
+
+    class ReadSignalledBus:
+        def __init__(self) -> None:
+            self.reads = 0
+
+        def recv(self, _timeout: float | None = None) -> can.Message | None:
+            self.reads += 1
+            with can.exceptions.error_check("Could not read from serial device"):
+                if self.reads == 3:
+                    os.kill(os.getpid(), signal.SIGINT)  # delivered here, mid-read
+                return None
+
+    bus = ReadSignalledBus()
+    bench = B.Bench(bus, _sup(), dry_run=True)  # type: ignore[arg-type]
+    old = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    try:
+        B.install_stop_signals(bench)
+        with pytest.raises(B.Interrupted, match="SIGINT"):
+            bench.run(2.0)
+    finally:
+        signal.signal(signal.SIGINT, old[0])
+        signal.signal(signal.SIGTERM, old[1])
+    assert 3 <= bus.reads < 1000 and bench.pending_signal is None
+
+
 # --------------------------------------------------------------------------- against the stand-in board
 
 
