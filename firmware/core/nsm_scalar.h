@@ -21,7 +21,11 @@
  * towards +infinity (add half an LSB, then shift); quotients, conversions and
  * nsm_to_scaled_int round ties away from zero. Right shifts of negative values
  * are arithmetic (implementation-defined in C11, true for gcc and clang on
- * every target we build; checked below by _Static_assert).
+ * every target we build; checked below by _Static_assert), and so is the
+ * conversion of an out-of-range unsigned value to a signed type (modulo 2^N
+ * on gcc and clang; the fast paths below use it only on in-range values or
+ * to take a word apart). The fast paths are bit-exact with the plain 64-bit
+ * forms they replace (docs/fixed-point.md, "Cost on Cortex-M").
  */
 #ifndef NSM_SCALAR_H
 #define NSM_SCALAR_H
@@ -60,7 +64,12 @@ typedef int64_t nsm_acc;  /**< Q31.32 */
 /** Saturate a 64-bit Q15.16 intermediate to [NSM_REAL_MIN, NSM_REAL_MAX]. */
 static inline nsm_real nsm_sat64(int64_t v)
 {
-    return v > (int64_t)NSM_REAL_MAX ? NSM_REAL_MAX : (v < (int64_t)NSM_REAL_MIN ? NSM_REAL_MIN : (nsm_real)v);
+    /* In range iff the high word is the sign extension of the low word and the
+     * low word is not INT32_MIN: two 32-bit compares instead of two 64-bit ones. */
+    int32_t hi = (int32_t)(v >> 32);
+    int32_t lo = (int32_t)(uint32_t)v; /* modulo 2^32 (gcc, clang): only used when in range */
+    if (hi == (lo >> 31) && lo != INT32_MIN) return lo;
+    return hi < 0 ? NSM_REAL_MIN : NSM_REAL_MAX;
 }
 /** a + b, saturating. */
 static inline nsm_real nsm_add(nsm_real a, nsm_real b) { return nsm_sat64((int64_t)a + b); }
@@ -71,8 +80,12 @@ static inline nsm_real nsm_neg(nsm_real a) { return a == INT32_MIN ? NSM_REAL_MA
 /** a * b, rounded to nearest (ties towards +inf), saturating. */
 static inline nsm_real nsm_mul(nsm_real a, nsm_real b)
 {
-    int64_t p = (int64_t)a * (int64_t)b; /* |p| <= 2^62 */
-    return nsm_sat64((p + (INT64_C(1) << (NSM_Q - 1))) >> NSM_Q);
+    int64_t p = (int64_t)a * (int64_t)b + (INT64_C(1) << (NSM_Q - 1)); /* |p| <= 2^62 + 2^15: one SMLAL */
+    int32_t hi = (int32_t)(p >> 32);
+    uint32_t r = ((uint32_t)hi << 16) | ((uint32_t)p >> 16); /* p >> 16, modulo 2^32 */
+    /* p >> 16 fits int32 iff the top 17 bits of p are equal; INT32_MIN is outside the symmetric range */
+    if ((hi >> 15) != (hi >> 31) || r == 0x80000000u) return hi < 0 ? NSM_REAL_MIN : NSM_REAL_MAX;
+    return (nsm_real)r;
 }
 /**
  * a / b, rounded to nearest (ties away from zero), saturating.
@@ -102,6 +115,8 @@ static inline nsm_acc nsm_acc_from_real(nsm_real a) { return (nsm_acc)a * ((nsm_
 /** Accumulator (Q31.32) to nsm_real (Q15.16): rounded to nearest (ties towards +inf), saturating. */
 static inline nsm_real nsm_acc_to_real(nsm_acc a)
 {
+    /* fast path: -32767 <= a >> 32 <= 32766 is in range and cannot overflow the rounding */
+    if ((uint32_t)(int32_t)(a >> 32) + 32767u < 65534u) return (nsm_real)((a + (INT64_C(1) << 15)) >> 16);
     /* multiplications, not shifts: a left shift of a negative value is UB */
     return a > (nsm_acc)NSM_REAL_MAX * 65536 ? NSM_REAL_MAX
          : a < (nsm_acc)NSM_REAL_MIN * 65536 ? NSM_REAL_MIN
@@ -133,17 +148,24 @@ static inline nsm_acc nsm_acc_scale(nsm_acc a, nsm_real k)
 {
     /* a = hi * 2^32 + lo with 0 <= lo < 2^32, so a*k = (hi*k) * 2^32 + lo*k and
      * both partial products fit in int64_t: |hi*k| <= 2^62, |lo*k| < 2^63. */
-    int64_t hi = a >> 32;
-    uint32_t lo = (uint32_t)a; /* modulo 2^32: well defined */
-    int64_t p_hi = hi * k;
+    int32_t hi = (int32_t)(a >> 32);
+    uint32_t lo = (uint32_t)a;      /* modulo 2^32: well defined */
+    int64_t p_hi = (int64_t)hi * k; /* one SMULL */
     int64_t q_lo = ((int64_t)lo * k + (INT64_C(1) << 15)) >> 16; /* |q_lo| <= 2^47 */
+    /* fast path: |p_hi| < 2^46, so |p_hi 2^16 + q_lo| < 2^62 + 2^47 cannot overflow */
+    if ((uint32_t)(int32_t)(p_hi >> 32) + 16384u < 32768u) return p_hi * 65536 + q_lo;
     if (p_hi > (INT64_C(1) << 47)) return NSM_ACC_MAX;
     if (p_hi < -(INT64_C(1) << 47)) return NSM_ACC_MIN;
     int64_t half = p_hi * (INT64_C(1) << 15); /* (p_hi * 2^16) / 2, |half| <= 2^62 */
     return nsm_acc_add(nsm_acc_add(half, half), q_lo);
 }
 /** rate * dt (rate in units/s as nsm_real, dt_s in Q31.32 seconds), Q31.32 result; rounded, saturating. */
-static inline nsm_acc nsm_acc_mul(nsm_real rate, nsm_acc dt_s) { return nsm_acc_scale(dt_s, rate); }
+static inline nsm_acc nsm_acc_mul(nsm_real rate, nsm_acc dt_s)
+{
+    /* 0 <= dt_s < 1 s (every control tick): one 32 x 32 -> 64 product, |result| < 2^47, no saturation */
+    if ((uint64_t)dt_s < (UINT64_C(1) << 32)) return ((int64_t)rate * (int64_t)(uint32_t)dt_s + (INT64_C(1) << 15)) >> 16;
+    return nsm_acc_scale(dt_s, rate);
+}
 
 #else /* float build */
 
