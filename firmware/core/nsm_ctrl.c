@@ -160,6 +160,18 @@ static void mat_mul_wide(const nsm_mat2 *a, const nsm_wvec2 *x, nsm_vec2 *y)
     }
 }
 
+/* The smooth part of d/dt qr_dot: qdd = Jh^-1 Xdd + d/dt(Jh^-1) Xr_dot. With
+ * d/dt(Jh^-1) = -Jh^-1 Jh_dot Jh^-1 and qr_dot = Jh^-1 Xr_dot this is
+ * Jh^-1 (Xdd - Jh_dot qr_dot): two matrix-vector products, no matrix chain. */
+static void qdd_cont(const nsm_ctrl_config *cfg, const nsm_trig *tr, const nsm_meas *m, const nsm_mat2 *jh_inv,
+                     const nsm_vec2 *xdd, const nsm_vec2 *qr_dot, nsm_vec2 *qdd)
+{
+    nsm_vec2 v;
+    nsm_kin_jacobian_dot_mul(&cfg->geom_est, tr, &m->qd_rad_s, qr_dot, &v);
+    for (int i = 0; i < 2; i++) v.v[i] = nsm_sub(xdd->v[i], v.v[i]);
+    nsm_mat2_mul_vec(jh_inv, &v, qdd);
+}
+
 /* Saturate the torque; returns the NSM_CTRL_SAT_* flags. */
 static unsigned saturate(const nsm_ctrl_config *cfg, nsm_vec2 *tau)
 {
@@ -199,7 +211,7 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
 {
     const nsm_ctrl_config *cfg = &c->cfg;
     nsm_trig tr;
-    nsm_mat2 j, jh, jh_inv, jh_dot, jh_inv_dot;
+    nsm_mat2 j, jh_inv;
     nsm_vec2 xd, tmp;
     nsm_wvec2 xw, dxw, adxw, xrw; /* X, Delta X, alpha Delta X, Xr_dot in the accumulator format */
     nsm_acc dt;
@@ -227,14 +239,15 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
         o->sx_m_s.v[i] = nsm_add(o->dxd_m_s.v[i], nsm_acc_to_real(adxw.v[i]));
     }
 
-    /* The estimated Jacobian (eq. 18) and its inverse, with the singularity guard */
-    nsm_kin_jacobian(&cfg->geom_est, &tr, &jh);
+    /* The inverse of the estimated Jacobian (eq. 18), with the singularity guard */
     if (nsm_kin_jacobian_inv(c->inv_l_est, &tr, cfg->sin_q2_min, &jh_inv) != NSM_OK) {
         o->flags = NSM_CTRL_SINGULAR;
         return NSM_ERR_SINGULAR;
     }
 
     if (cfg->law == NSM_LAW_JT_PD) {
+        nsm_mat2 jh;
+        nsm_kin_jacobian(&cfg->geom_est, &tr, &jh);
         for (int i = 0; i < 2; i++) {
             tmp.v[i] = nsm_neg(nsm_add(nsm_mul(cfg->kp_jt[i], o->dx_m.v[i]), nsm_mul(cfg->kv_jt[i], o->dxd_m_s.v[i])));
         }
@@ -244,9 +257,6 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
         o->flags = saturate(cfg, &o->tau_Nm);
         return NSM_OK;
     }
-
-    nsm_kin_jacobian_dot(&cfg->geom_est, &tr, &m->qd_rad_s, &jh_dot);
-    nsm_kin_inv_dot(&jh_inv, &jh_dot, &jh_inv_dot);
 
     if (cfg->law == NSM_LAW_PD || cfg->law == NSM_LAW_ADAPTIVE) {
         /* Xr1_dot = Xd_dot - alpha dX (eq. 10) */
@@ -260,9 +270,7 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
         for (int i = 0; i < 2; i++) o->sq_rad_s.v[i] = nsm_sub(m->qd_rad_s.v[i], o->qr_dot_rad_s.v[i]);
         if (cfg->law == NSM_LAW_ADAPTIVE) {
             nsm_real y[2][NSM_REGRESSOR_PARAMS];
-            nsm_mat2_mul_vec(&jh_inv, &xr_ddot, &o->qdd_cont_rad_s2);
-            nsm_mat2_mul_vec(&jh_inv_dot, &o->xr_dot_m_s, &tmp);
-            for (int i = 0; i < 2; i++) o->qdd_cont_rad_s2.v[i] = nsm_add(o->qdd_cont_rad_s2.v[i], tmp.v[i]);
+            qdd_cont(cfg, &tr, m, &jh_inv, &xr_ddot, &o->qr_dot_rad_s, &o->qdd_cont_rad_s2);
             regressor(&tr, m, &o->qr_dot_rad_s, &o->qdd_cont_rad_s2, y);
             for (int i = 0; i < 2; i++) {
                 nsm_real s = 0;
@@ -310,12 +318,10 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
     }
     /* eqs. 18-19: qr_dot = Jh^-1 Xr_dot, S_q = qdot - qr_dot */
     mat_mul_wide(&jh_inv, &xrw, &o->qr_dot_rad_s);
-    /* eqs. 14-15, 20: qdd_cont = Jh^-1 Xdd_cont + d/dt(Jh^-1) Xr_dot */
-    nsm_mat2_mul_vec(&jh_inv, &xdd_cont, &o->qdd_cont_rad_s2);
-    nsm_mat2_mul_vec(&jh_inv_dot, &o->xr_dot_m_s, &tmp);
+    /* eqs. 14-15, 20 */
+    qdd_cont(cfg, &tr, m, &jh_inv, &xdd_cont, &o->qr_dot_rad_s, &o->qdd_cont_rad_s2);
     nsm_real x[2][NSM_ADALINE_INPUTS];
     for (int i = 0; i < 2; i++) {
-        o->qdd_cont_rad_s2.v[i] = nsm_add(o->qdd_cont_rad_s2.v[i], tmp.v[i]);
         o->sq_rad_s.v[i] = nsm_sub(m->qd_rad_s.v[i], o->qr_dot_rad_s.v[i]);
         /* eq. 23: ADALINE inputs of joint i */
         x[i][0] = nsm_acc_to_real(m->q_rad.v[i]);

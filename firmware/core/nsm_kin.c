@@ -46,6 +46,19 @@ void nsm_kin_jacobian_dot(const nsm_geom *g, const nsm_trig *t, const nsm_vec2 *
     jd->m[1][1] = nsm_neg(l2s12w);
 }
 
+void nsm_kin_jacobian_dot_mul(const nsm_geom *g, const nsm_trig *t, const nsm_vec2 *qd_rad_s, const nsm_vec2 *v,
+                              nsm_vec2 *y)
+{
+    /* Jdot v = -[l1 c1 w1 v1 + l2 c12 w12 (v1 + v2), l1 s1 w1 v1 + l2 s12 w12 (v1 + v2)] */
+    nsm_real w12 = nsm_add(qd_rad_s->v[0], qd_rad_s->v[1]);
+    nsm_real a = nsm_mul(nsm_mul(g->l1_m, qd_rad_s->v[0]), v->v[0]);
+    nsm_real b = nsm_mul(nsm_mul(g->l2_m, w12), nsm_add(v->v[0], v->v[1]));
+    nsm_vec2 r;
+    r.v[0] = nsm_neg(nsm_add(nsm_mul(t->c1, a), nsm_mul(t->c12, b)));
+    r.v[1] = nsm_neg(nsm_add(nsm_mul(t->s1, a), nsm_mul(t->s12, b)));
+    *y = r;
+}
+
 nsm_real nsm_mat2_det(const nsm_mat2 *a)
 {
     return nsm_sub(nsm_mul(a->m[0][0], a->m[1][1]), nsm_mul(a->m[0][1], a->m[1][0]));

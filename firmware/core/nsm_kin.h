@@ -41,6 +41,10 @@ void nsm_kin_fk(const nsm_geom *g, const nsm_trig *t, nsm_wvec2 *x_m);
 void nsm_kin_jacobian(const nsm_geom *g, const nsm_trig *t, nsm_mat2 *j);
 /** Time derivative of the Jacobian for joint velocities qd (rad/s), in m/(rad*s). */
 void nsm_kin_jacobian_dot(const nsm_geom *g, const nsm_trig *t, const nsm_vec2 *qd_rad_s, nsm_mat2 *jd);
+/** Jdot(q, qd) * v (m/s^2 for v in rad/s) without forming Jdot: the controller's
+ *  d/dt(J^-1) Xr_dot = -J^-1 (Jdot qr_dot) in two products instead of a 2x2 chain. */
+void nsm_kin_jacobian_dot_mul(const nsm_geom *g, const nsm_trig *t, const nsm_vec2 *qd_rad_s, const nsm_vec2 *v,
+                              nsm_vec2 *y);
 /** Determinant of a 2x2 matrix. */
 nsm_real nsm_mat2_det(const nsm_mat2 *a);
 /** Inverse of a; returns NSM_ERR_SINGULAR (and leaves *inv untouched) if |det| < det_min. */

@@ -134,6 +134,51 @@ static void test_kin_jacobian_dot_matches_finite_differences(void)
     TU_ASSERT_BELOW(worst, TU_TOL(1e-4, 5e-4));
 }
 
+static void test_kin_jacobian_dot_mul_matches_finite_differences_of_j_times_v(void)
+{
+    /* d/dt (J(q + qd t) v) at t = 0 for a fixed v, in double from the closed form; and the
+     * controller's identity d/dt(J^-1) X = -J^-1 (Jdot (J^-1 X)) against nsm_kin_inv_dot */
+    const double h = 1e-5;
+    double worst = 0, scale = 0, worst_id = 0;
+    nsm_geom g = geom(0.9);
+    for (int a = 0; a < 12; a++) {
+        double q[2] = {-2.2 + a * 0.4, 0.35 + a * 0.19}, qd[2] = {2.5 - a * 0.45, -1.8 + a * 0.33};
+        double v[2] = {1.7 - a * 0.31, -0.9 + a * 0.2};
+        nsm_wvec2 qv = {{nsm_acc_from_double(q[0]), nsm_acc_from_double(q[1])}};
+        nsm_vec2 qdv = {{tu_r(qd[0]), tu_r(qd[1])}}, vv = {{tu_r(v[0]), tu_r(v[1])}}, y;
+        nsm_trig t;
+        nsm_kin_trig(&qv, &t);
+        nsm_kin_jacobian_dot_mul(&g, &t, &qdv, &vv, &y);
+        double jv[2][2];
+        for (int sgn = 0; sgn < 2; sgn++) {
+            double d = sgn ? -h : h, a1 = q[0] + qd[0] * d, a12 = a1 + q[1] + qd[1] * d;
+            double l1 = 0.9 * L1, l2 = 0.9 * L2;
+            jv[sgn][0] = -(l1 * sin(a1) + l2 * sin(a12)) * v[0] - l2 * sin(a12) * v[1];
+            jv[sgn][1] = (l1 * cos(a1) + l2 * cos(a12)) * v[0] + l2 * cos(a12) * v[1];
+        }
+        for (int i = 0; i < 2; i++) {
+            double fd = (jv[0][i] - jv[1][i]) / (2 * h);
+            worst = fmax(worst, fabs(tu_d(y.v[i]) - fd));
+            scale = fmax(scale, fabs(fd));
+        }
+        /* identity: -J^-1 (Jdot (J^-1 x)) == (d/dt J^-1) x */
+        nsm_mat2 j, ji, jd, jid;
+        nsm_vec2 x = {{tu_r(0.3 - a * 0.05), tu_r(-0.2 + a * 0.04)}}, qr, w, lhs, rhs;
+        nsm_kin_jacobian(&g, &t, &j);
+        nsm_kin_jacobian_dot(&g, &t, &qdv, &jd);
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_mat2_inv(&j, tu_r(0.01 * L1 * L2), &ji));
+        nsm_kin_inv_dot(&ji, &jd, &jid);
+        nsm_mat2_mul_vec(&jid, &x, &rhs);
+        nsm_mat2_mul_vec(&ji, &x, &qr);
+        nsm_kin_jacobian_dot_mul(&g, &t, &qdv, &qr, &w);
+        nsm_mat2_mul_vec(&ji, &w, &lhs);
+        for (int i = 0; i < 2; i++) worst_id = fmax(worst_id, fabs(-tu_d(lhs.v[i]) - tu_d(rhs.v[i])));
+    }
+    TU_ASSERT_ABOVE(scale, 1.0); /* the check is not vacuous */
+    TU_ASSERT_BELOW(worst, TU_TOL(1e-4, 5e-4));
+    TU_ASSERT_BELOW(worst_id, TU_TOL(1e-3, 5e-2));
+}
+
 static void test_kin_inverse_dot_matches_finite_differences_of_inverse(void)
 {
     const double h = 1e-4;
@@ -191,6 +236,7 @@ int main(void)
     RUN_TEST(test_kin_inverse_times_jacobian_is_identity);
     RUN_TEST(test_kin_inverse_guard_rejects_singular_and_keeps_output);
     RUN_TEST(test_kin_jacobian_dot_matches_finite_differences);
+    RUN_TEST(test_kin_jacobian_dot_mul_matches_finite_differences_of_j_times_v);
     RUN_TEST(test_kin_inverse_dot_matches_finite_differences_of_inverse);
     RUN_TEST(test_kin_estimated_jacobian_scales_with_link_lengths);
     return UNITY_END();
