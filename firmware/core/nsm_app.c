@@ -129,6 +129,7 @@ int nsm_app_init(nsm_app *app, const nsm_app_config *cfg)
         app->drive[i].hb_age_ticks = AGE_MAX;
         app->drive[i].enc_age_ticks = AGE_MAX;
     }
+    if (ok) nsm_traj_start(&cfg->path, &app->path_start_m); /* once: not in the tick that enters APPROACH */
     app->r2_min = nsm_mul(cfg->r_min_m, cfg->r_min_m);
     app->r2_max = nsm_mul(cfg->r_max_m, cfg->r_max_m);
     /* Status on tick 0, 10, ...; telemetry on the odd ticks, so the two never share a tick. */
@@ -349,7 +350,6 @@ static void enter_approach(nsm_app *app)
     nsm_wvec2 q;
     nsm_wvec2 xw;
     nsm_vec2 x0;
-    nsm_vec2 start;
     nsm_trig t;
     q.v[0] = app->drive[0].enc.pos_rad;
     q.v[1] = app->drive[1].enc.pos_rad;
@@ -357,9 +357,8 @@ static void enter_approach(nsm_app *app)
     nsm_kin_fk(&app->cfg.ctrl.geom_nominal, &t, &xw);
     x0.v[0] = nsm_acc_to_real(xw.v[0]);
     x0.v[1] = nsm_acc_to_real(xw.v[1]);
-    nsm_traj_start(&app->cfg.path, &start);
-    app->target_m.v[0] = nsm_add(start.v[0], app->cfg.start_offset_m.v[0]);
-    app->target_m.v[1] = nsm_add(start.v[1], app->cfg.start_offset_m.v[1]);
+    app->target_m.v[0] = nsm_add(app->path_start_m.v[0], app->cfg.start_offset_m.v[0]);
+    app->target_m.v[1] = nsm_add(app->path_start_m.v[1], app->cfg.start_offset_m.v[1]);
     nsm_traj_move(&app->seg, &x0, &app->target_m, app->cfg.approach_us);
     nsm_ctrl_reset(&app->ctrl);
     app->ticks_since_step = 1u;

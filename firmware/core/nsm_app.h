@@ -127,6 +127,7 @@ typedef struct {
     uint64_t seg_end_ticks;    /**< segment length in ticks (0 = endless) */
     uint64_t approach_ticks, hold_ticks, track_ticks; /**< segment lengths (track: 0 = endless) */
     nsm_vec2 target_m;         /**< approach target */
+    nsm_vec2 path_start_m;     /**< start point of cfg.path (computed once by nsm_app_init), m */
     uint32_t state_ticks;      /**< ticks in the current state */
     uint32_t ticks_since_step; /**< ticks since the last controller step */
     nsm_vec2 tau_cmd_Nm;       /**< torque last sent */

@@ -104,7 +104,9 @@ int nsm_kin_jacobian_inv(const nsm_real inv_l[2], const nsm_trig *t, nsm_real si
 #if defined(NSM_FIXED) && NSM_FIXED
     /* 2^48 / (sin q2 in Q31.32) is 1/sin q2 in Q15.16, to 0.5 LSB */
     int64_t mag = t->s2w < 0 ? -t->s2w : t->s2w;
-    int64_t rq = ((INT64_C(1) << 48) + mag / 2) / mag;
+    /* |sin q2| < 1: 32-bit digits (no libgcc division); |sin q2| >= 1 (+ rounding) keeps the 64-bit one */
+    int64_t rq = mag < (INT64_C(1) << 32) ? (int64_t)nsm_udiv64_32((UINT64_C(1) << 48) + (uint64_t)mag / 2u, (uint32_t)mag)
+                                          : ((INT64_C(1) << 48) + mag / 2) / mag;
     r = nsm_sat64(t->s2w < 0 ? -rq : rq);
 #else
     r = NSM_ONE / s2;

@@ -7,6 +7,54 @@
 
 #include <string.h>
 
+/* number of leading zeros of x != 0 */
+static int nlz32(uint32_t x)
+{
+#if defined(__GNUC__)
+    return __builtin_clz(x); /* one CLZ on Cortex-M3/M4 (gcc and clang define __GNUC__) */
+#else
+    int n = 0;
+    if (x <= 0x0000FFFFu) { n += 16; x <<= 16; }
+    if (x <= 0x00FFFFFFu) { n += 8; x <<= 8; }
+    if (x <= 0x0FFFFFFFu) { n += 4; x <<= 4; }
+    if (x <= 0x3FFFFFFFu) { n += 2; x <<= 2; }
+    if (x <= 0x7FFFFFFFu) { n += 1; }
+    return n;
+#endif
+}
+
+/* One 16-bit quotient digit of the long division below: q = un / vn1, corrected
+ * (at most twice, Knuth's theorem B) so that q * v <= (un << 16 | lo). */
+static uint32_t quotient_digit(uint32_t un, uint32_t lo, uint32_t vn1, uint32_t vn0)
+{
+    uint32_t q = un / vn1;
+    uint32_t rhat = un - q * vn1;
+    for (int k = 0; k < 2; k++) {
+        if (!(q >= 65536u || q * vn0 > ((rhat << 16) | lo))) break;
+        q--;
+        rhat += vn1;
+        if (rhat >= 65536u) break;
+    }
+    return q;
+}
+
+uint32_t nsm_udiv64_32(uint64_t n, uint32_t d)
+{
+    /* Hacker's Delight, divlu: normalise d, then two base-2^16 digits */
+    uint32_t u1 = (uint32_t)(n >> 32), u0 = (uint32_t)n;
+    if (d == 0u || u1 >= d) return UINT32_MAX;
+    int s = nlz32(d);
+    uint32_t v = d << s;
+    uint32_t vn1 = v >> 16, vn0 = v & 0xFFFFu;
+    uint32_t un32 = s == 0 ? u1 : (u1 << s) | (u0 >> (32 - s));
+    uint32_t un10 = u0 << s;
+    uint32_t un1 = un10 >> 16, un0 = un10 & 0xFFFFu;
+    uint32_t q1 = quotient_digit(un32, un1, vn1, vn0);
+    uint32_t un21 = (un32 << 16) + un1 - q1 * v; /* modulo 2^32: the true value is < v */
+    uint32_t q0 = quotient_digit(un21, un0, vn1, vn0);
+    return (q1 << 16) + q0;
+}
+
 #if defined(NSM_FIXED) && NSM_FIXED
 
 /* ------------------------------------------------------------------------
@@ -199,7 +247,7 @@ nsm_real nsm_div(nsm_real a, nsm_real b)
     uint64_t ua = a < 0 ? 0u - (uint64_t)(int64_t)a : (uint64_t)a;
     uint64_t ub = b < 0 ? 0u - (uint64_t)(int64_t)b : (uint64_t)b;
     /* adding floor(ub/2) rounds ties away from zero; for odd ub there are no ties */
-    uint64_t q = ((ua << 16) + (ub >> 1)) / ub;
+    uint64_t q = nsm_udiv64_32((ua << 16) + (ub >> 1), (uint32_t)ub); /* ub <= 2^31; UINT32_MAX: too big */
     if (q > (uint64_t)NSM_REAL_MAX) q = (uint64_t)NSM_REAL_MAX;
     return (a < 0) != (b < 0) ? -(nsm_real)q : (nsm_real)q;
 }

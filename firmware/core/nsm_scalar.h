@@ -228,6 +228,12 @@ static inline nsm_acc nsm_acc_mul(nsm_real rate, nsm_acc dt_s) { return rate * d
 
 /* ---- Operations common to both builds (implemented in nsm_scalar.c) ---- */
 
+/**
+ * floor(n / d) with 32-bit divisions only (two hardware UDIVs on Cortex-M3/M4,
+ * no libgcc 64-bit division). The quotient must fit 32 bits: for d == 0 or
+ * n >= d * 2^32 it returns UINT32_MAX, which callers treat as saturation.
+ */
+uint32_t nsm_udiv64_32(uint64_t n, uint32_t d);
 /** Exact product a * b in the accumulator format (fixed: Q15.16 x Q15.16 = Q31.32, no rounding). */
 nsm_acc nsm_mul_wide(nsm_real a, nsm_real b);
 /** sin(x) of a wide angle (accumulator format, rad); |error| <= 1e-6, result in the accumulator format. */

@@ -39,7 +39,7 @@ static nsm_real ratio(uint64_t num, uint32_t den)
 {
     if (num >= den) return NSM_ONE;
 #if defined(NSM_FIXED) && NSM_FIXED
-    return (nsm_real)((num << 16) / den);
+    return (nsm_real)nsm_udiv64_32(num << 16, den); /* num < den: the quotient is < 2^16 */
 #else
     return (nsm_real)(uint32_t)num / (nsm_real)den; /* num < den: fits; exact below 2^24 us (16.7 s) */
 #endif
@@ -58,7 +58,7 @@ static nsm_real inv_seconds(uint32_t us)
 static nsm_acc ratio_wide(uint64_t num, uint32_t den)
 {
 #if defined(NSM_FIXED) && NSM_FIXED
-    return (nsm_acc)((num << 32) / den); /* num < den <= 2^32: no overflow */
+    return (nsm_acc)nsm_udiv64_32(num << 32, den); /* num < den < 2^32: the quotient fits 32 bits */
 #else
     return (nsm_acc)(uint32_t)num / (nsm_acc)den; /* num < den <= 2^32 - 1 */
 #endif
@@ -100,7 +100,9 @@ static void eval_circle(const nsm_traj *tr, uint64_t t_us, nsm_traj_sample *out)
     uint32_t period = tr->duration_us > 0u ? tr->duration_us : 1u;
     /* phase from the time within the current lap: exact for any run length */
     /* phase in the wide format: its resolution sets the desired position's */
-    nsm_acc frac = ratio_wide(t_us % period, period);
+    /* a 32-bit remainder (hardware UDIV) for the first 71 minutes of a segment */
+    uint32_t in_lap = t_us <= UINT32_MAX ? (uint32_t)t_us % period : (uint32_t)(t_us % period);
+    nsm_acc frac = ratio_wide(in_lap, period);
     nsm_acc ph = nsm_acc_add(nsm_acc_from_real(tr->phase0_rad), nsm_acc_scale(frac, NSM_TWO_PI));
     nsm_real w = nsm_mul(NSM_TWO_PI, inv_seconds(period)); /* rad/s */
     nsm_acc sw, cw;

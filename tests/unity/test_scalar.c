@@ -833,6 +833,66 @@ static void test_scalar_acc_mul_and_add_saturate(void)
     TEST_ASSERT_TRUE(nsm_acc_to_real(nsm_acc_mul(NSM_R(10.0), nsm_acc_from_us(1000000u))) == NSM_R(10.0));
 }
 
+static void test_scalar_udiv64_32_matches_64_bit_division(void)
+{
+    /* the long division with 32-bit digits against the compiler's 64-bit division */
+    static const uint32_t ds[] = {1u, 2u, 3u, 0xFFFFu, 0x10000u, 0x10001u, 0x7FFFFFFFu, 0x80000000u, 0x80000001u,
+                                  0xFFFFFFFEu, 0xFFFFFFFFu, 2500000u, 1000000u};
+    for (unsigned i = 0; i < sizeof ds / sizeof ds[0]; i++) {
+        uint32_t d = ds[i];
+        uint64_t top = ((uint64_t)d << 32) - 1u; /* largest n whose quotient fits */
+        uint64_t ns[] = {0u, 1u, d - 1u, d, top, top - d + 1u, (uint64_t)(d - 1u) << 32, top / 3u};
+        for (unsigned k = 0; k < sizeof ns / sizeof ns[0]; k++) {
+            TEST_ASSERT_EQUAL_UINT32((uint32_t)(ns[k] / d), nsm_udiv64_32(ns[k], d));
+        }
+        TEST_ASSERT_EQUAL_UINT32(UINT32_MAX, nsm_udiv64_32(top + 1u, d)); /* quotient 2^32: does not fit */
+    }
+    TEST_ASSERT_EQUAL_UINT32(UINT32_MAX, nsm_udiv64_32(5u, 0u));
+    for (int i = 0; i < 1000000; i++) {
+        uint32_t d = (uint32_t)(rng64() >> (rng32() % 32u));
+        if (d == 0u) d = 1u;
+        uint64_t n = rng64();
+        if ((n >> 32) >= d) n = ((n >> 32) % d) << 32 | (uint32_t)n; /* keep the quotient within 32 bits */
+        uint32_t q = nsm_udiv64_32(n, d);
+        if (q != (uint32_t)(n / d)) TEST_FAIL_MESSAGE("nsm_udiv64_32 differs from n / d");
+    }
+}
+
+static void test_scalar_fast_paths_match_plain_64_bit_forms(void)
+{
+#if FIXED
+    /* nsm_mul, nsm_acc_to_real, nsm_acc_scale and nsm_acc_mul take 32-bit fast
+     * paths; here against the plain 64-bit forms (round half up, then saturate) */
+    for (int i = 0; i < 2000000; i++) {
+        int32_t a = i % 3 ? rng_i32() : rng_logmag(), b = i % 5 ? rng_logmag() : rng_i32();
+        int64_t p = ((int64_t)a * b + 32768) >> 16;
+        int32_t want = p > INT32_MAX ? NSM_REAL_MAX : (p < -INT32_MAX ? NSM_REAL_MIN : (int32_t)p);
+        if (nsm_mul(a, b) != want) TEST_FAIL_MESSAGE("nsm_mul");
+        int64_t w = (int64_t)(rng64() >> (rng32() % 64u));
+        w = (rng32() & 1u) ? -w : w;
+        int64_t hi_lim = (int64_t)NSM_REAL_MAX * 65536, lo_lim = (int64_t)NSM_REAL_MIN * 65536;
+        int32_t want_r = w > hi_lim ? NSM_REAL_MAX : (w < lo_lim ? NSM_REAL_MIN : (int32_t)((w + 32768) >> 16));
+        if (nsm_acc_to_real(w) != want_r) TEST_FAIL_MESSAGE("nsm_acc_to_real");
+        uint32_t dt = rng32() >> (rng32() % 32u); /* dt_s < 1 s */
+        int64_t want_m = ((int64_t)a * (int64_t)dt + 32768) >> 16;
+        if (nsm_acc_mul(a, (nsm_acc)dt) != want_m) TEST_FAIL_MESSAGE("nsm_acc_mul");
+    }
+    /* the boundaries of the fast paths */
+    TEST_ASSERT_EQUAL_INT32(NSM_REAL_MIN, nsm_mul(INT32_MIN, NSM_ONE)); /* raw INT32_MIN: never returned */
+    TEST_ASSERT_EQUAL_INT32(NSM_REAL_MAX, nsm_mul(NSM_R(32767.0), NSM_R(2.0)));
+    TEST_ASSERT_EQUAL_INT32(NSM_REAL_MIN, nsm_mul(NSM_R(-16384.0), NSM_R(2.0))); /* -2^31: outside the range */
+    TEST_ASSERT_EQUAL_INT32(-INT32_MAX, nsm_mul(-INT32_MAX, NSM_ONE));
+    TEST_ASSERT_EQUAL_INT32(32767 * 65536, nsm_acc_to_real(((int64_t)32766 << 32) + INT64_C(0xFFFFFFFF))); /* rounds up */
+    TEST_ASSERT_EQUAL_INT32(32767 * 65536, nsm_acc_to_real((int64_t)32767 << 32)); /* first slow-path value */
+    TEST_ASSERT_EQUAL_INT32(NSM_REAL_MAX, nsm_acc_to_real(((int64_t)32768 << 32) - 1));
+    TEST_ASSERT_EQUAL_INT32(NSM_REAL_MIN, nsm_acc_to_real(-((int64_t)32768 << 32)));
+    TEST_ASSERT_EQUAL_INT64(((int64_t)NSM_REAL_MAX * 4294967295 + 32768) >> 16, nsm_acc_mul(NSM_REAL_MAX, 4294967295));
+    TEST_ASSERT_EQUAL_INT64(nsm_acc_scale((nsm_acc)1 << 32, NSM_R(3.0)), nsm_acc_mul(NSM_R(3.0), (nsm_acc)1 << 32));
+#else
+    TEST_ASSERT_TRUE(nsm_mul(3.0f, 0.5f) == 1.5f);
+#endif
+}
+
 static void test_scalar_variant_name_matches_build(void)
 {
     TEST_ASSERT_EQUAL_STRING(FIXED ? "fixed-q16" : "float", NSM_VARIANT_NAME);
@@ -842,6 +902,8 @@ int main(void)
 {
     UNITY_BEGIN();
     printf("scalar variant: %s\n", NSM_VARIANT_NAME);
+    RUN_TEST(test_scalar_udiv64_32_matches_64_bit_division);
+    RUN_TEST(test_scalar_fast_paths_match_plain_64_bit_forms);
     RUN_TEST(test_scalar_sin_error_below_tolerance_over_full_range);
     RUN_TEST(test_scalar_cos_error_below_tolerance_over_full_range);
     RUN_TEST(test_scalar_sin_cos_exact_at_zero_and_bounded_by_one);

@@ -9,7 +9,8 @@ Runs with the project's venv (unicorn, pyelftools, python-can, numpy)::
 The benchmark image (``bench/bench_main.c`` linked with the same
 ``firmware/core`` objects as the board image, by ``port.mk``) puts the core
 behind a HAL of plain arrays. This script loads that ELF into unicorn
-(``UC_MODE_THUMB | UC_MODE_MCLASS``, Cortex-M4), runs its ``Reset_Handler``
+(``UC_MODE_THUMB | UC_MODE_MCLASS``, Cortex-M4, or Cortex-M3 for the
+``fixed-m3`` build), runs its ``Reset_Handler``
 (which enables the FPU through CPACR, copies .data, zeroes .bss and calls
 ``nsm_app_init``) up to its ``bkpt``, then closes the loop for ``--ticks``
 milliseconds: the emulated drives and arm of ``sim.plant`` (python-can
@@ -18,12 +19,19 @@ writes them into ``bench_rx``, calls ``bench_tick()`` (= ``nsm_app_tick``) and
 hands the frames from ``bench_tx`` back to the drives. The app goes through
 WAIT_DRIVES, ENABLING, APPROACH, HOLD and TRACKING like on the bench.
 
+At every TRACKING tick the controller step is also counted alone (on a copy
+of the controller, with the tick's measurement and reference), which splits
+the tick into the step and the rest; after the run the step is counted over
+``--sweep`` worst-case inputs (whole joint range, near the singularity guard,
+10 rad/s, references 0.25 m off: torque saturation). The worst-case bound is
+the largest rest-of-tick plus the largest step.
+
 Counted: every Thumb instruction executed inside ``bench_tick``, from
 basic-block hooks (each block's instruction count is decoded once; checked
 against a per-instruction hook on the first ticks). unicorn is not cycle
-accurate: cycles depend on flash wait states (ART accelerator), load/store and
-divide latencies; the table brackets the time at 1.0 and 1.5 cycles per
-instruction at 168 MHz.
+accurate: cycles depend on flash wait states (ART accelerator), load/store,
+multiply and divide latencies; the table brackets the time at 1.0 and 1.5
+cycles per instruction, at 168 MHz (STM32F405) or 72 MHz (Cortex-M3).
 """
 
 from __future__ import annotations
@@ -46,22 +54,16 @@ if str(REPO) not in sys.path:
 STATE_NAMES = ["BOOT", "WAIT_DRIVES", "ENABLING", "APPROACH", "TRACKING", "HOLD", "FAULT", "STOPPED"]
 FRAME = struct.Struct("<IB8s3x")  # nsm_can_frame: uint32 id, uint8 dlc, uint8 data[8], padding
 MAGIC_RETURN = 0x080FFFF0  # in mapped flash, never code: emu_start's stop address
-HCLK_HZ = 168_000_000
 
 
 class Target:
     """The benchmark ELF in unicorn."""
 
-    def __init__(self, elf_path: Path) -> None:
+    def __init__(self, elf_path: Path, cpu: str = "CORTEX_M4") -> None:
         from elftools.elf.elffile import ELFFile
         from unicorn import UC_ARCH_ARM, UC_HOOK_BLOCK, UC_MODE_MCLASS, UC_MODE_THUMB, Uc, UcError
-        from unicorn.arm_const import (
-            UC_ARM_REG_LR,
-            UC_ARM_REG_PC,
-            UC_ARM_REG_R0,
-            UC_ARM_REG_SP,
-            UC_CPU_ARM_CORTEX_M4,
-        )
+        from unicorn import arm_const
+        from unicorn.arm_const import UC_ARM_REG_LR, UC_ARM_REG_PC, UC_ARM_REG_R0, UC_ARM_REG_SP
 
         self.UcError = UcError
         self.R = {"LR": UC_ARM_REG_LR, "PC": UC_ARM_REG_PC, "R0": UC_ARM_REG_R0, "SP": UC_ARM_REG_SP}
@@ -77,7 +79,7 @@ class Target:
                 if seg["p_type"] == "PT_LOAD" and seg["p_filesz"]
             ]
         uc = Uc(UC_ARCH_ARM, UC_MODE_THUMB | UC_MODE_MCLASS)
-        uc.ctl_set_cpu_model(UC_CPU_ARM_CORTEX_M4)
+        uc.ctl_set_cpu_model(getattr(arm_const, f"UC_CPU_ARM_{cpu}"))
         uc.mem_map(0x08000000, 1 << 20)  # flash
         uc.mem_map(0x20000000, 128 << 10)  # SRAM
         uc.mem_map(0xE000E000, 0x1000)  # system control space (CPACR at 0xE000ED88)
@@ -235,9 +237,78 @@ def build_bench(variant: str, build: Path) -> Path:
     return build / f"stm32-{variant}" / "bench" / "nsmc-bench.elf"
 
 
+@dataclasses.dataclass(frozen=True)
+class Variant:
+    cpu: str          # unicorn CPU model name (unicorn.arm_const.UC_CPU_ARM_<cpu>)
+    clock_hz: float   # the clock the budget is taken at
+    target_pct: float | None  # share of the 1 ms tick the issue asks for (None: reported only)
+    what: str
+
+
+VARIANTS = {
+    "float": Variant("CORTEX_M4", 168e6, 2.0, "Cortex-M4F, hard float (STM32F405)"),
+    "fixed": Variant("CORTEX_M4", 168e6, None, "Cortex-M4, fixed point, FPU unused (STM32F405)"),
+    "fixed-m3": Variant("CORTEX_M3", 72e6, 10.0, "Cortex-M3, fixed point (an STM32F103-class MCU)"),
+}
+CPI = (1.0, 1.5)  # cycles per instruction bracket (flash wait states, multiply/divide/branch latencies)
+
+
+def pct(insns: float, clock_hz: float, cpi: float = 1.0) -> float:
+    """Share of the 1 ms tick, %, for ``insns`` instructions at ``cpi`` cycles each."""
+    return 100.0 * insns * cpi / clock_hz / 1e-3
+
+
+def sweep_inputs(n: int, seed: int = 5) -> list[tuple[str, tuple[float, float], tuple[float, float], list[float]]]:
+    """Worst-case controller inputs: (case, q rad, qd rad/s, [x, y, xd, yd, xdd, ydd] of the reference).
+
+    The whole joint range (wide angles included), |sin q2| from just above the
+    singularity guard (0.05) to 1, joint speeds to 10 rad/s, the reference
+    anywhere on the circle and up to 0.25 m away from the arm (torque saturation).
+    """
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    out = []
+    cases = ["workspace", "near-singular", "fast", "far-reference", "wide-angle"]
+    for k in range(n):
+        case = cases[k % len(cases)]
+        q1 = rng.uniform(-np.pi, np.pi)
+        q2 = rng.choice([-1, 1]) * rng.uniform(0.06, np.pi - 0.06)
+        qd = rng.uniform(-2.0, 2.0, 2)
+        if case == "near-singular":
+            q2 = rng.choice([-1, 1]) * (np.arcsin(0.05) + rng.uniform(1e-4, 0.03))
+        elif case == "fast":
+            qd = rng.uniform(-10.0, 10.0, 2)
+        elif case == "wide-angle":
+            q1 += 2 * np.pi * rng.integers(-500, 500)
+        ph = rng.uniform(0, 2 * np.pi)
+        w = 2 * np.pi / 2.5
+        c = np.array([0.5, 0.0])
+        x = c + 0.1 * np.array([np.cos(ph), np.sin(ph)])
+        if case == "far-reference":
+            x = x + rng.uniform(-0.25, 0.25, 2)
+        xd = 0.1 * w * np.array([-np.sin(ph), np.cos(ph)])
+        xdd = -0.1 * w * w * np.array([np.cos(ph), np.sin(ph)])
+        out.append((case, (float(q1), float(q2)), (float(qd[0]), float(qd[1])), [*x, *xd, *xdd]))
+    return out
+
+
+def pack_inputs(fixed: bool, q: tuple[float, float], qd: tuple[float, float], ref: list[float]) -> tuple[bytes, bytes]:
+    """nsm_meas and nsm_traj_sample as the target lays them out."""
+    if fixed:
+        q32 = lambda v: int(round(v * 2**32))
+        q16 = lambda v: int(round(v * 2**16))
+        meas = struct.pack("<qqii", q32(q[0]), q32(q[1]), q16(qd[0]), q16(qd[1]))
+        sample = struct.pack("<qqiiii", q32(ref[0]), q32(ref[1]), *(q16(v) for v in ref[2:]))
+    else:
+        meas = struct.pack("<4f", *q, *qd)
+        sample = struct.pack("<6f", *ref)
+    return meas, sample
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--variant", choices=["float", "fixed"], default="float")
+    ap.add_argument("--variant", choices=sorted(VARIANTS), default="float")
     ap.add_argument("--build", type=Path, default=REPO / "build")
     ap.add_argument("--elf", type=Path, help="use this benchmark ELF instead of building it")
     ap.add_argument("--ticks", type=int, default=5000, help="control ticks (ms) to run")
@@ -250,7 +321,10 @@ def main(argv: list[str] | None = None) -> int:
         help="initial joint angles, rad",
     )
     ap.add_argument("--verify", type=int, default=3, help="ticks checked with a per-instruction hook")
+    ap.add_argument("--sweep", type=int, default=2000, help="worst-case input samples for the controller step")
     args = ap.parse_args(argv)
+    if args.ticks < 1 or args.sweep < 0 or args.verify < 0:
+        ap.error("--ticks must be >= 1, --sweep and --verify >= 0")
 
     import can
 
@@ -258,11 +332,13 @@ def main(argv: list[str] | None = None) -> int:
     from sim.model import TABLE1
     from sim.plant import Plant
 
+    var = VARIANTS[args.variant]
+    fixed = args.variant.startswith("fixed")
     telemetry = protocol.load_db().get_message_by_name("Board_Telemetry")
     err_m: list[float] = []
 
     elf = args.elf or build_bench(args.variant, args.build)
-    t = Target(elf)
+    t = Target(elf, var.cpu)
     channel = f"bench-{uuid.uuid4().hex}"
     board_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     plant_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
@@ -270,6 +346,8 @@ def main(argv: list[str] | None = None) -> int:
     plant = Plant(plant_bus, params=dataclasses.replace(TABLE1, gravity=False), q0_rad=tuple(args.q0))
 
     per_state: dict[str, list[int]] = defaultdict(list)
+    step_in_tick: list[int] = []  # TRACKING: the controller step's share of the tick
+    overhead: list[int] = []      # TRACKING: the rest of the tick (frames, checks, trajectory, state machine)
     verified = []
     tx: list[tuple[int, bytes]] = []
     wall0 = time.perf_counter()
@@ -295,6 +373,10 @@ def main(argv: list[str] | None = None) -> int:
                 worst = (n, k, state)
             tx = t.get_tx()
             if state == "TRACKING":
+                t.call("bench_ctrl_copy", 1)
+                ns = t.call("bench_ctrl_step")[1]
+                step_in_tick.append(ns)
+                overhead.append(n - ns)
                 for fid, data in tx:
                     if fid == telemetry.frame_id:
                         sig = telemetry.decode(data)
@@ -302,12 +384,27 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         board_bus.shutdown()
         plant_bus.shutdown()
-    wall = time.perf_counter() - wall0
     final_state = STATE_NAMES[t.call("bench_state")[0]]
     fault = t.call("bench_fault")[0]
 
+    # the controller step over worst-case inputs, from the controller state the run ended with
+    sweep: list[tuple[int, str, int]] = []
+    meas_size, ref_size = t.sym["bench_meas"][1], t.sym["bench_ref"][1]
+    for case, q, qd, ref in sweep_inputs(args.sweep):
+        meas, sample = pack_inputs(fixed, q, qd, ref)
+        if len(meas) != meas_size or len(sample) != ref_size:
+            raise RuntimeError(f"nsm_meas/nsm_traj_sample layout: {len(meas)}/{len(sample)} bytes packed, "
+                               f"target has {meas_size}/{ref_size}")
+        t.uc.mem_write(t.addr("bench_meas"), meas)
+        t.uc.mem_write(t.addr("bench_ref"), sample)
+        t.call("bench_ctrl_copy", 0)
+        ns = t.call("bench_ctrl_step")[1]
+        sweep.append((ns, case, t.i32("bench_step_rc")))
+    wall = time.perf_counter() - wall0
+
+    mhz = var.clock_hz / 1e6
     print(
-        f"bench: {elf.relative_to(REPO) if elf.is_relative_to(REPO) else elf} ({args.variant}), "
+        f"bench: {elf.relative_to(REPO) if elf.is_relative_to(REPO) else elf} ({args.variant}: {var.what}), "
         f"{args.ticks} ticks, q0 = {tuple(args.q0)} rad, {wall:.1f} s wall"
     )
     skipped = sum(v[2] for v in verified)
@@ -315,20 +412,54 @@ def main(argv: list[str] | None = None) -> int:
         f"  block counting checked against a per-instruction hook on {len(verified)} ticks "
         f"(the hook missed {skipped}: condition-failed IT and FPU instructions)"
     )
-    print(f"  {'state':<12}{'ticks':>7}{'min':>8}{'mean':>8}{'max':>8}   max us @168 MHz, 1.0..1.5 cyc/insn")
+    print(f"  instructions per tick, closed loop over the emulated drives and arm; % of 1 ms at {mhz:g} MHz "
+          f"for {CPI[0]:g}..{CPI[1]:g} cycles/instruction")
+    print(f"  {'state':<12}{'ticks':>7}{'min':>8}{'median':>8}{'max':>8}   {'median %':>14}{'max %':>16}")
     for name in STATE_NAMES:
         v = per_state.get(name)
         if not v:
             continue
-        mx = max(v)
+        md, mx = statistics.median(v), max(v)
         print(
-            f"  {name:<12}{len(v):>7}{min(v):>8}{statistics.fmean(v):>8.0f}{mx:>8}   "
-            f"{mx / HCLK_HZ * 1e6:6.1f} .. {1.5 * mx / HCLK_HZ * 1e6:6.1f}"
+            f"  {name:<12}{len(v):>7}{min(v):>8}{md:>8.0f}{mx:>8}   "
+            f"{pct(md, var.clock_hz, CPI[0]):6.2f}..{pct(md, var.clock_hz, CPI[1]):5.2f}"
+            f"   {pct(mx, var.clock_hz, CPI[0]):6.2f}..{pct(mx, var.clock_hz, CPI[1]):5.2f}"
         )
     print(
         f"  worst tick: {worst[0]} instructions at tick {worst[1]} ({worst[2]}); "
         f"final state {final_state}, fault {fault}"
     )
+    bound = None
+    if step_in_tick:
+        print(f"  TRACKING split: controller step median {statistics.median(step_in_tick):.0f} / max "
+              f"{max(step_in_tick)}, rest of the tick (frames, checks, trajectory) median "
+              f"{statistics.median(overhead):.0f} / max {max(overhead)}")
+    if sweep:
+        ok = [s for s in sweep if s[2] == 0]
+        w = max(sweep)
+        by_case = defaultdict(list)
+        for n, case, _rc in sweep:
+            by_case[case].append(n)
+        print(f"  controller step over {len(sweep)} worst-case inputs ({len(sweep) - len(ok)} singular, rejected): "
+              f"median {statistics.median(n for n, _, _ in sweep):.0f}, max {w[0]} ({w[1]}); per case max: "
+              + ", ".join(f"{c} {max(v)}" for c, v in by_case.items()))
+        if overhead:
+            step_max = max(w[0], max(step_in_tick))
+            bound = max(overhead) + step_max
+            print(f"  worst-case TRACKING tick bound = max rest of tick {max(overhead)} + max step {step_max} "
+                  f"(closed loop or sweep) = {bound} instructions")
+    if per_state.get("TRACKING"):
+        md = statistics.median(per_state["TRACKING"])
+        worst_n = max(bound or 0, max(per_state["TRACKING"]))
+        verdict = ""
+        if var.target_pct is not None:
+            lo, hi = pct(worst_n, var.clock_hz, CPI[0]), pct(worst_n, var.clock_hz, CPI[1])
+            verdict = (f"; target < {var.target_pct:g} %: "
+                       + ("met" if hi < var.target_pct else "met at 1.0 cycle/instruction only" if lo < var.target_pct
+                          else "MISSED"))
+        print(f"  budget: TRACKING median {md:.0f} = {pct(md, var.clock_hz):.2f} %, worst case {worst_n} = "
+              f"{pct(worst_n, var.clock_hz, CPI[0]):.2f}..{pct(worst_n, var.clock_hz, CPI[1]):.2f} % of 1 ms at "
+              f"{mhz:g} MHz{verdict}")
     if err_m:
         last = err_m[len(err_m) // 2 :]
         print(

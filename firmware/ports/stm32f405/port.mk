@@ -13,12 +13,13 @@
 #   stm32-qemu       run STM32_VARIANT in qemu-system-arm -M netduinoplus2 (Ctrl-A X quits)
 #   stm32-test       the STM32 pytest files (SVD, images, SPSC ring, QEMU boot, tick cost)
 #   stm32-bench      instructions per tick in unicorn (bench_tick.py; image: build/stm32-<v>/bench/)
-#   stm32-bench-elf-<v>  just the benchmark image of variant <v>
+#   stm32-bench-all  stm32-bench of float (M4F), fixed (M4, no FPU) and fixed-m3 (Cortex-M3)
+#   stm32-bench-elf-<v>  just the benchmark image of variant <v> (float, fixed, fixed-m3)
 #   stm32-clean      remove build/stm32-*
 # Variables (override on the command line):
 #   BUILD=build            output root (build/stm32-<variant>/)
 #   ARM_CC=arm-none-eabi-gcc  cross compiler (size/objcopy/objdump from the same prefix)
-#   STM32_VARIANT=float    variant for stm32-flash / stm32-qemu / stm32-bench
+#   STM32_VARIANT=float    variant for stm32-flash / stm32-qemu / stm32-bench (stm32-bench also: fixed-m3)
 #   STM32_DEFS=            extra -D options (board_config.h macros, e.g. -DNSM_STM32_CAN_PINS=1)
 #   STM32_OPT=-Os          optimisation level
 #   FLASH_TOOL=openocd     openocd | pyocd | st-flash
@@ -51,6 +52,8 @@ STM32_OBJDUMP := $(STM32_PREFIX)objdump
 STM32_DIR := firmware/ports/stm32f405
 STM32_CORE_DIR := firmware/core
 STM32_VARIANTS := float fixed
+# fixed-m3: the fixed-point core for a Cortex-M3 (no DSP extension, no FPU), benchmark image only
+STM32_BENCH_VARIANTS := $(STM32_VARIANTS) fixed-m3
 STM32_IMAGE := nsmc-stm32f405
 
 STM32_PORT_SRC := $(STM32_DIR)/startup.c $(STM32_DIR)/main.c $(STM32_DIR)/clock.c $(STM32_DIR)/can.c \
@@ -61,28 +64,46 @@ STM32_SRC := $(STM32_PORT_SRC) $(STM32_CORE_SRC)
 STM32_WARN := -std=c11 -Wall -Wextra -Werror -pedantic -Wdouble-promotion -Wconversion -Wshadow
 STM32_CPU_float := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
 STM32_CPU_fixed := -mcpu=cortex-m4 -mthumb -mfloat-abi=soft
+STM32_CPU_fixed-m3 := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft
 STM32_VDEFS_float :=
 STM32_VDEFS_fixed := -DNSM_FIXED=1
+STM32_VDEFS_fixed-m3 := -DNSM_FIXED=1
 STM32_CFLAGS = $(STM32_WARN) $(STM32_OPT) -g3 -ffunction-sections -fdata-sections -fno-common \
                -fstack-usage -fcallgraph-info=su -MMD -MP \
                -I$(STM32_DIR) -I$(STM32_CORE_DIR) $(STM32_DEFS)
 STM32_LDFLAGS = --specs=nano.specs -nostartfiles -T$(STM32_DIR)/stm32f405.ld -Wl,--gc-sections \
                 -Wl,--no-warn-rwx-segments
 
-.PHONY: stm32 stm32-float stm32-fixed stm32-bench-elf-float stm32-bench-elf-fixed stm32-size stm32-stack stm32-flash stm32-qemu stm32-test \
-        stm32-bench stm32-clean size stack flash
+.PHONY: stm32 stm32-float stm32-fixed $(foreach v,$(STM32_BENCH_VARIANTS),stm32-bench-elf-$(v)) stm32-size stm32-stack \
+        stm32-flash stm32-qemu stm32-test stm32-bench stm32-bench-all stm32-clean size stack flash
 
 stm32: $(foreach v,$(STM32_VARIANTS),stm32-$(v)) ## STM32F405: build the float and fixed images (ELF + .bin)
 
-# $(1) = variant
+# $(1) = variant: objects and the benchmark image (every variant, fixed-m3 included)
+define stm32_bench_rules
+$(BUILD)/stm32-$(1)/obj/%.o: %.c $(STM32_DIR)/port.mk
+	@mkdir -p $$(@D)
+	$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_VDEFS_$(1)) $$(STM32_CFLAGS) -c $$< -o $$@
+
+# Benchmark image: bench/bench_main.c + the same core objects as the board image.
+$(BUILD)/stm32-$(1)/bench/nsmc-bench.elf: $(BUILD)/stm32-$(1)/obj/$(STM32_DIR)/bench/bench_main.o \
+    $$(patsubst %.c,$(BUILD)/stm32-$(1)/obj/%.o,$(STM32_CORE_SRC)) $(STM32_DIR)/stm32f405.ld
+	@mkdir -p $$(@D)
+	$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_LDFLAGS) -Wl,-u,bench_tick -Wl,-u,bench_state -Wl,-u,bench_fault \
+	  -Wl,-u,bench_ctrl_copy -Wl,-u,bench_ctrl_step \
+	  $$(filter %.o,$$^) -lm -o $$@
+
+stm32-bench-elf-$(1): $(BUILD)/stm32-$(1)/bench/nsmc-bench.elf
+
+-include $$(patsubst %.c,$(BUILD)/stm32-$(1)/obj/%.d,$(STM32_SRC)) $(BUILD)/stm32-$(1)/obj/$(STM32_DIR)/bench/bench_main.d
+endef
+$(foreach v,$(STM32_BENCH_VARIANTS),$(eval $(call stm32_bench_rules,$(v))))
+
+# $(1) = variant: the board image (float, fixed)
 define stm32_variant_rules
 STM32_OUT_$(1) := $(BUILD)/stm32-$(1)
 STM32_OBJ_$(1) := $$(patsubst %.c,$(BUILD)/stm32-$(1)/obj/%.o,$(STM32_SRC))
 STM32_ELF_$(1) := $(BUILD)/stm32-$(1)/$(STM32_IMAGE).elf
-
-$(BUILD)/stm32-$(1)/obj/%.o: %.c $(STM32_DIR)/port.mk
-	@mkdir -p $$(@D)
-	$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_VDEFS_$(1)) $$(STM32_CFLAGS) -c $$< -o $$@
 
 $$(STM32_ELF_$(1)): $$(STM32_OBJ_$(1)) $(STM32_DIR)/stm32f405.ld
 	$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_LDFLAGS) -Wl,-Map=$(BUILD)/stm32-$(1)/$(STM32_IMAGE).map \
@@ -92,17 +113,6 @@ $(BUILD)/stm32-$(1)/$(STM32_IMAGE).bin: $$(STM32_ELF_$(1))
 	$(STM32_OBJCOPY) -O binary $$< $$@
 
 stm32-$(1): $(BUILD)/stm32-$(1)/$(STM32_IMAGE).bin
-
-# Benchmark image: bench/bench_main.c + the same core objects as the board image.
-$(BUILD)/stm32-$(1)/bench/nsmc-bench.elf: $(BUILD)/stm32-$(1)/obj/$(STM32_DIR)/bench/bench_main.o \
-    $$(patsubst %.c,$(BUILD)/stm32-$(1)/obj/%.o,$(STM32_CORE_SRC)) $(STM32_DIR)/stm32f405.ld
-	@mkdir -p $$(@D)
-	$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_LDFLAGS) -Wl,-u,bench_tick -Wl,-u,bench_state -Wl,-u,bench_fault \
-	  $$(filter %.o,$$^) -lm -o $$@
-
-stm32-bench-elf-$(1): $(BUILD)/stm32-$(1)/bench/nsmc-bench.elf
-
--include $$(STM32_OBJ_$(1):.o=.d) $(BUILD)/stm32-$(1)/obj/$(STM32_DIR)/bench/bench_main.d
 endef
 $(foreach v,$(STM32_VARIANTS),$(eval $(call stm32_variant_rules,$(v))))
 
@@ -139,9 +149,13 @@ stm32-test: stm32 ## STM32F405: pytest of the register header (SVD), the images,
 	$(PY) -m pytest -q tests/python/test_stm32_svd.py tests/python/test_stm32_build.py tests/python/test_stm32_qemu.py \
 	  tests/python/test_stm32_spsc.py tests/python/test_stm32_bench.py
 
-stm32-bench: stm32-bench-elf-$(STM32_VARIANT) ## STM32F405: instructions per control tick in unicorn (STM32_VARIANT)
+stm32-bench: stm32-bench-elf-$(STM32_VARIANT) ## STM32F405: instructions per control tick in unicorn (STM32_VARIANT=float|fixed|fixed-m3)
 	$(PY) $(STM32_DIR)/bench_tick.py --variant $(STM32_VARIANT) \
 	  --elf $(BUILD)/stm32-$(STM32_VARIANT)/bench/nsmc-bench.elf
+
+stm32-bench-all: $(foreach v,$(STM32_BENCH_VARIANTS),stm32-bench-elf-$(v)) ## STM32F405: the tick-cost table of all three builds (float M4F, fixed M4, fixed Cortex-M3)
+	@set -e; for v in $(STM32_BENCH_VARIANTS); do \
+	  $(PY) $(STM32_DIR)/bench_tick.py --variant $$v --elf $(BUILD)/stm32-$$v/bench/nsmc-bench.elf; echo; done
 
 stm32-clean: ## STM32F405: remove build/stm32-*
 	rm -rf $(BUILD)/stm32-*

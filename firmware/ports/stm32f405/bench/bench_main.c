@@ -62,6 +62,30 @@ void nsm_hal_watchdog_refresh(void) { bench_refreshes = bench_refreshes + 1u; }
 /** One control tick (the harness counts the instructions of this call). */
 void bench_tick(void) { nsm_app_tick(&bench_app); }
 
+/* ---- the controller step alone, on a copy of the app's controller (the app is untouched) */
+nsm_meas bench_meas;         /**< measurement of bench_ctrl_step (written by the harness or bench_ctrl_copy) */
+nsm_traj_sample bench_ref;   /**< reference of bench_ctrl_step */
+nsm_ctrl_out bench_out;      /**< its output */
+volatile int bench_step_rc;  /**< its return code */
+static nsm_ctrl s_ctrl;
+
+/** Copy the app's controller; with from_app != 0 also its last measurement and reference. */
+void bench_ctrl_copy(int from_app)
+{
+    s_ctrl = bench_app.ctrl;
+    if (from_app) {
+        for (uint8_t i = 0; i < 2u; i++) {
+            const nsm_app_drive *d = nsm_app_get_drive(&bench_app, (uint8_t)(i + 1u));
+            bench_meas.q_rad.v[i] = d->enc.pos_rad;
+            bench_meas.qd_rad_s.v[i] = d->enc.vel_rad_s;
+        }
+        bench_ref = *nsm_app_last_reference(&bench_app);
+    }
+}
+
+/** One nsm_ctrl_step of the copy at dt = 1 ms (the harness counts this call alone). */
+void bench_ctrl_step(void) { bench_step_rc = nsm_ctrl_step(&s_ctrl, &bench_meas, &bench_ref, 1000u, &bench_out); }
+
 /** Current state (DBC Ctrl_State value) and fault. */
 int bench_state(void) { return (int)nsm_app_get_state(&bench_app); }
 int bench_fault(void) { return (int)nsm_app_get_fault(&bench_app); }
