@@ -129,7 +129,11 @@ int nsm_app_init(nsm_app *app, const nsm_app_config *cfg)
         app->drive[i].hb_age_ticks = AGE_MAX;
         app->drive[i].enc_age_ticks = AGE_MAX;
     }
-    if (ok) nsm_traj_start(&cfg->path, &app->path_start_m); /* once: not in the tick that enters APPROACH */
+    if (ok) {
+        /* once, not in the tick that enters APPROACH */
+        nsm_traj_start(&cfg->path, &app->path_start_m);
+        nsm_ctrl_prepare_dt(&app->ctrl, cfg->tick_us);
+    }
     app->r2_min = nsm_mul(cfg->r_min_m, cfg->r_min_m);
     app->r2_max = nsm_mul(cfg->r_max_m, cfg->r_max_m);
     /* Status on tick 0, 10, ...; telemetry on the odd ticks, so the two never share a tick. */
@@ -361,7 +365,7 @@ static void enter_approach(nsm_app *app)
     app->target_m.v[1] = nsm_add(app->path_start_m.v[1], app->cfg.start_offset_m.v[1]);
     nsm_traj_move(&app->seg, &x0, &app->target_m, app->cfg.approach_us);
     nsm_ctrl_reset(&app->ctrl);
-    app->ticks_since_step = 1u;
+    app->ticks_since_step = 0u; /* the next tick's step is one tick after this */
     start_segment(app, app->approach_ticks);
     set_state(app, NSM_APP_APPROACH);
 }
@@ -542,8 +546,11 @@ static void enabling_tick(nsm_app *app)
         && d1->hb.axis_state == NSM_AXIS_STATE_CLOSED_LOOP_CONTROL
         && d2->hb.axis_state == NSM_AXIS_STATE_CLOSED_LOOP_CONTROL && d1->enc_age_ticks == 0u
         && d2->enc_age_ticks == 0u && d1->enc_fresh && d2->enc_fresh) {
+        /* Plan the approach in this tick and control from the next one (the
+         * drives hold zero torque for one more tick): planning and the first
+         * controller step never share a tick's budget. */
         enter_approach(app);
-        controlled_tick(app);
+        send_zero_torque(app);
         return;
     }
     if (app->state_ticks >= app->cfg.enable_timeout_ticks) {

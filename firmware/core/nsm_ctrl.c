@@ -137,6 +137,14 @@ int nsm_ctrl_init(nsm_ctrl *c, const nsm_ctrl_config *cfg)
     return NSM_OK;
 }
 
+void nsm_ctrl_prepare_dt(nsm_ctrl *c, uint32_t dt_us)
+{
+    /* a 64-bit division and an exponential: not in every tick on a Cortex-M3 */
+    c->dt_us = dt_us;
+    c->dt_s = nsm_acc_from_us(dt_us);
+    c->sd_decay = nsm_exp_neg(nsm_neg(nsm_mul(c->cfg.kappa, nsm_acc_to_real(c->dt_s))));
+}
+
 static nsm_acc acc_clamp(nsm_acc a, nsm_real lim)
 {
     nsm_acc hi = nsm_acc_from_real(lim);
@@ -216,13 +224,7 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
     nsm_wvec2 xw, dxw, adxw, xrw; /* X, Delta X, alpha Delta X, Xr_dot in the accumulator format */
     nsm_acc dt;
 
-    /* dt-dependent constants, recomputed only when dt changes (a 64-bit
-     * division and an exponential: not every tick on a Cortex-M3) */
-    if (dt_us != c->dt_us) {
-        c->dt_us = dt_us;
-        c->dt_s = nsm_acc_from_us(dt_us);
-        c->sd_decay = nsm_exp_neg(nsm_neg(nsm_mul(cfg->kappa, nsm_acc_to_real(c->dt_s))));
-    }
+    if (dt_us != c->dt_us) nsm_ctrl_prepare_dt(c, dt_us);
     dt = c->dt_s;
     zero_out(o);
     /* Cartesian state from the nominal kinematics: X = f(q), Xdot = J(q) qdot */

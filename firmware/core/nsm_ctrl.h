@@ -116,6 +116,9 @@ int nsm_ctrl_init(nsm_ctrl *c, const nsm_ctrl_config *cfg);
 void nsm_ctrl_reset(nsm_ctrl *c);
 /** Restart the sliding reference (sigma = 0, S_d re-captured at the next step) but keep learned weights. */
 void nsm_ctrl_restart(nsm_ctrl *c);
+/** Compute the dt-dependent constants (dt in s, exp(-kappa dt)) for dt_us; nsm_ctrl_step does it
+ *  itself when dt changes, so calling this ahead (at start-up) only moves the cost out of a tick. */
+void nsm_ctrl_prepare_dt(nsm_ctrl *c, uint32_t dt_us);
 /** One control step over dt_us (> 0): measurement m and reference r in, torques and internals out.
  *  Returns NSM_OK, or NSM_ERR_SINGULAR (torque zero, flags has NSM_CTRL_SINGULAR). */
 int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint32_t dt_us, nsm_ctrl_out *out);

@@ -5,10 +5,15 @@
 void nsm_kin_trig(const nsm_wvec2 *q_rad, nsm_trig *t)
 {
     nsm_acc q12 = nsm_acc_add(q_rad->v[0], q_rad->v[1]);
-    nsm_acc c2w;
     nsm_sincos_acc(q_rad->v[0], &t->s1w, &t->c1w);
     nsm_sincos_acc(q12, &t->s12w, &t->c12w);
+#if defined(NSM_FIXED) && NSM_FIXED
+    nsm_acc c2w; /* its own polynomial: 1/sin q2 needs sin q2 to 2^-32 near the guard */
     nsm_sincos_acc(q_rad->v[1], &t->s2w, &c2w);
+#else
+    /* sin q2 = sin(q12 - q1) = s12 c1 - c12 s1: two products, not a third sincos */
+    t->s2w = t->s12w * t->c1w - t->c12w * t->s1w;
+#endif
     t->s1 = nsm_acc_to_real(t->s1w);
     t->c1 = nsm_acc_to_real(t->c1w);
     t->s12 = nsm_acc_to_real(t->s12w);

@@ -253,7 +253,7 @@ double nsm_acc_to_double(nsm_acc a);
 nsm_real nsm_sin(nsm_real x_rad);
 /** cos(x), x in rad (any value). Fixed: |error| <= 4e-5 (measured 8.2e-6). */
 nsm_real nsm_cos(nsm_real x_rad);
-/** tanh(x), x dimensionless. Fixed: |error| <= 1e-4 (measured 7.7e-6). */
+/** tanh(x), x dimensionless. Fixed: |error| <= 1e-4 (measured 7.7e-6); float: <= 4e-7 (rational approximation). */
 nsm_real nsm_tanh(nsm_real x);
 /** exp(x) for x <= 0 (decays); x > 0 is treated as 0 (returns 1). Fixed: |error| <= 4e-5 (measured 7.7e-6). */
 nsm_real nsm_exp_neg(nsm_real x);

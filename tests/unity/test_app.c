@@ -406,11 +406,11 @@ static void test_app_runs_approach_hold_tracking_with_one_step_per_tick(void)
 {
     run_until(NSM_APP_APPROACH, 40);
     uint32_t steps0 = nsm_app_get_counters(&app)->ctrl_steps;
-    TEST_ASSERT_EQUAL_UINT32(1, steps0); /* the entry tick already steps */
-    torque_sent(1);
-    torque_sent(2);
-    /* 20 approach ticks including the entry tick, then 10 hold ticks */
-    TEST_ASSERT_EQUAL_UINT(19, run_until(NSM_APP_HOLD, 40));
+    /* the entry tick plans the approach and holds zero torque; control starts with the next tick */
+    TEST_ASSERT_EQUAL_UINT32(0, steps0);
+    assert_zero_torque_both();
+    /* 20 controlled approach ticks, then 10 hold ticks */
+    TEST_ASSERT_EQUAL_UINT(20, run_until(NSM_APP_HOLD, 40));
     TEST_ASSERT_EQUAL_UINT(10, run_until(NSM_APP_TRACKING, 40));
     for (unsigned i = 0; i < 100; i++) {
         sim_tick();
@@ -419,7 +419,7 @@ static void test_app_runs_approach_hold_tracking_with_one_step_per_tick(void)
     }
     TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
     const nsm_app_counters *c = nsm_app_get_counters(&app);
-    TEST_ASSERT_EQUAL_UINT32(steps0 + 19 + 10 + 100, c->ctrl_steps);
+    TEST_ASSERT_EQUAL_UINT32(steps0 + 20 + 10 + 100, c->ctrl_steps);
     TEST_ASSERT_EQUAL_UINT32(0, c->torque_holds + c->torque_zeroed + c->rx_malformed + c->rx_unknown);
     /* the sent torque is the controller's output */
     TEST_ASSERT_EQUAL_DOUBLE(tu_d(nsm_app_last_output(&app)->tau_Nm.v[0]), drv[0].tau_Nm);

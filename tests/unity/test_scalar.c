@@ -26,7 +26,7 @@
 #define FIXED 0
 /* Float build: a few ulp of single precision around 1 (libm sinf etc.). */
 #define TOL_SIN 2.5e-7
-#define TOL_TANH 3e-7
+#define TOL_TANH 4e-7 /* the rational approximation of nsm_scalar.c (documented bound) */
 #define TOL_EXP 2e-7
 #define TOL_WRAP 5e-7
 #endif

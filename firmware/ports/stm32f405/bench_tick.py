@@ -137,6 +137,24 @@ class Target:
             off += 4 if (hw >> 11) in (0b11101, 0b11110, 0b11111) else 2
         return out
 
+    def _it_covers(self, addr: int) -> bool:
+        """True if an IT instruction just before ``addr`` covers it (a block may start inside an IT block)."""
+        for back in (2, 4, 6, 8):
+            off = addr - back - 0x08000000
+            if off < 0:
+                break
+            hw = self.flash[off] | (self.flash[off + 1] << 8)
+            if (hw & 0xFF00) != 0xBF00 or (hw & 0xF) == 0:
+                continue
+            mask = hw & 0xF
+            a = addr - back + 2
+            for _ in range(4 - ((mask & -mask).bit_length() - 1)):
+                if a == addr:
+                    return True
+                h = self.flash[a - 0x08000000] | (self.flash[a - 0x08000000 + 1] << 8)
+                a += 4 if (h >> 11) in (0b11101, 0b11110, 0b11111) else 2
+        return False
+
     def _on_block(self, uc: object, addr: int, size: int, _ud: object) -> None:
         if self.counting:
             key = (addr, size)
@@ -193,7 +211,7 @@ class Target:
         skipped = 0
         for a in set(blocks) | set(hooked):
             d = blocks.get(a, 0) - hooked.get(a, 0)
-            if d < 0 or (d > 0 and a not in self.it_covered and a not in self.coproc):
+            if d < 0 or (d > 0 and a not in self.it_covered and a not in self.coproc and not self._it_covers(a)):
                 raise RuntimeError(
                     f"instruction counts differ at {a:#x}: blocks {blocks.get(a, 0)}, "
                     f"per-instruction {hooked.get(a, 0)}"
