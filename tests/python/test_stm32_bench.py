@@ -20,8 +20,10 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 BUILD = Path(os.environ.get("BUILD", REPO / "build"))
 BENCH = REPO / "firmware" / "ports" / "stm32f405" / "bench_tick.py"
-#: Worst tick allowed, instructions (about 10 % of the 1 ms tick at 168 MHz and 1.5 cycles/instruction).
-MAX_INSNS = {"float": 12_000, "fixed": 20_000}
+#: Worst tick allowed, instructions: the issue's targets at 1 cycle/instruction (float: 2 % of 1 ms at
+#: 168 MHz; fixed point on the Cortex-M3: 10 % at 72 MHz); the M4 fixed build has no target of its own.
+#: Instruction counts are deterministic: a regression past the target fails here, whatever the machine.
+MAX_INSNS = {"float": 3_360, "fixed": 7_200, "fixed-m3": 7_200}
 
 pytestmark = pytest.mark.skipif(
     shutil.which("arm-none-eabi-gcc") is None or importlib.util.find_spec("unicorn") is None,
@@ -29,7 +31,7 @@ pytestmark = pytest.mark.skipif(
 )
 
 
-@pytest.mark.parametrize("variant", ["float", "fixed"])
+@pytest.mark.parametrize("variant", ["float", "fixed", "fixed-m3"])
 def test_tick_cost_reaches_tracking_within_budget(variant: str) -> None:
     subprocess.run(
         [
@@ -67,3 +69,7 @@ def test_tick_cost_reaches_tracking_within_budget(variant: str) -> None:
     assert re.search(r"^\s+TRACKING\s+\d+", res.stdout, re.MULTILINE)
     worst = int(re.search(r"worst tick: (\d+) instructions", res.stdout).group(1))
     assert 500 < worst < MAX_INSNS[variant]
+    # the worst-case input sweep of the controller step and the bound built from it
+    bound = int(re.search(r"worst-case TRACKING tick bound = .* = (\d+) instructions", res.stdout).group(1))
+    assert worst // 2 < bound < MAX_INSNS[variant]
+    assert re.search(r"controller step over \d+ worst-case inputs", res.stdout)

@@ -468,14 +468,14 @@ def main(argv: list[str] | None = None) -> int:
                   f"(closed loop or sweep) = {bound} instructions")
     if per_state.get("TRACKING"):
         md = statistics.median(per_state["TRACKING"])
-        worst_n = max(bound or 0, max(per_state["TRACKING"]))
+        worst_n = max(bound or 0, worst[0])  # the bound, or a worse tick of any state
         verdict = ""
         if var.target_pct is not None:
             lo, hi = pct(worst_n, var.clock_hz, CPI[0]), pct(worst_n, var.clock_hz, CPI[1])
             verdict = (f"; target < {var.target_pct:g} %: "
                        + ("met" if hi < var.target_pct else "met at 1.0 cycle/instruction only" if lo < var.target_pct
                           else "MISSED"))
-        print(f"  budget: TRACKING median {md:.0f} = {pct(md, var.clock_hz):.2f} %, worst case {worst_n} = "
+        print(f"  budget: TRACKING median {md:.0f} = {pct(md, var.clock_hz):.2f} %, worst case (any state) {worst_n} = "
               f"{pct(worst_n, var.clock_hz, CPI[0]):.2f}..{pct(worst_n, var.clock_hz, CPI[1]):.2f} % of 1 ms at "
               f"{mhz:g} MHz{verdict}")
     if err_m:
