@@ -220,7 +220,7 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
     const nsm_ctrl_config *cfg = &c->cfg;
     nsm_trig tr;
     nsm_mat2 j, jh_inv;
-    nsm_vec2 xd, tmp;
+    nsm_vec2 xd;
     nsm_wvec2 xw, dxw, adxw, xrw; /* X, Delta X, alpha Delta X, Xr_dot in the accumulator format */
     nsm_acc dt;
 
@@ -249,6 +249,7 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
 
     if (cfg->law == NSM_LAW_JT_PD) {
         nsm_mat2 jh;
+        nsm_vec2 tmp;
         nsm_kin_jacobian(&cfg->geom_est, &tr, &jh);
         for (int i = 0; i < 2; i++) {
             tmp.v[i] = nsm_neg(nsm_add(nsm_mul(cfg->kp_jt[i], o->dx_m.v[i]), nsm_mul(cfg->kv_jt[i], o->dxd_m_s.v[i])));

@@ -68,7 +68,7 @@ static inline nsm_real nsm_sat64(int64_t v)
      * low word is not INT32_MIN: two 32-bit compares instead of two 64-bit ones. */
     int32_t hi = (int32_t)(v >> 32);
     int32_t lo = (int32_t)(uint32_t)v; /* modulo 2^32 (gcc, clang): only used when in range */
-    if (hi == (lo >> 31) && lo != INT32_MIN) return lo;
+    if (hi == (lo < 0 ? -1 : 0) && lo != INT32_MIN) return lo;
     return hi < 0 ? NSM_REAL_MIN : NSM_REAL_MAX;
 }
 /** a + b, saturating. */
@@ -83,8 +83,8 @@ static inline nsm_real nsm_mul(nsm_real a, nsm_real b)
     int64_t p = (int64_t)a * (int64_t)b + (INT64_C(1) << (NSM_Q - 1)); /* |p| <= 2^62 + 2^15: one SMLAL */
     int32_t hi = (int32_t)(p >> 32);
     uint32_t r = ((uint32_t)hi << 16) | ((uint32_t)p >> 16); /* p >> 16, modulo 2^32 */
-    /* p >> 16 fits int32 iff the top 17 bits of p are equal; INT32_MIN is outside the symmetric range */
-    if ((hi >> 15) != (hi >> 31) || r == 0x80000000u) return hi < 0 ? NSM_REAL_MIN : NSM_REAL_MAX;
+    /* p >> 16 fits int32 iff -2^15 <= hi < 2^15 (the top 17 bits of p are equal); INT32_MIN is outside the symmetric range */
+    if ((uint32_t)hi + 32768u >= 65536u || r == 0x80000000u) return hi < 0 ? NSM_REAL_MIN : NSM_REAL_MAX;
     return (nsm_real)r;
 }
 /**
