@@ -14,6 +14,22 @@ if str(REPO_ROOT) not in sys.path:
     sys.path.insert(0, str(REPO_ROOT))
 
 
+@pytest.fixture(scope="session")
+def nsm_linux() -> Path:
+    """The float host build of the firmware's Linux port (`make ports-linux-float` if it is missing).
+
+    A build that fails is a failure, not a skip: the host compiler is always there.
+    """
+    from hil.standin import build, executable
+
+    exe = executable("float")
+    if not exe.exists():
+        ok, out = build("float")
+        if not ok:
+            pytest.fail(f"{exe} missing and `make ports-linux-float` failed: {out[-500:]}")
+    return exe
+
+
 @pytest.fixture
 def can_bus_pair() -> Iterator[tuple[object, object]]:
     """Two python-can ``virtual`` buses on a fresh channel: ``(device_bus, host_bus)``.

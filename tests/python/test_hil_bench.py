@@ -25,7 +25,7 @@ import can
 import pytest
 
 from hil import bench_bringup as B
-from hil.standin import StandIn, build, executable
+from hil.standin import StandIn
 from host import trace as T
 from sim import protocol as P
 
@@ -37,16 +37,6 @@ TOLERANT = ["--overruns-tolerated", "1000000"]
 RELAXED = {"feedback_timeout_ticks": 50, "heartbeat_timeout_ticks": 500}
 EMU = ["--emulate-drives", "--set", "drive.watchdog_ms=100", "--check-s", "0.5"]
 COMMAND_IDS = {0x022, 0x042, 0x027, 0x047, 0x038, 0x058, 0x02B, 0x04B, 0x02E, 0x04E}
-
-
-@pytest.fixture(scope="session")
-def nsm_linux() -> Path:
-    exe = executable("float")
-    if not exe.exists():
-        ok, out = build("float")
-        if not ok:
-            pytest.skip(f"{exe} missing and `make ports-linux-float` failed: {out[-500:]}")
-    return exe
 
 
 def frames(path: Path) -> list[can.Message]:

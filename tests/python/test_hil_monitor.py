@@ -8,22 +8,10 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
-
-from hil.standin import StandIn, build, executable
+from hil.standin import StandIn
 from host import trace as T
 
 REPO = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="session")
-def nsm_linux() -> Path:
-    exe = executable("float")
-    if not exe.exists():
-        ok, out = build("float")
-        if not ok:
-            pytest.skip(f"{exe} missing and `make ports-linux-float` failed: {out[-500:]}")
-    return exe
 
 
 def test_monitor_records_and_stops_cleanly_on_ctrl_c(nsm_linux: Path, tmp_path: Path) -> None:

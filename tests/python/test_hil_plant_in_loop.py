@@ -18,7 +18,7 @@ import can
 import pytest
 
 from hil import plant_in_loop as PIL
-from hil.standin import StandIn, build, executable
+from hil.standin import StandIn
 from host import trace as T
 
 REPO = Path(__file__).resolve().parents[2]
@@ -30,16 +30,6 @@ RELAXED = {"feedback_timeout_ticks": 50, "heartbeat_timeout_ticks": 500}
 # a short, well-conditioned run: exact Jacobian, 0.5 s approach, 0.2 s hold
 SETS = ["--set", "jacobian.uncertainty_pct=0", "--set", "path.approach_s=0.5", "--set", "path.hold_s=0.2",
         "--set", "drive.watchdog_ms=100"]
-
-
-@pytest.fixture(scope="session")
-def nsm_linux() -> Path:
-    exe = executable("float")
-    if not exe.exists():
-        ok, out = build("float")
-        if not ok:
-            pytest.skip(f"{exe} missing and `make ports-linux-float` failed: {out[-500:]}")
-    return exe
 
 
 def script(args: list[str], timeout: float = 90.0) -> subprocess.CompletedProcess[str]:

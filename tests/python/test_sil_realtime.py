@@ -9,7 +9,6 @@ transport, the board enables the drives and reaches TRACKING, the arm follows th
 
 from __future__ import annotations
 
-import subprocess
 import os
 from pathlib import Path
 
@@ -18,19 +17,7 @@ import pytest
 from host import realtime as RT
 from host import scenario as S
 
-REPO = Path(__file__).resolve().parents[2]
 ATTEMPTS = 3
-
-
-@pytest.fixture(scope="module")
-def exe() -> Path:
-    p = REPO / "build" / "linux-float" / "nsm_linux"
-    if not p.exists():
-        r = subprocess.run(
-            ["make", "-s", "ports-linux"], cwd=REPO, capture_output=True, text=True, check=False
-        )
-        assert r.returncode == 0, f"make ports-linux failed:\n{r.stdout}\n{r.stderr}"
-    return p
 
 
 def run_with_retries(transport: str, out: Path) -> RT.RealtimeReport:
@@ -58,7 +45,7 @@ def run_with_retries(transport: str, out: Path) -> RT.RealtimeReport:
     return rep
 
 
-def test_realtime_over_slcan_pty_reaches_tracking_with_bounded_error(exe: Path, tmp_path: Path) -> None:
+def test_realtime_over_slcan_pty_reaches_tracking_with_bounded_error(nsm_linux: Path, tmp_path: Path) -> None:
     rep = run_with_retries("slcan-pty", tmp_path)
     assert rep.passed, RT.format_report(rep)
     m = rep.metrics
@@ -71,7 +58,7 @@ def test_realtime_over_slcan_pty_reaches_tracking_with_bounded_error(exe: Path, 
     assert (rep.out_dir / "nsm_linux-stats.json").exists()
 
 
-def test_realtime_over_vcan(exe: Path, tmp_path: Path) -> None:
+def test_realtime_over_vcan(nsm_linux: Path, tmp_path: Path) -> None:
     ok, why = RT.vcan_available()
     if not ok:
         if os.environ.get("NSM_REQUIRE_VCAN"):  # `make test-vcan` (the GitHub Actions vcan job)
