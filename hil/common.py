@@ -15,11 +15,8 @@
       max_speed_m_s = 1.0
 
   The command line wins over the file.
-- :class:`TapBus`: the one python-can bus object of the script, seen by the
-  emulated drives (``sim.drive.DrivePair`` polls it) and by the script's
-  supervisor: every frame received and every frame sent passes its hooks;
-  frames the script itself sends are also handed to the emulated drives (as
-  on a real bus, where the drives would see them).
+- :class:`host.bus.TapBus` (re-exported here): the one python-can bus object
+  of the script, seen by the emulated drives and by the script's supervisor.
 - :class:`FrameLog`: a candump ``.log`` (``--log-frames``) of everything the
   script received (``R``) and sent (``T``, its own commands and the emulated
   drives' frames), wall-clock timestamps.
@@ -30,14 +27,9 @@
 from __future__ import annotations
 
 import argparse
-import collections
-import contextlib
-import gc
-import os
 import sys
 import time
 import tomllib
-from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -47,7 +39,9 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 if str(REPO_ROOT) not in sys.path:  # the scripts run as `python hil/xxx.py` too
     sys.path.insert(0, str(REPO_ROOT))
 
+from host.bus import Hook, TapBus  # noqa: F401  (the scripts use C.TapBus)
 from host.monitor import BusOpenError, open_bus
+from host.realtime import realtime_process  # noqa: F401  (the scripts use C.realtime_process)
 from host.trace import TRACE_CHANNEL
 from sim import protocol as P
 
@@ -155,76 +149,6 @@ class FrameLog:
             self._w = None
 
 
-Hook = Callable[[can.Message, bool], None]
-
-
-class TapBus:
-    """The script's view of the bus: ``recv``/``send`` like a python-can bus, with hooks.
-
-    ``hooks`` are called as ``hook(msg, sent)`` for every frame received from
-    the bus (``sent=False``) and every frame sent through :meth:`send`
-    (``sent=True``). :meth:`send_command` sends a frame of the script itself:
-    it goes to the bus and, as on a real bus, also reaches the emulated drives
-    polling this object (they never see their own frames).
-    """
-
-    def __init__(self, bus: can.BusABC, hooks: list[Hook] | None = None, loopback: bool = False) -> None:
-        self.bus = bus
-        #: hand the script's own commands to the local (emulated) drives too
-        self.loopback = loopback
-        self.hooks: list[Hook] = list(hooks or [])
-        self._local: collections.deque[can.Message] = collections.deque()
-        self._serial = getattr(bus, "serialPortOrig", None)  # python-can slcan's pyserial port
-        self.rx_frames = 0
-        self.tx_frames = 0
-        self.tx_errors = 0
-
-    def _call(self, msg: can.Message, sent: bool) -> None:
-        for h in self.hooks:
-            h(msg, sent)
-
-    def recv(self, timeout: float | None = None) -> can.Message | None:
-        if self._local:
-            return self._local.popleft()
-        msg = self.bus.recv(timeout)
-        if msg is None and self._serial is not None:
-            # python-can's slcan returns None for an adapter's transmit acknowledgement ("z\r"); a poll
-            # loop "until None" would stop early and let frames pile up: read past them.
-            for _ in range(64):
-                if not self._serial.in_waiting:
-                    break
-                msg = self.bus.recv(0.0)
-                if msg is not None:
-                    break
-        if msg is not None:
-            if not msg.timestamp:
-                msg.timestamp = time.time()
-            self.rx_frames += 1
-            self._call(msg, False)
-        return msg
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        if not msg.timestamp:
-            msg.timestamp = time.time()
-        self.bus.send(msg, timeout)
-        self.tx_frames += 1
-        self._call(msg, True)
-
-    def send_command(self, msg: can.Message) -> None:
-        """Send one of the script's own frames (also delivered to the emulated drives)."""
-        msg.timestamp = time.time()
-        try:
-            self.send(msg, timeout=0.05)
-        except can.CanError:
-            self.tx_errors += 1
-            raise
-        if self.loopback:
-            self._local.append(msg)
-
-    def shutdown(self) -> None:
-        self.bus.shutdown()
-
-
 def command_frame(axis: int, name: str, **signals: float) -> can.Message:
     """A command frame for drive ``axis`` (1 or 2), encoded from the DBC."""
     return P.axis_frame(axis, name, **signals)
@@ -241,30 +165,6 @@ def frame_text(msg: can.Message) -> str:
 
 
 # --------------------------------------------------------------------------- board parameters
-
-
-@contextlib.contextmanager
-def realtime_process(prio: int = 40) -> Iterator[bool]:
-    """SCHED_FIFO ``prio`` (if allowed) and no cyclic GC pauses inside the block; yields whether FIFO was granted."""
-    got = False
-    old: tuple[int, Any] | None = None
-    if prio > 0 and hasattr(os, "sched_setscheduler"):
-        try:
-            old = (os.sched_getscheduler(0), os.sched_getparam(0))
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-            got = True
-        except OSError:
-            old = None
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield got
-    finally:
-        if was:
-            gc.enable()
-        if old is not None:
-            with contextlib.suppress(OSError):
-                os.sched_setscheduler(0, old[0], old[1])
 
 
 def board_config(params: list[tuple[str, float]]) -> str:

@@ -22,7 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import select
-import signal
 import subprocess
 import sys
 import tempfile
@@ -31,6 +30,10 @@ from pathlib import Path
 from typing import Any, Self
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
+if str(REPO_ROOT) not in sys.path:  # also runs as `python hil/standin.py`
+    sys.path.insert(0, str(REPO_ROOT))
+
+from host.realtime import stop_process
 
 
 class StandInError(RuntimeError):
@@ -97,15 +100,7 @@ class StandIn:
         """SIGINT (the firmware estops and exits), wait, read the stats JSON."""
         p = self.proc
         if p is not None:
-            if p.poll() is None:
-                p.send_signal(signal.SIGINT)
-            try:
-                _, err = p.communicate(timeout=timeout_s)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                _, err = p.communicate(timeout=5)
-            self.stderr = err or ""
-            self.returncode = p.returncode
+            self.returncode, self.stderr = stop_process(p, timeout_s)
             self.proc = None
         if self.stats_path.exists():
             try:

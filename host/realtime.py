@@ -34,7 +34,7 @@ import signal
 import socket
 import subprocess
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -43,6 +43,7 @@ import can
 import numpy as np
 
 from host import metrics as M
+from host.bus import TapBus
 from host.lockstep import OUT_ROOT, REPO_ROOT, arm_params, drive_configs, elbow_sign, start_pose
 from host.scenario import Scenario
 from host.sil_lib import FAULTS, STATE_TRACKING, STATES
@@ -85,48 +86,22 @@ def executable(variant: str, exe: str | None = None) -> Path:
     return p
 
 
-class TapBus:
-    """Wraps a python-can bus for the drives: records every frame they read or send (the trace)."""
+class TraceTap:
+    """The hook that records the plant side of the bus into the trace (board frames with plant time)."""
 
-    def __init__(self, bus: can.BusABC, writer: TraceWriter, clock: Any) -> None:
-        self.bus = bus
+    def __init__(self, writer: TraceWriter, clock: Callable[[], float]) -> None:
         self.writer = writer
         self.clock = clock  # () -> simulated time of the plant [s]
         self.board_frames: list[tuple[float, can.Message]] = []
-        #: the pyserial port under python-can's slcan bus (None for other interfaces)
-        self.serial = getattr(bus, "serialPortOrig", None)
 
-    def recv(self, timeout: float | None = None) -> can.Message | None:
-        m = self.bus.recv(timeout)
-        if m is None and self.serial is not None:
-            # python-can's slcan returns None for the adapter's transmit acknowledgements ("z\r"), so
-            # a poll loop "until None" would stop early and let frames pile up: read past them.
-            for _ in range(64):
-                if not self.serial.in_waiting:
-                    break
-                m = self.bus.recv(0.0)
-                if m is not None:
-                    break
-        if m is not None:
-            t_sim = self.clock()
-            self.board_frames.append((t_sim, m))
-            m.channel = TRACE_CHANNEL
-            self.writer._buf.append(m)
-        return m
-
-    def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        self.bus.send(msg, timeout)
-        c = can.Message(
-            timestamp=msg.timestamp,
-            arbitration_id=msg.arbitration_id,
-            is_extended_id=False,
-            dlc=msg.dlc,
-            data=msg.data,
-            is_rx=False,
-            channel=TRACE_CHANNEL,
-            is_remote_frame=msg.is_remote_frame,
-        )
-        self.writer._buf.append(c)
+    def __call__(self, msg: can.Message, sent: bool) -> None:
+        if sent:  # a drive's frame: a copy, marked as transmitted
+            msg = can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id, is_extended_id=False,
+                              dlc=msg.dlc, data=msg.data, is_rx=False, is_remote_frame=msg.is_remote_frame)
+        else:
+            self.board_frames.append((self.clock(), msg))
+        msg.channel = TRACE_CHANNEL
+        self.writer.add(msg)
 
 
 @dataclass
@@ -172,7 +147,8 @@ def _start(cmd: list[str], key: str, timeout_s: float = 5.0) -> tuple[subprocess
     raise RealtimeError(f"{cmd[0]} did not announce {key}... (exit {proc.returncode}): {err.strip()}")
 
 
-def _stop(proc: subprocess.Popen[str], timeout_s: float = 5.0) -> tuple[int | None, str]:
+def stop_process(proc: subprocess.Popen[str], timeout_s: float = 5.0) -> tuple[int | None, str]:
+    """SIGINT (nsm_linux estops and exits), wait ``timeout_s``, else kill; returns ``(exit code, stderr)``."""
     if proc.poll() is None:
         proc.send_signal(signal.SIGINT)
     try:
@@ -180,38 +156,31 @@ def _stop(proc: subprocess.Popen[str], timeout_s: float = 5.0) -> tuple[int | No
     except subprocess.TimeoutExpired:
         proc.kill()
         _, err = proc.communicate(timeout=5)
-    return proc.returncode, err
+    return proc.returncode, err or ""
 
 
 @contextlib.contextmanager
-def _realtime_priority(prio: int) -> Iterator[bool]:
-    """SCHED_FIFO ``prio`` for this process inside the block (yields whether it was granted)."""
-    if prio <= 0 or not hasattr(os, "sched_setscheduler"):
-        yield False
-        return
-    try:
-        old_policy = os.sched_getscheduler(0)
-        old_param = os.sched_getparam(0)
-        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-    except (OSError, PermissionError):
-        yield False
-        return
-    try:
-        yield True
-    finally:
-        os.sched_setscheduler(0, old_policy, old_param)
-
-
-@contextlib.contextmanager
-def _no_gc() -> Iterator[None]:
-    """No cyclic garbage collection pauses inside the block (the plant allocates little that cycles)."""
+def realtime_process(prio: int = 40) -> Iterator[bool]:
+    """SCHED_FIFO ``prio`` (if allowed) and no cyclic GC pauses inside the block; yields whether FIFO was granted."""
+    got = False
+    old: tuple[int, Any] | None = None
+    if prio > 0 and hasattr(os, "sched_setscheduler"):
+        try:
+            old = (os.sched_getscheduler(0), os.sched_getparam(0))
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
+            got = True
+        except OSError:
+            old = None
     was = gc.isenabled()
     gc.disable()
     try:
-        yield
+        yield got
     finally:
         if was:
             gc.enable()
+        if old is not None:
+            with contextlib.suppress(OSError):
+                os.sched_setscheduler(0, old[0], old[1])
 
 
 def fit_tracking_start(
@@ -297,7 +266,8 @@ def run_realtime(
             bus = can.Bus(interface="socketcan", channel="vcan0", receive_own_messages=False)
         params = arm_params(scn)
         plant_box: list[Plant] = []
-        tap = TapBus(bus, writer, lambda: plant_box[0].t_s)
+        rec = TraceTap(writer, lambda: plant_box[0].t_s)
+        tap = TapBus(bus, [rec])
         plant = Plant(tap, params, q0_rad=start_pose(scn, params), drive_configs=drive_configs(scn))  # type: ignore[arg-type]
         plant_box.append(plant)
         rows: list[tuple[float, float, float, float, float, float, float]] = []
@@ -310,10 +280,10 @@ def run_realtime(
 
         q1, q2, w1, w2 = plant.arm.state()
         rows.append((0.0, q1, q2, w1, w2, tau[0], tau[1]))
-        with _realtime_priority(rt_prio) as got_prio, _no_gc():
+        with realtime_process(rt_prio) as got_prio:
             pstats = plant_run_realtime(plant, duration_s, on_tick=on_tick)
     finally:
-        code, err = _stop(proc)
+        code, err = stop_process(proc)
         if bus is not None:
             try:
                 bus.shutdown()
@@ -321,7 +291,7 @@ def run_realtime(
                 pass  # the pty vanished with the executable
         writer.close()
     stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
-    m = _metrics(scn, rows, tap.board_frames, duration_s)
+    m = _metrics(scn, rows, rec.board_frames, duration_s)
     m["plant_sched_fifo"] = got_prio
     m["plant_late_ticks"] = pstats.late_ticks
     m["plant_resyncs"] = pstats.resyncs
