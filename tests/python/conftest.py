@@ -30,6 +30,20 @@ def nsm_linux() -> Path:
     return exe
 
 
+@pytest.fixture(scope="session")
+def sil_libraries() -> None:
+    """The SIL libraries of both builds (`make ports-sil` if one is missing; a failed build fails)."""
+    import subprocess
+
+    from host.sil_lib import library_path
+
+    if all(library_path(v).exists() for v in ("float", "fixed")):
+        return
+    r = subprocess.run(["make", "-s", "ports-sil"], cwd=REPO_ROOT, capture_output=True, text=True, check=False)
+    if r.returncode != 0:
+        pytest.fail(f"make ports-sil failed:\n{r.stdout}\n{r.stderr}")
+
+
 @pytest.fixture
 def can_bus_pair() -> Iterator[tuple[object, object]]:
     """Two python-can ``virtual`` buses on a fresh channel: ``(device_bus, host_bus)``.

@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import math
 import struct
-import subprocess
-from collections.abc import Iterator
 from functools import cache
 from pathlib import Path
 from types import SimpleNamespace
@@ -19,7 +17,6 @@ import pytest
 from host import faults as F
 from host import lockstep as L
 from host import scenario as S
-from host.sil_lib import library_path
 from sim import protocol as P
 from sim.drive import DrivePair
 
@@ -278,12 +275,7 @@ def test_scenario_toml_faults_tables(tmp_path: Path) -> None:
 # ------------------------------------------------------------------ through the SIL
 
 
-@pytest.fixture(scope="module", autouse=True)
-def libraries() -> Iterator[None]:
-    if not all(library_path(v).exists() for v in ("float", "fixed")):
-        r = subprocess.run(["make", "-s", "ports-sil"], cwd=REPO, capture_output=True, text=True, check=False)
-        assert r.returncode == 0, f"make ports-sil failed:\n{r.stdout}\n{r.stderr}"
-    yield
+pytestmark = pytest.mark.usefixtures("sil_libraries")
 
 
 @cache

@@ -17,26 +17,14 @@ representative ones (host.faults.FIXED_CASES).
 
 from __future__ import annotations
 
-import subprocess
-from collections.abc import Iterator
 from functools import cache
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from host import faults as F
-from host.sil_lib import library_path
 
-REPO = Path(__file__).resolve().parents[2]
-
-
-@pytest.fixture(scope="module", autouse=True)
-def libraries() -> Iterator[None]:
-    if not all(library_path(v).exists() for v in ("float", "fixed")):
-        r = subprocess.run(["make", "-s", "ports-sil"], cwd=REPO, capture_output=True, text=True, check=False)
-        assert r.returncode == 0, f"make ports-sil failed:\n{r.stdout}\n{r.stderr}"
-    yield
+pytestmark = pytest.mark.usefixtures("sil_libraries")
 
 
 @cache

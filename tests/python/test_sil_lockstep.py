@@ -9,7 +9,6 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
-from collections.abc import Iterator
 from functools import cache
 from pathlib import Path
 
@@ -20,23 +19,13 @@ import pytest
 from host import lockstep as L
 from host import metrics as M
 from host import scenario as S
-from host.sil_lib import STATE_TRACKING, SilLib, library_path
+from host.sil_lib import STATE_TRACKING, SilLib
 from host.trace import read_trace
 
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _ensure_libraries() -> None:
-    if all(library_path(v).exists() for v in ("float", "fixed")):
-        return
-    r = subprocess.run(["make", "-s", "ports-sil"], cwd=REPO, capture_output=True, text=True, check=False)
-    assert r.returncode == 0, f"make ports-sil failed:\n{r.stdout}\n{r.stderr}"
-
-
-@pytest.fixture(scope="module", autouse=True)
-def libraries() -> Iterator[None]:
-    _ensure_libraries()
-    yield
+pytestmark = pytest.mark.usefixtures("sil_libraries")
 
 
 @cache

@@ -19,15 +19,10 @@ from host import plot_trace as PT
 from host import trace as T
 
 REPO = Path(__file__).resolve().parents[2]
-LIB = REPO / "build" / "sil-float" / "libnsm_sil.so"
 
 
 @pytest.fixture(scope="module")
-def sil_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    if not LIB.exists():
-        pytest.skip(f"SIL library {LIB} not built (make ports-host)")
-    if not (REPO / "host" / "sil.py").exists():
-        pytest.skip("host/sil.py not there yet")
+def sil_run(tmp_path_factory: pytest.TempPathFactory, sil_libraries: None) -> Path:
     out = tmp_path_factory.mktemp("sil")
     cmd = [sys.executable, "-m", "host.sil", "run", "tuned-90-minus", "--set", "jacobian.uncertainty_pct=0",
            "--set", "run.duration_s=3.5", "--out", str(out), "--no-plots"]
