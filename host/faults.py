@@ -1101,7 +1101,7 @@ CASES: tuple[Case, ...] = (
         "NONE",
         rule="error-passive shorter than error_passive_ticks (100): tolerated; TEC reported in Board_Status",
     ),
-    # --- not detected by design (no sequence counter, no plausibility check): degradation only
+    # --- not detectable (no sequence counter; the samples stay within the plausibility bound): degradation only
     Case(
         "delay-1tick-sustained",
         (_f("delay", duration_s=1.0, ticks=1),),

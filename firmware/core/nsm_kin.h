@@ -39,7 +39,8 @@ void nsm_kin_trig(const nsm_wvec2 *q_rad, nsm_trig *t);
 void nsm_kin_fk(const nsm_geom *g, const nsm_trig *t, nsm_wvec2 *x_m);
 /** Jacobian dX/dq (m/rad). */
 void nsm_kin_jacobian(const nsm_geom *g, const nsm_trig *t, nsm_mat2 *j);
-/** Time derivative of the Jacobian for joint velocities qd (rad/s), in m/(rad*s). */
+/** Time derivative of the Jacobian for joint velocities qd (rad/s), in m/(rad*s) (the matrix form;
+ *  the controller uses nsm_kin_jacobian_dot_mul). */
 void nsm_kin_jacobian_dot(const nsm_geom *g, const nsm_trig *t, const nsm_vec2 *qd_rad_s, nsm_mat2 *jd);
 /** Jdot(q, qd) * v (m/s^2 for v in rad/s) without forming Jdot: the controller's
  *  d/dt(J^-1) Xr_dot = -J^-1 (Jdot qr_dot) in two products instead of a 2x2 chain. */
@@ -57,7 +58,7 @@ void nsm_mat2_mul(const nsm_mat2 *a, const nsm_mat2 *b, nsm_mat2 *c);
  *  J^-1 = [[c12/l1, s12/l1], [-(c1/l2 + c12/l1), -(s1/l2 + s12/l1)]] / sin q2, formed in the
  *  accumulator format. Returns NSM_ERR_SINGULAR (jinv untouched) if |sin q2| < sin_q2_min. */
 int nsm_kin_jacobian_inv(const nsm_real inv_l[2], const nsm_trig *t, nsm_real sin_q2_min, nsm_mat2 *jinv);
-/** d/dt(J^-1) = -J^-1 * Jdot * J^-1. */
+/** d/dt(J^-1) = -J^-1 * Jdot * J^-1 (the matrix form, a test reference for the controller's vector form). */
 void nsm_kin_inv_dot(const nsm_mat2 *jinv, const nsm_mat2 *jdot, nsm_mat2 *jinv_dot);
 
 #endif /* NSM_KIN_H */

@@ -55,6 +55,8 @@ def test_tick_cost_reaches_tracking_within_budget(variant: str) -> None:
             variant,
             "--ticks",
             "3000",
+            "--profile",
+            "10",
             "--elf",
             str(BUILD / f"stm32-{variant}" / "bench" / "nsmc-bench.elf"),
         ],
@@ -73,3 +75,7 @@ def test_tick_cost_reaches_tracking_within_budget(variant: str) -> None:
     bound = int(re.search(r"worst-case TRACKING tick bound = .* = (\d+) instructions", res.stdout).group(1))
     assert worst // 2 < bound < MAX_INSNS[variant]
     assert re.search(r"controller step over \d+ worst-case inputs", res.stdout)
+    # the per-function profile adds up to a TRACKING tick and names the controller step
+    prof = re.search(r"profile of 10 TRACKING ticks.*: (\d+) in all", res.stdout)
+    assert prof and 500 < int(prof.group(1)) <= worst
+    assert re.search(r"^\s+\d+\s+[\d.]+ %\s+nsm_ctrl_step$", res.stdout, re.MULTILINE)

@@ -37,6 +37,7 @@ cycles per instruction, at 168 MHz (STM32F405) or 72 MHz (Cortex-M3).
 from __future__ import annotations
 
 import argparse
+import bisect
 import dataclasses
 import statistics
 import struct
@@ -69,10 +70,11 @@ class Target:
         self.R = {"LR": UC_ARM_REG_LR, "PC": UC_ARM_REG_PC, "R0": UC_ARM_REG_R0, "SP": UC_ARM_REG_SP}
         with open(elf_path, "rb") as fh:
             elf = ELFFile(fh)
-            self.sym = {
-                s.name: (s["st_value"], s["st_size"])
-                for s in elf.get_section_by_name(".symtab").iter_symbols()
-            }
+            symbols = list(elf.get_section_by_name(".symtab").iter_symbols())
+            self.sym = {s.name: (s["st_value"], s["st_size"]) for s in symbols}
+            #: (start, end, name) of every function, for --profile
+            self.funcs = sorted((s["st_value"] & ~1, (s["st_value"] & ~1) + s["st_size"], s.name)
+                                for s in symbols if s["st_info"]["type"] == "STT_FUNC" and s["st_size"])
             segs = [
                 (seg["p_paddr"], seg.data())
                 for seg in elf.iter_segments()
@@ -219,6 +221,11 @@ class Target:
             skipped += d
         return n, sum(hooked.values()), skipped
 
+    def function_of(self, addr: int) -> str:
+        """Name of the function holding ``addr`` (inlined code counts for its caller)."""
+        i = bisect.bisect_right(self.funcs, (addr, float("inf"), "")) - 1
+        return self.funcs[i][2] if i >= 0 and addr < self.funcs[i][1] else "?"
+
     def put_rx(self, frames: list[tuple[int, bytes]]) -> None:
         cap = self.sym["bench_rx"][1] // FRAME.size
         frames = frames[:cap]
@@ -340,9 +347,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--verify", type=int, default=3, help="ticks checked with a per-instruction hook")
     ap.add_argument("--sweep", type=int, default=2000, help="worst-case input samples for the controller step")
+    ap.add_argument("--profile", type=int, default=0, metavar="N",
+                    help="also print where the instructions of N TRACKING ticks go, per function (inlined code "
+                    "counts for its caller)")
     args = ap.parse_args(argv)
-    if args.ticks < 1 or args.sweep < 0 or args.verify < 0:
-        ap.error("--ticks must be >= 1, --sweep and --verify >= 0")
+    if args.ticks < 1 or args.sweep < 0 or args.verify < 0 or args.profile < 0:
+        ap.error("--ticks must be >= 1, --sweep, --verify and --profile >= 0")
 
     import can
 
@@ -370,6 +380,8 @@ def main(argv: list[str] | None = None) -> int:
     tx: list[tuple[int, bytes]] = []
     wall0 = time.perf_counter()
     worst = (0, 0, "")
+    profile: dict[str, int] = defaultdict(int)
+    profiled = 0
     try:
         for k in range(args.ticks):
             for fid, data in tx:
@@ -384,6 +396,13 @@ def main(argv: list[str] | None = None) -> int:
             if k < args.verify:
                 n, hooked, skipped = t.verify_call("bench_tick")
                 verified.append((n, hooked, skipped))
+            elif state == "TRACKING" and profiled < args.profile:
+                t.per_addr = {}
+                _, n = t.call("bench_tick")
+                for a, c in t.per_addr.items():
+                    profile[t.function_of(a)] += c
+                t.per_addr = None
+                profiled += 1
             else:
                 _, n = t.call("bench_tick")
             per_state[state].append(n)
@@ -478,6 +497,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  budget: TRACKING median {md:.0f} = {pct(md, var.clock_hz):.2f} %, worst case (any state) {worst_n} = "
               f"{pct(worst_n, var.clock_hz, CPI[0]):.2f}..{pct(worst_n, var.clock_hz, CPI[1]):.2f} % of 1 ms at "
               f"{mhz:g} MHz{verdict}")
+    if profiled:
+        total = sum(profile.values())
+        print(f"  profile of {profiled} TRACKING ticks, instructions per tick by function (inlined code counts "
+              f"for its caller): {total / profiled:.0f} in all")
+        for name, c in sorted(profile.items(), key=lambda kv: -kv[1])[:15]:
+            print(f"    {c / profiled:7.0f}  {100 * c / total:5.1f} %  {name}")
     if err_m:
         last = err_m[len(err_m) // 2 :]
         print(

@@ -21,7 +21,8 @@
 #   ARM_CC=arm-none-eabi-gcc  cross compiler (size/objcopy/objdump from the same prefix)
 #   STM32_VARIANT=float    variant for stm32-flash / stm32-qemu / stm32-bench (stm32-bench also: fixed-m3)
 #   STM32_DEFS=            extra -D options (board_config.h macros, e.g. -DNSM_STM32_CAN_PINS=1)
-#   STM32_OPT=-Os          optimisation level
+#   STM32_OPT=-O2          optimisation level
+#   BENCH_ARGS=            extra bench_tick.py options for stm32-bench (e.g. --profile 100)
 #   FLASH_TOOL=openocd     openocd | pyocd | st-flash
 #   OPENOCD_CFG=-f interface/stlink.cfg -f target/stm32f4x.cfg
 #   PYOCD_TARGET=stm32f405rgtx (needs `pyocd pack install stm32f405rg` once)
@@ -150,7 +151,7 @@ stm32-test: stm32 ## STM32F405: pytest of the register header (SVD), the images,
 	  tests/python/test_stm32_spsc.py tests/python/test_stm32_bench.py
 
 stm32-bench: stm32-bench-elf-$(STM32_VARIANT) ## STM32F405: instructions per control tick in unicorn (STM32_VARIANT=float|fixed|fixed-m3)
-	$(PY) $(STM32_DIR)/bench_tick.py --variant $(STM32_VARIANT) \
+	$(PY) $(STM32_DIR)/bench_tick.py --variant $(STM32_VARIANT) $(BENCH_ARGS) \
 	  --elf $(BUILD)/stm32-$(STM32_VARIANT)/bench/nsmc-bench.elf
 
 stm32-bench-all: $(foreach v,$(STM32_BENCH_VARIANTS),stm32-bench-elf-$(v)) ## STM32F405: the tick-cost table of all three builds (float M4F, fixed M4, fixed Cortex-M3)
