@@ -79,3 +79,14 @@ def test_tick_cost_reaches_tracking_within_budget(variant: str) -> None:
     prof = re.search(r"profile of 10 TRACKING ticks.*: (\d+) in all", res.stdout)
     assert prof and 500 < int(prof.group(1)) <= worst
     assert re.search(r"^\s+\d+\s+[\d.]+ %\s+nsm_ctrl_step$", res.stdout, re.MULTILINE)
+
+
+def test_bench_reports_a_missing_or_broken_elf(tmp_path: Path) -> None:
+    res = subprocess.run([sys.executable, str(BENCH), "--elf", str(tmp_path / "none.elf")], cwd=REPO,
+                         capture_output=True, text=True, check=False)
+    assert res.returncode == 2 and "no such file" in res.stderr and "make stm32-bench-elf-float" in res.stderr
+    bad = tmp_path / "bad.elf"
+    bad.write_text("not an ELF")
+    res = subprocess.run([sys.executable, str(BENCH), "--elf", str(bad)], cwd=REPO, capture_output=True,
+                         text=True, check=False)
+    assert res.returncode == 2 and "bad.elf" in res.stderr and "Traceback" not in res.stderr

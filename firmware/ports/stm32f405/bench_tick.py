@@ -365,8 +365,23 @@ def main(argv: list[str] | None = None) -> int:
     telemetry = protocol.load_db().get_message_by_name("Board_Telemetry")
     err_m: list[float] = []
 
-    elf = args.elf or build_bench(args.variant, args.build)
-    t = Target(elf, var.cpu)
+    if args.elf is not None and not args.elf.is_file():
+        ap.error(f"--elf {args.elf}: no such file (build it with `make stm32-bench-elf-{args.variant}`)")
+    try:
+        elf = args.elf or build_bench(args.variant, args.build)
+    except subprocess.CalledProcessError as e:
+        print(f"bench_tick.py: building the {args.variant} benchmark image failed (exit {e.returncode})",
+              file=sys.stderr)
+        return 2
+    from elftools.common.exceptions import ELFError
+
+    try:
+        t = Target(elf, var.cpu)
+    except (RuntimeError, OSError, ELFError) as e:
+        print(f"bench_tick.py: {elf}: {e}", file=sys.stderr)
+        return 2
+    print(f"bench_tick.py: {args.variant}: {args.ticks} closed-loop ticks, then {args.sweep} worst-case inputs "
+          "(about 2 ms of wall time per tick) ...", file=sys.stderr, flush=True)
     channel = f"bench-{uuid.uuid4().hex}"
     board_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
     plant_bus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False)
