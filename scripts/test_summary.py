@@ -17,7 +17,7 @@ from pathlib import Path
 def main(results: Path) -> int:
     passed = failed = skipped = 0
     for f in sorted(results.glob("unity-*.txt")):
-        m = re.search(r"^(\d+) Tests (\d+) Failures (\d+) Ignored", f.read_text(errors="replace"), re.M)
+        m = re.search(r"^(\d+) Tests (\d+) Failures (\d+) Ignored", f.read_text(errors="replace"), re.MULTILINE)
         if not m:
             print(f"summary: {f.name}: no Unity summary (crashed?)")
             failed += 1

@@ -58,7 +58,7 @@ TIDY_STM32_fixed := -mfloat-abi=soft -DNSM_FIXED=1
 # The Linux port's command-line front end prints diagnostics with unchecked fprintf (cert-err33-c).
 TIDY_LINUX_CHECKS := --checks=-cert-err33-c
 
-.PHONY: fuzz fuzz-long fuzz-build fuzz-replay fuzz-repro test-sanitize cppcheck clang-tidy analyse coverage quality quality-clean
+.PHONY: fuzz fuzz-long fuzz-build fuzz-replay fuzz-repro test-sanitize cppcheck clang-tidy lint-python analyse coverage quality quality-clean
 
 # ---------------------------------------------------------------- fuzzing (libFuzzer, clang)
 # The binaries are rebuilt when the flags change (e.g. FUZZ_EXTRA_CFLAGS=-DFUZZ_APP_ALLOW_KNOWN=1).
@@ -140,8 +140,12 @@ clang-tidy: ## clang-tidy (.clang-tidy checks, warnings are errors) of firmware/
 	if [ $$rc -eq 0 ]; then echo "clang-tidy: no finding ($(words $(CORE_SRC) $(HOST_PORT_SRC) $(STM32_ANALYSIS_SRC)) files x 2 variants)"; \
 	else echo "clang-tidy: findings above"; fi; exit $$rc
 
-analyse: ## cppcheck and clang-tidy
-	@rc=0; $(MAKE) --no-print-directory cppcheck || rc=1; $(MAKE) --no-print-directory clang-tidy || rc=1; exit $$rc
+lint-python: $(STAMP_SETUP) ## ruff over the Python tree (rules in pyproject.toml)
+	@$(PY) -m ruff check --no-fix . && echo "ruff: no finding" || { echo "ruff: findings above"; exit 1; }
+
+analyse: ## cppcheck, clang-tidy and ruff
+	@rc=0; $(MAKE) --no-print-directory cppcheck || rc=1; $(MAKE) --no-print-directory clang-tidy || rc=1; \
+	$(MAKE) --no-print-directory lint-python || rc=1; exit $$rc
 
 # ---------------------------------------------------------------- coverage (gcc --coverage, gcovr)
 # One report per variant: gcovr 5.2 (Debian 12) cannot merge the two builds (functions

@@ -73,7 +73,7 @@ def main() -> int:
         bus.shutdown()
     except can.CanOperationError:
         unplugged = True
-    out, err = proc.communicate(timeout=5)
+    _, err = proc.communicate(timeout=5)
     rc = proc.returncode
 
     status = [m for m in frames if m.arbitration_id == STATUS_ID]

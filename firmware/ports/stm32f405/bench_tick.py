@@ -62,8 +62,7 @@ class Target:
 
     def __init__(self, elf_path: Path, cpu: str = "CORTEX_M4") -> None:
         from elftools.elf.elffile import ELFFile
-        from unicorn import UC_ARCH_ARM, UC_HOOK_BLOCK, UC_MODE_MCLASS, UC_MODE_THUMB, Uc, UcError
-        from unicorn import arm_const
+        from unicorn import UC_ARCH_ARM, UC_HOOK_BLOCK, UC_MODE_MCLASS, UC_MODE_THUMB, Uc, UcError, arm_const
         from unicorn.arm_const import UC_ARM_REG_LR, UC_ARM_REG_PC, UC_ARM_REG_R0, UC_ARM_REG_SP
 
         self.UcError = UcError
@@ -321,8 +320,8 @@ def sweep_inputs(n: int, seed: int = 5) -> list[tuple[str, tuple[float, float], 
 def pack_inputs(fixed: bool, q: tuple[float, float], qd: tuple[float, float], ref: list[float]) -> tuple[bytes, bytes]:
     """nsm_meas and nsm_traj_sample as the target lays them out."""
     if fixed:
-        q32 = lambda v: int(round(v * 2**32))
-        q16 = lambda v: int(round(v * 2**16))
+        q32 = lambda v: round(v * 2**32)
+        q16 = lambda v: round(v * 2**16)
         meas = struct.pack("<qqii", q32(q[0]), q32(q[1]), q16(qd[0]), q16(qd[1]))
         sample = struct.pack("<qqiiii", q32(ref[0]), q32(ref[1]), *(q16(v) for v in ref[2:]))
     else:
