@@ -194,6 +194,20 @@ static unsigned saturate(const nsm_ctrl_config *cfg, nsm_vec2 *tau)
     return f;
 }
 
+/* Jacobian-transpose PD: tau = Jh^T F, F = -(Kp dX + Kv dXdot) (a baseline) */
+static void jt_pd(const nsm_ctrl_config *cfg, const nsm_trig *tr, nsm_ctrl_out *o)
+{
+    nsm_mat2 jh;
+    nsm_vec2 f;
+    nsm_kin_jacobian(&cfg->geom_est, tr, &jh);
+    for (int i = 0; i < 2; i++) {
+        f.v[i] = nsm_neg(nsm_add(nsm_mul(cfg->kp_jt[i], o->dx_m.v[i]), nsm_mul(cfg->kv_jt[i], o->dxd_m_s.v[i])));
+    }
+    o->tau_Nm.v[0] = nsm_add(nsm_mul(jh.m[0][0], f.v[0]), nsm_mul(jh.m[1][0], f.v[1]));
+    o->tau_Nm.v[1] = nsm_add(nsm_mul(jh.m[0][1], f.v[0]), nsm_mul(jh.m[1][1], f.v[1]));
+    o->flags = saturate(cfg, &o->tau_Nm);
+}
+
 /* Theorem 1: 2-link regressor Y(q, qd, qr_dot, qr_ddot), 2 x 5, parameters
  * [I1+m1 lc1^2+I2+m2(l1^2+lc2^2), m2 l1 lc2, I2+m2 lc2^2, (m1 lc1+m2 l1) g, m2 lc2 g]. */
 static void regressor(const nsm_trig *t, const nsm_meas *m, const nsm_vec2 *v, const nsm_vec2 *a,
@@ -248,16 +262,7 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
     }
 
     if (cfg->law == NSM_LAW_JT_PD) {
-        nsm_mat2 jh;
-        nsm_vec2 tmp;
-        nsm_kin_jacobian(&cfg->geom_est, &tr, &jh);
-        for (int i = 0; i < 2; i++) {
-            tmp.v[i] = nsm_neg(nsm_add(nsm_mul(cfg->kp_jt[i], o->dx_m.v[i]), nsm_mul(cfg->kv_jt[i], o->dxd_m_s.v[i])));
-        }
-        /* tau = Jh^T F */
-        o->tau_Nm.v[0] = nsm_add(nsm_mul(jh.m[0][0], tmp.v[0]), nsm_mul(jh.m[1][0], tmp.v[1]));
-        o->tau_Nm.v[1] = nsm_add(nsm_mul(jh.m[0][1], tmp.v[0]), nsm_mul(jh.m[1][1], tmp.v[1]));
-        o->flags = saturate(cfg, &o->tau_Nm);
+        jt_pd(cfg, &tr, o);
         return NSM_OK;
     }
 

@@ -68,7 +68,7 @@ static inline nsm_real nsm_sat64(int64_t v)
      * low word is not INT32_MIN: two 32-bit compares instead of two 64-bit ones. */
     int32_t hi = (int32_t)(v >> 32);
     int32_t lo = (int32_t)(uint32_t)v; /* modulo 2^32 (gcc, clang): only used when in range */
-    if (hi == (lo < 0 ? -1 : 0) && lo != INT32_MIN) return lo;
+    if (hi == -(int32_t)((uint32_t)lo >> 31) && lo != INT32_MIN) return lo; /* -(sign bit): 0 or -1 */
     return hi < 0 ? NSM_REAL_MIN : NSM_REAL_MAX;
 }
 /** a + b, saturating. */
