@@ -115,7 +115,10 @@ def test_plant_in_loop_reaches_tracking_and_writes_trace_and_metrics(nsm_linux: 
     doc = json.loads((out / "metrics.json").read_text())
     assert doc["mode"] == "hil-plant-in-loop" and doc["scenario"]["name"] == "tuned-90-minus"
     m = doc["metrics"]
-    assert m["tracking_phase"]["source"] == "telemetry"
+    # The tracking start comes from the telemetry when the host's receive timestamps are regular
+    # enough (within 2 ms of the status frames); on a loaded machine it falls back to the status
+    # frames. Both are valid; the telemetry path is pinned on lockstep traces (test_trace_tools).
+    assert m["tracking_phase"]["source"] in ("telemetry", "status")
     assert {c["name"] for c in doc["checks"]} >= {"reached_tracking", "no_fault"}  # the SIL's checks
     assert doc["realtime"]["ticks"] == 3000
     assert 0.3 < m["bus_load"] < 0.6
