@@ -38,8 +38,7 @@ ARM_M3  := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft -DNSM_FIXED=1
 STAMP_SETUP := $(BUILD)/.setup-done
 
 .SECONDARY:
-.PHONY: help setup venv unity test test-unity test-python test-vcan core-host cross check-portable \
-        tune bench-native clean lint
+.PHONY: help setup venv unity test test-unity test-python test-vcan cross check-portable tune bench-native clean
 
 help: ## List the documented targets
 	@echo "nsmc-arm make targets:"
@@ -81,13 +80,20 @@ endef
 $(foreach v,$(VARIANTS),$(eval $(call unity_rules,$(v))))
 
 UNITY_BINS := $(foreach v,$(VARIANTS),$(patsubst tests/unity/%.c,$(BUILD)/host-$(v)/tests/%,$(UNITY_TESTS)))
+.PHONY: unity-bins
+unity-bins: $(UNITY_BINS)
+	@:
 
-test-unity: $(UNITY_BINS) ## Build and run the Unity tests (float and fixed builds)
+# A module that does not compile leaves no result (scripts/test_summary.py counts it as a
+# failure) and does not keep the others from running: every binary that builds is run.
+test-unity: $(UNITY_DIR)/src/unity.c ## Build and run the Unity tests (float and fixed builds)
 	@mkdir -p $(BUILD)/results
 	@rm -f $(BUILD)/results/unity-*.txt
+	@$(MAKE) --no-print-directory -k unity-bins || echo "test-unity: some tests did not build (errors above)"
 	@rc=0; for t in $(UNITY_BINS); do \
 	  v=$$(basename $$(dirname $$(dirname $$t))); n=$$(basename $$t); \
 	  out=$(BUILD)/results/unity-$$v-$$n.txt; \
+	  if ! $(MAKE) --no-print-directory -q $$t 2>/dev/null; then rc=1; echo "FAILED: $$v/$$n did not build (no result)"; continue; fi; \
 	  if ! $$t > $$out 2>&1; then rc=1; echo "FAILED: $$v/$$n"; grep -E ':FAIL' $$out | head -20; fi; \
 	  tail -n 3 $$out | grep -E 'Tests' | sed "s|^|  $$v/$$n: |"; \
 	done; exit $$rc
@@ -101,7 +107,7 @@ test-vcan: $(STAMP_SETUP) ## Run the SocketCAN (vcan0) tests; they fail instead 
 
 CI_FUZZ_SECONDS ?= 60
 test: $(STAMP_SETUP) ## Set up if needed, run every test (Unity, pytest, sanitizers, analysers, coverage, 60 s fuzzing), print one summary line
-	@mkdir -p $(BUILD)/results; rm -f $(BUILD)/results/gates.txt; rc=0; \
+	@rm -rf $(BUILD)/results; mkdir -p $(BUILD)/results; rc=0; \
 	gate() { if $(MAKE) --no-print-directory "$$@"; then echo "PASS $$1" >> $(BUILD)/results/gates.txt; \
 	         else echo "FAIL $$1" >> $(BUILD)/results/gates.txt; rc=1; fi; }; \
 	gate check-portable; gate cross; gate stm32; \
@@ -109,13 +115,13 @@ test: $(STAMP_SETUP) ## Set up if needed, run every test (Unity, pytest, sanitiz
 	$(MAKE) --no-print-directory test-python || rc=1; \
 	gate test-sanitize; gate analyse; gate coverage; \
 	gate fuzz FUZZ_SECONDS=$(CI_FUZZ_SECONDS) FUZZ_JOBS=2; \
-	$(PY) scripts/test_summary.py $(BUILD)/results || rc=1; exit $$rc
+	$(PY) scripts/test_summary.py $(BUILD)/results --unity-tests tests/unity --variants "$(VARIANTS)" || rc=1; exit $$rc
 
 # ---------------------------------------------------------------- tuning benchmark
-tune: $(BUILD)/host-float/tune $(BUILD)/host-fixed/tune ## Print the tuned preset's closed-loop metrics (float, fixed); SEARCH=1 runs the gain search
+tune: $(BUILD)/host-float/tune $(BUILD)/host-fixed/tune $(if $(SEARCH),$(STAMP_SETUP)) ## Print the tuned preset's closed-loop metrics (float, fixed); SEARCH=1 runs the gain search
 	@KS=0.1,0.3,0.6,1,1.4,1.9 $(BUILD)/host-float/tune
 	@KS=0.1,0.3,0.6,1,1.4,1.9 $(BUILD)/host-fixed/tune
-	@if [ -n "$(SEARCH)" ]; then python3 scripts/tune_search.py $(BUILD)/host-float/tune; fi
+	@if [ -n "$(SEARCH)" ]; then $(PY) scripts/tune_search.py $(BUILD)/host-float/tune; fi
 
 bench-native: $(STAMP_SETUP) $(BUILD)/host-float/bench_step $(BUILD)/host-fixed/bench_step ## Host cost of one controller step: C (float, fixed) vs a numpy implementation, as a ratio
 	@$(PY) -m host.bench_native
