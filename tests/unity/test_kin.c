@@ -104,6 +104,134 @@ static void test_kin_inverse_guard_rejects_singular_and_keeps_output(void)
     TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_mat2_inv(&j, tu_r(0.05 * L1 * L2), &ji));
 }
 
+/* The controller's closed-form inverse of the estimated Jacobian (nsm_kin_jacobian_inv, 1/sin q2)
+ * against the exact inverse at the same angles and link lengths: J(q) Jinv(q) = I with J in double,
+ * over multi-turn angles, both elbow branches (sin q2 > 0 and < 0), angles just above the guard
+ * (|sin q2| = 1.01 sin_q2_min) and the 0.1x / 1x / 1.9x estimated arms. */
+static const double SIN_Q2_MIN = 0.05;
+
+static void inv_l_of(const nsm_geom *g, nsm_real inv_l[2])
+{
+    inv_l[0] = nsm_div(NSM_ONE, g->l1_m); /* as nsm_ctrl_init forms them */
+    inv_l[1] = nsm_div(NSM_ONE, g->l2_m);
+}
+
+static void test_kin_closed_form_inverse_times_jacobian_is_identity(void)
+{
+    const double ks[3] = {0.1, 1.0, 1.9};
+    const double PI = 3.14159265358979323846;
+    const double s_near = 1.01 * SIN_Q2_MIN; /* just above the guard */
+    const double q2_base[9] = {asin(s_near), 0.06, 0.2, 0.7, 1.2, PI / 2, 2.0, 2.6, PI - asin(s_near)};
+    const int turns[3] = {-2, 0, 3};
+    double worst_id = 0, worst_rel = 0, worst_id_near = 0, max_entry = 0;
+    int n = 0, n_near = 0;
+    for (int kk = 0; kk < 3; kk++) {
+        nsm_geom g = geom(ks[kk]);
+        nsm_real inv_l[2];
+        inv_l_of(&g, inv_l);
+        const double l1 = tu_d(g.l1_m), l2 = tu_d(g.l2_m); /* the lengths the build holds */
+        for (int a = 0; a < 13; a++) {
+            const double q1_in = -31.4 + a * 5.2333; /* -5 to +5 turns */
+            for (int b = 0; b < 18; b++) {
+                for (int tt = 0; tt < 3; tt++) {
+                    const double q2_in = (b < 9 ? q2_base[b] : -q2_base[b - 9]) + 2.0 * PI * turns[tt];
+                    nsm_wvec2 q = {{nsm_acc_from_double(q1_in), nsm_acc_from_double(q2_in)}};
+                    const double q1 = nsm_acc_to_double(q.v[0]), q2 = nsm_acc_to_double(q.v[1]);
+                    nsm_trig t;
+                    nsm_mat2 ji;
+                    nsm_kin_trig(&q, &t);
+                    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_kin_jacobian_inv(inv_l, &t, tu_r(SIN_Q2_MIN), &ji));
+                    const double s1 = sin(q1), c1 = cos(q1), s12 = sin(q1 + q2), c12 = cos(q1 + q2);
+                    const double j[2][2] = {{-(l1 * s1 + l2 * s12), -l2 * s12}, {l1 * c1 + l2 * c12, l2 * c12}};
+                    const double det = l1 * l2 * sin(q2);
+                    const double je[2][2] = {{l2 * c12 / det, l2 * s12 / det},
+                                             {-(l1 * c1 + l2 * c12) / det, -(l1 * s1 + l2 * s12) / det}};
+                    double scale = 0, err = 0, id = 0;
+                    for (int r = 0; r < 2; r++) {
+                        for (int c = 0; c < 2; c++) {
+                            scale = fmax(scale, fabs(je[r][c]));
+                            err = fmax(err, fabs(tu_d(ji.m[r][c]) - je[r][c]));
+                            double p = j[r][0] * tu_d(ji.m[0][c]) + j[r][1] * tu_d(ji.m[1][c]);
+                            id = fmax(id, fabs(p - (r == c ? 1.0 : 0.0)));
+                        }
+                    }
+                    worst_id = fmax(worst_id, id);
+                    worst_rel = fmax(worst_rel, err / scale);
+                    max_entry = fmax(max_entry, scale);
+                    if (b == 0 || b == 8 || b == 9 || b == 17) {
+                        worst_id_near = fmax(worst_id_near, id);
+                        n_near++;
+                    }
+                    n++;
+                }
+            }
+        }
+    }
+    printf("  closed-form Jh^-1: %d states (%d at |sin q2| = 1.01 x guard), max |J Jinv - I| = %.3g (near the guard "
+           "%.3g), max relative entry error %.3g, largest entry %.3g rad/m\n",
+           n, n_near, worst_id, worst_id_near, worst_rel, max_entry);
+    TU_ASSERT_ABOVE(max_entry, 900.0); /* the grid reaches the guard at 0.1x: entries ~1e3 rad/m */
+    /* measured 3.9e-5 / 3.8e-5 (float), 1.6e-5 / 7.4e-5 (fixed). fixed: sin q2 comes from the Q30
+     * polynomial of the wide sine (fit error 5.6e-7, 1.1e-5 relative at |sin q2| = 0.0505), 1/sin q2
+     * is exact to 0.5 LSB; float: the multi-turn q1 + q2 is rounded to a float (1.9e-6 rad at 31 rad)
+     * before sin(q1 + q2), 3.8e-5 relative to sin q2 at the guard */
+    TU_ASSERT_BELOW(worst_rel, TU_TOL(6e-5, 2.5e-5));
+    TU_ASSERT_BELOW(worst_id, TU_TOL(6e-5, 1.2e-4));
+}
+
+static void test_kin_closed_form_inverse_guard_on_both_elbow_branches(void)
+{
+    const double PI = 3.14159265358979323846;
+    const double ks[2] = {0.1, 1.9};
+    const nsm_real sentinel = tu_r(7.0);
+    for (int kk = 0; kk < 2; kk++) {
+        nsm_geom g = geom(ks[kk]);
+        nsm_real inv_l[2];
+        inv_l_of(&g, inv_l);
+        /* sin q2 = +-0.999 / +-1.001 x guard on both sides of q2 = 0 and of q2 = pi, several turns out */
+        const double s_lo = 0.998 * SIN_Q2_MIN, s_hi = 1.002 * SIN_Q2_MIN;
+        const double q2s[8] = {asin(s_lo), asin(s_hi), PI - asin(s_lo), PI - asin(s_hi),
+                               -asin(s_lo), -asin(s_hi), -PI + asin(s_lo), -PI + asin(s_hi)};
+        for (int i = 0; i < 8; i++) {
+            for (int turn = -3; turn <= 3; turn += 3) {
+                nsm_wvec2 q = {{nsm_acc_from_double(0.4 + turn * 1.7), nsm_acc_from_double(q2s[i] + 2.0 * PI * turn)}};
+                nsm_trig t;
+                nsm_mat2 ji = {{{sentinel, sentinel}, {sentinel, sentinel}}};
+                nsm_kin_trig(&q, &t);
+                int rc = nsm_kin_jacobian_inv(inv_l, &t, tu_r(SIN_Q2_MIN), &ji);
+                char msg[64];
+                (void)snprintf(msg, sizeof msg, "k %.1f q2 %.6f", ks[kk], q2s[i] + 2.0 * PI * turn);
+                if (i % 2 == 0) {
+                    TEST_ASSERT_EQUAL_INT_MESSAGE(NSM_ERR_SINGULAR, rc, msg);
+                    for (int r = 0; r < 2; r++) {
+                        for (int c = 0; c < 2; c++) TEST_ASSERT_EQUAL_INT_MESSAGE(1, ji.m[r][c] == sentinel, msg); /* untouched */
+                    }
+                } else {
+                    TEST_ASSERT_EQUAL_INT_MESSAGE(NSM_OK, rc, msg);
+                    TU_ASSERT_ABOVE(fabs(tu_d(ji.m[1][1])), 1.0); /* it wrote the inverse */
+                }
+            }
+        }
+        /* exactly stretched out and exactly folded: singular whatever the guard */
+        const double q2_sing[3] = {0.0, PI, -4.0 * PI};
+        for (int i = 0; i < 3; i++) {
+            nsm_wvec2 q = {{nsm_acc_from_double(0.3), nsm_acc_from_double(q2_sing[i])}};
+            nsm_trig t;
+            nsm_mat2 ji;
+            nsm_kin_trig(&q, &t);
+            TEST_ASSERT_EQUAL_INT(NSM_ERR_SINGULAR, nsm_kin_jacobian_inv(inv_l, &t, tu_r(1e-4), &ji));
+        }
+        /* the guard is |sin q2| >= sin_q2_min (|det Jh| >= sin_q2_min l1h l2h), not a fixed determinant:
+         * a 0.1x arm at sin q2 = 0.3 (|det| = 5e-4 m^2) is regular */
+        nsm_wvec2 q = {{nsm_acc_from_double(-0.2), nsm_acc_from_double(asin(0.3))}};
+        nsm_trig t;
+        nsm_mat2 ji;
+        nsm_kin_trig(&q, &t);
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_kin_jacobian_inv(inv_l, &t, tu_r(0.25), &ji));
+        TEST_ASSERT_EQUAL_INT(NSM_ERR_SINGULAR, nsm_kin_jacobian_inv(inv_l, &t, tu_r(0.31), &ji));
+    }
+}
+
 static void test_kin_jacobian_dot_matches_finite_differences(void)
 {
     const double h = 1e-5;
@@ -235,6 +363,8 @@ int main(void)
     RUN_TEST(test_kin_jacobian_matches_finite_differences_of_fk);
     RUN_TEST(test_kin_inverse_times_jacobian_is_identity);
     RUN_TEST(test_kin_inverse_guard_rejects_singular_and_keeps_output);
+    RUN_TEST(test_kin_closed_form_inverse_times_jacobian_is_identity);
+    RUN_TEST(test_kin_closed_form_inverse_guard_on_both_elbow_branches);
     RUN_TEST(test_kin_jacobian_dot_matches_finite_differences);
     RUN_TEST(test_kin_jacobian_dot_mul_matches_finite_differences_of_j_times_v);
     RUN_TEST(test_kin_inverse_dot_matches_finite_differences_of_inverse);
