@@ -78,6 +78,8 @@ void nsm_app_default_config(nsm_app_config *cfg)
     cfg->tx_frames_per_tick = 3u;
     cfg->error_passive_ticks = 100u;
     cfg->max_jump_rad = NSM_R(0.002);
+    cfg->qd_max_rad_s = NSM_R(10.0);
+    cfg->max_dqd_rad_s = NSM_R(1.0);
     cfg->q_min_rad[0] = NSM_R(-3.1);
     cfg->q_max_rad[0] = NSM_R(3.1);
     cfg->q_min_rad[1] = NSM_R(-3.0);
@@ -92,10 +94,12 @@ static int config_valid(const nsm_app_config *c)
     if (c->tick_us == 0u || c->approach_us == 0u) return 0;
     if (c->heartbeat_timeout_ticks == 0u || c->feedback_timeout_ticks == 0u || c->enable_timeout_ticks == 0u)
         return 0;
-    if (c->feedback_hold_ticks >= c->feedback_timeout_ticks) return 0;
+    if (c->feedback_hold_ticks >= c->feedback_timeout_ticks || c->feedback_timeout_ticks >= AGE_MAX - 1u) return 0;
     if (c->status_period_ticks == 0u || c->telemetry_period_ticks == 0u) return 0;
     if (c->tx_frames_per_tick < 2u) return 0; /* both torque frames must fit in every tick */
     if (c->error_passive_ticks == 0u || !nsm_is_finite(c->max_jump_rad) || !(c->max_jump_rad > 0)) return 0;
+    if (!nsm_is_finite(c->qd_max_rad_s) || !(c->qd_max_rad_s > 0)) return 0;
+    if (!nsm_is_finite(c->max_dqd_rad_s) || !(c->max_dqd_rad_s > 0)) return 0;
     if (c->path.kind != NSM_TRAJ_HOLD && c->path.kind != NSM_TRAJ_MOVE && c->path.kind != NSM_TRAJ_CIRCLE) return 0;
     if (c->laps > 0u && c->path.duration_us == 0u) return 0;
     if (c->reset_weights_at_tracking != 0 && c->reset_weights_at_tracking != 1) return 0;
@@ -316,14 +320,42 @@ static void drain(nsm_app *app)
                 app->cnt.rx_replayed++;
                 continue;
             }
-            /* Plausibility: the jump since the previous sample against what the
-             * previous velocity allows (a flipped bit, a mixed-up drive). Only
-             * between samples of consecutive ticks: frames carry no timestamp, and
-             * after a gap or within a burst the time between them is unknown. */
-            if (d->enc_seen && d->enc_age_ticks == 1u) {
+            /* Speed: beyond what the arm can reach, the sample is wrong (a flipped
+             * exponent or sign bit the DBC range lets through). */
+            if (nsm_abs(e.vel_rad_s) > app->cfg.qd_max_rad_s) {
+                d->enc_bad = 1u;
+                app->cnt.rx_implausible++;
+                continue;
+            }
+            /* Up to the age at which the missing samples latch FEEDBACK_TIMEOUT (an
+             * older sample accepted then would hide the timeout). */
+            if (d->enc_seen && d->enc_age_ticks <= app->cfg.feedback_timeout_ticks + 1u) {
                 nsm_real dq = nsm_acc_to_real(nsm_acc_sub(e.pos_rad, d->enc.pos_rad));
-                nsm_real pred = nsm_mul(d->enc.vel_rad_s, app->tick_s);
-                if (nsm_abs(nsm_sub(dq, pred)) > app->cfg.max_jump_rad) {
+                nsm_real step = nsm_mul(d->enc.vel_rad_s, app->tick_s); /* expected advance per tick, rad */
+                nsm_real half = nsm_abs(step) / 2;
+                /* Order: a drive sends one sample per tick, so a newer sample is about
+                 * one step (or, after lost frames, a few steps) ahead of the one in use
+                 * along the motion, and an older one (a late duplicate, a delayed frame
+                 * overtaken by the next) at least a step behind. Behind by more than
+                 * half a step: older than the one in use, not used (stale). Only while
+                 * the velocity is about steady (the two samples' velocities within half
+                 * of it): under a hard acceleration the drive's velocity estimate lags
+                 * the motion, and a new sample can fall behind the lagging prediction. */
+                if (nsm_abs(step) > REPLAY_MIN_STEP_RAD
+                    && nsm_abs(nsm_sub(e.vel_rad_s, d->enc.vel_rad_s)) < nsm_abs(d->enc.vel_rad_s) / 2
+                    && (step > 0 ? dq < -half : dq > half)) {
+                    d->enc_replays++;
+                    app->cnt.rx_out_of_order++;
+                    continue;
+                }
+                /* Plausibility, only between samples at most one tick apart (frames
+                 * carry no timestamp; after a gap the time between them is unknown):
+                 * the jump against what the previous velocity allows (a flipped bit, a
+                 * mixed-up drive), and the change of velocity against what the torque
+                 * limits allow. */
+                if (d->enc_age_ticks <= 1u
+                    && (nsm_abs(nsm_sub(dq, step)) > app->cfg.max_jump_rad
+                        || nsm_abs(nsm_sub(e.vel_rad_s, d->enc.vel_rad_s)) > app->cfg.max_dqd_rad_s)) {
                     d->enc_bad = 1u;
                     app->cnt.rx_implausible++;
                     continue;

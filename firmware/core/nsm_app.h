@@ -63,6 +63,11 @@ typedef struct {
     uint32_t error_passive_ticks;    /**< CAN error-passive for longer than this faults (default 100) */
     nsm_real max_jump_rad;           /**< plausibility: |dq - qd dt| between consecutive samples above this is a
                                           BAD_MEASUREMENT (default 0.002 rad; the path needs < 1e-5) */
+    nsm_real qd_max_rad_s;           /**< plausibility: a joint speed above this is a BAD_MEASUREMENT
+                                          (default 10 rad/s; the path needs < 1, the approach < 2) */
+    nsm_real max_dqd_rad_s;          /**< plausibility: |qd - qd_prev| between consecutive samples above this
+                                          is a BAD_MEASUREMENT (default 1 rad/s per tick = 1000 rad/s^2; the
+                                          torque limits can give the Table 1 arm at most ~600 rad/s^2) */
     uint32_t status_period_ticks;    /**< Board_Status period (default 10) */
     uint32_t tx_frames_per_tick;     /**< most frames handed to the HAL per tick (default 3: bxCAN's TX
                                           mailboxes); torque first, then commands, then board frames */
@@ -86,7 +91,8 @@ typedef struct {
     uint8_t enc_fresh;        /**< the sample has not been used by a controller step yet */
     uint8_t enc_bad;          /**< a NaN/Inf/out-of-range or implausible sample arrived this tick */
     uint8_t enc_raw[8];       /**< payload of the latest accepted encoder frame */
-    uint32_t enc_replays;     /**< bit-identical repeats (while moving) since the latest fresh sample */
+    uint32_t enc_replays;     /**< stale samples (bit-identical repeats or out of order, while moving)
+                                   since the latest fresh sample */
 } nsm_app_drive;
 
 /** Counters (free-running, wrapping). */
@@ -98,7 +104,8 @@ typedef struct {
     uint32_t rx_ignored;       /**< protocol id the board does not consume (commands, board frames) */
     uint32_t rx_bad_value;     /**< encoder sample NaN/Inf/out of range */
     uint32_t rx_replayed;      /**< encoder frames bit-identical to the previous one while moving (not used) */
-    uint32_t rx_implausible;   /**< encoder samples whose jump contradicts the previous velocity */
+    uint32_t rx_implausible;   /**< encoder samples whose jump, speed or speed change is implausible */
+    uint32_t rx_out_of_order;  /**< encoder samples behind the latest accepted one along the motion (not used) */
     uint32_t tx_frames;        /**< frames accepted by nsm_hal_can_send */
     uint32_t tx_failed;        /**< frames nsm_hal_can_send refused */
     uint32_t tx_deferred;      /**< frames held back by the per-tick budget (commands: next tick; board frames: skipped) */

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
 import uuid
 from collections.abc import Iterator
@@ -12,6 +14,22 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parents[2]
 if str(REPO_ROOT) not in sys.path:
     sys.path.insert(0, str(REPO_ROOT))
+
+
+def pytest_sessionstart(session: pytest.Session) -> None:
+    """Bring the host builds the tests load (SIL libraries, nsm_linux) up to date with the sources.
+
+    Incremental `make`, a no-op when nothing changed: a test never runs a library older than the
+    firmware it claims to test. Skipped when NSM_SIL_LIB points at another build. A failed build is
+    reported here and fails the tests that need it.
+    """
+    if os.environ.get("NSM_SIL_LIB"):
+        return
+    r = subprocess.run(
+        ["make", "-s", "ports-sil", "ports-linux-float"], cwd=REPO_ROOT, capture_output=True, text=True, check=False
+    )
+    if r.returncode != 0:
+        sys.stderr.write(f"conftest: make ports-sil ports-linux-float failed:\n{r.stdout[-2000:]}{r.stderr[-2000:]}\n")
 
 
 @pytest.fixture(scope="session")
@@ -33,8 +51,6 @@ def nsm_linux() -> Path:
 @pytest.fixture(scope="session")
 def sil_libraries() -> None:
     """The SIL libraries of both builds (`make ports-sil` if one is missing; a failed build fails)."""
-    import subprocess
-
     from host.sil_lib import library_path
 
     if all(library_path(v).exists() for v in ("float", "fixed")):

@@ -351,9 +351,9 @@ def _torques(inj: F.Injector, lo: int, hi: int) -> dict[int, tuple[bytes, ...]]:
 
 @pytest.mark.parametrize("variant", ["float", "fixed"])
 def test_stale_sample_semantics_as_documented(variant: str) -> None:
-    """What the firmware does today (docs/protocol.md): freshness is per tick of arrival. A sample
-    that is 1 ms late and alone in its tick is used as fresh (no hold); so is a late duplicate that
-    arrives after the tick's own sample (the last frame of a drive in a tick wins)."""
+    """Freshness is per tick of arrival (docs/protocol.md): a sample that is 1 ms late and alone in
+    its tick is newer than the one in use, and is used as fresh (no hold). (A late copy of an older
+    sample is dropped: test_late_duplicates_are_not_used, Unity test_app.)"""
     inj = F.Injector([spec("delay", start_s=3.0, duration_s=0.002, ticks=1, target="all.encoder")])
     r = L.run_lockstep(short(), variant, injector=inj)
     assert r.final_fault == "NONE"

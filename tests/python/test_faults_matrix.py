@@ -140,8 +140,9 @@ def test_d_self_clearing_fault_keeps_tracking_within_1mm(name: str, variant: str
 
 @pytest.mark.parametrize(("name", "variant"), DEGRADED)
 def test_undetected_faults_degrade_tracking_but_stay_bounded(name: str, variant: str) -> None:
-    """Sustained delays and in-range corrupted samples are not detectable (no sequence counter, no
-    plausibility check): no fault, the arm keeps TRACKING and the error returns once they stop."""
+    """A stream delayed as a whole is in order and each sample passes the plausibility checks (the
+    protocol has no sequence counter or timestamp): no fault, the arm keeps TRACKING and the error
+    returns once the delay stops."""
     r = run(name, variant)
     o = r.outcome
     assert o.kept_tracking and o.code == "NONE"
@@ -154,6 +155,17 @@ def test_undetected_faults_degrade_tracking_but_stay_bounded(name: str, variant:
     e = M.error_norm_m(M.ee_position(r.result.q_rad[tail], params), r.result.xd_m[tail])
     e0 = M.error_norm_m(M.ee_position(ref.q_rad[tail], params), ref.xd_m[tail])
     assert M.rms(e) < 1.5 * M.rms(e0) + 1e-4
+
+
+@pytest.mark.parametrize("variant", ["float", "fixed"])
+def test_late_duplicates_are_not_used(variant: str) -> None:
+    """A copy of a sample arriving a tick later, after the fresh one, is behind it along the motion and
+    is dropped (nsm_app.c, drain()): the peak torque stays that of the undisturbed run (before the
+    order check a late copy replaced the fresh sample: 5.4 N m against 2.0)."""
+    o = run("duplicate-late-5pct", variant).outcome
+    ref = run("none", variant).outcome
+    assert o.code == "NONE" and o.kept_tracking
+    assert o.peak_tau_Nm < 1.2 * ref.peak_tau_Nm, (o.peak_tau_Nm, ref.peak_tau_Nm)
 
 
 def test_error_passive_short_is_tolerated_long_latches() -> None:

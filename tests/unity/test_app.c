@@ -40,6 +40,8 @@ static unsigned tick_no;
 static nsm_can_frame tick_tx[TICK_FRAMES_MAX]; /* what the board sent in the last tick */
 static size_t tick_tx_n;
 static int use_plant;
+static nsm_can_frame extra_rx[4]; /* frames the next tick delivers after the drives' own (late, forged) */
+static size_t extra_rx_n;
 static arm_params plant;
 static arm_state plant_state;
 
@@ -69,6 +71,7 @@ void setUp(void)
     drive_reset(&drv[1], Q2);
     tick_no = 0;
     tick_tx_n = 0;
+    extra_rx_n = 0;
     use_plant = 0;
     test_config(&cfg);
     TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_app_init(&app, &cfg));
@@ -168,10 +171,18 @@ static void drive_consume(const nsm_can_frame *f)
     }
 }
 
+static void push_extra(const nsm_can_frame *f)
+{
+    TEST_ASSERT_TRUE(extra_rx_n < sizeof extra_rx / sizeof extra_rx[0]);
+    extra_rx[extra_rx_n++] = *f;
+}
+
 /* One millisecond: drives send, the board ticks, drives act on what it sent. */
 static void sim_tick(void)
 {
     for (unsigned i = 0; i < 2; i++) drive_emit(i);
+    for (size_t k = 0; k < extra_rx_n; k++) push(&extra_rx[k]);
+    extra_rx_n = 0;
     nsm_app_tick(&app);
     tick_tx_n = fake_hal_tx_count();
     TEST_ASSERT_TRUE(tick_tx_n <= TICK_FRAMES_MAX);
@@ -611,6 +622,114 @@ static void test_app_an_implausible_position_jump_is_a_bad_measurement(void)
     assert_zero_torque_both();
 }
 
+/* The encoder frame drive i sends this tick (its current q, qd). */
+static nsm_can_frame encoder_frame(unsigned i)
+{
+    nsm_proto_encoder e;
+    nsm_can_frame f;
+    e.pos_rad = nsm_acc_from_double(drv[i].q_rad);
+    e.vel_rad_s = tu_r(drv[i].qd_rad_s);
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_encode_encoder((uint8_t)(i + 1u), &e, &f));
+    return f;
+}
+
+/* n ticks with drive 1 turning at qd (its position advances qd * 1 ms a tick). */
+static void run_moving(unsigned n, double qd)
+{
+    for (unsigned k = 0; k < n; k++) {
+        drv[0].qd_rad_s = qd;
+        drv[0].q_rad += qd * 1e-3;
+        sim_tick();
+    }
+}
+
+static double drive1_pos_used(void) { return nsm_acc_to_double(nsm_app_get_drive(&app, 1u)->enc.pos_rad); }
+
+static void test_app_a_late_duplicate_after_the_fresh_sample_is_not_used(void)
+{
+    to_tracking();
+    run_moving(5, 0.5);
+    nsm_can_frame old = encoder_frame(0); /* the sample of the last tick */
+    push_extra(&old);                     /* arrives again after the next tick's fresh one */
+    uint32_t ooo0 = nsm_app_get_counters(&app)->rx_out_of_order;
+    run_moving(1, 0.5);
+    TEST_ASSERT_EQUAL_UINT(ooo0 + 1u, nsm_app_get_counters(&app)->rx_out_of_order);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-4, drv[0].q_rad, drive1_pos_used()); /* the old one: 5e-4 off */ /* the fresh sample is the one in use */
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
+    /* the same late frame with the drive at rest is harmless and not flagged */
+    run_moving(3, 0.0);
+    old = encoder_frame(0);
+    push_extra(&old);
+    run_moving(1, 0.0);
+    TEST_ASSERT_EQUAL_UINT(ooo0 + 1u, nsm_app_get_counters(&app)->rx_out_of_order);
+}
+
+static void test_app_a_delayed_sample_before_the_fresh_one_is_used_in_order(void)
+{
+    to_tracking();
+    run_moving(5, -0.5);
+    drv[0].enc_on = 0;
+    run_moving(1, -0.5); /* this tick's sample is late ... */
+    nsm_can_frame late = encoder_frame(0);
+    drv[0].enc_on = 1;
+    push_extra(&late); /* ... and arrives after the next tick's one: older, but ahead of the one in use */
+    uint32_t ooo0 = nsm_app_get_counters(&app)->rx_out_of_order;
+    uint32_t steps0 = nsm_app_get_counters(&app)->ctrl_steps;
+    run_moving(1, -0.5);
+    /* both were newer than the sample in use; the newest (this tick's) is the one in use */
+    TEST_ASSERT_EQUAL_UINT(ooo0 + 1u, nsm_app_get_counters(&app)->rx_out_of_order);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-4, drv[0].q_rad, drive1_pos_used()); /* the old one: 5e-4 off */
+    TEST_ASSERT_EQUAL_UINT(steps0 + 1u, nsm_app_get_counters(&app)->ctrl_steps);
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
+}
+
+static void test_app_only_older_samples_arriving_is_stale(void)
+{
+    to_tracking();
+    run_moving(5, 0.5);
+    nsm_can_frame prev = encoder_frame(0);
+    run_moving(1, 0.5);
+    drv[0].enc_on = 0;
+    unsigned k;
+    for (k = 0; k < 10u && nsm_app_get_state(&app) != NSM_APP_FAULT; k++) {
+        push_extra(&prev); /* a sample one tick older than the one in use, again and again */
+        run_moving(1, 0.5);
+    }
+    TU_ASSERT_BELOW(k, cfg.feedback_timeout_ticks + 2u);
+    assert_fault(NSM_FAULT_FEEDBACK_STALE);
+    TEST_ASSERT_EQUAL_UINT8(1, nsm_app_get_fault_axis(&app));
+    assert_zero_torque_both();
+}
+
+static void test_app_an_implausible_speed_is_a_bad_measurement(void)
+{
+    cfg.max_dqd_rad_s = tu_r(100.0); /* only the speed check (the drive's position does not follow) */
+    cfg.max_jump_rad = tu_r(1.0);
+    reinit();
+    to_tracking();
+    drv[1].qd_rad_s = 9.5;
+    sim_tick();
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app)); /* fast, but possible */
+    drv[1].qd_rad_s = 10.5;
+    sim_tick();
+    assert_fault(NSM_FAULT_BAD_MEASUREMENT);
+    TEST_ASSERT_EQUAL_UINT8(2, nsm_app_get_fault_axis(&app));
+    TEST_ASSERT_EQUAL_UINT(1u, nsm_app_get_counters(&app)->rx_implausible);
+    assert_zero_torque_both();
+}
+
+static void test_app_an_implausible_speed_change_is_a_bad_measurement(void)
+{
+    to_tracking();
+    run_moving(1, 0.9); /* 900 rad/s^2: within the default 1 rad/s per tick */
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
+    run_moving(1, 0.9 - 1.1);
+    assert_fault(NSM_FAULT_BAD_MEASUREMENT);
+    TEST_ASSERT_EQUAL_UINT8(1, nsm_app_get_fault_axis(&app));
+    TEST_ASSERT_EQUAL_UINT(1u, nsm_app_get_counters(&app)->rx_implausible);
+    assert_zero_torque_both();
+}
+
 static void test_app_error_passive_is_tolerated_briefly_then_latches(void)
 {
     to_tracking();
@@ -1027,6 +1146,11 @@ int main(void)
     RUN_TEST(test_app_never_exceeds_the_tx_budget_and_always_sends_both_torques_when_controlled);
     RUN_TEST(test_app_a_repeated_sample_of_a_moving_drive_is_stale);
     RUN_TEST(test_app_an_implausible_position_jump_is_a_bad_measurement);
+    RUN_TEST(test_app_a_late_duplicate_after_the_fresh_sample_is_not_used);
+    RUN_TEST(test_app_a_delayed_sample_before_the_fresh_one_is_used_in_order);
+    RUN_TEST(test_app_only_older_samples_arriving_is_stale);
+    RUN_TEST(test_app_an_implausible_speed_is_a_bad_measurement);
+    RUN_TEST(test_app_an_implausible_speed_change_is_a_bad_measurement);
     RUN_TEST(test_app_error_passive_is_tolerated_briefly_then_latches);
     RUN_TEST(test_app_heartbeat_timeout_faults);
     RUN_TEST(test_app_ignores_and_counts_malformed_frames);
