@@ -92,6 +92,11 @@ static const key keys[] = {
     REAL("q2_max", "rad", "joint 2 upper limit", q_max_rad[1], -10, 10, 0, 0),
     REAL("r_min", "m", "workspace: smallest |X| of the end effector (WORKSPACE_LIMIT fault)", r_min_m, 0, 2, 0, 0),
     REAL("r_max", "m", "workspace: largest |X| of the end effector", r_max_m, 0, 2, 1, 0),
+    REAL("max_jump", "rad", "plausibility: largest |dq - qd dt| between consecutive samples (BAD_MEASUREMENT)",
+         max_jump_rad, 0, 1, 1, 0),
+    REAL("qd_max", "rad/s", "plausibility: largest joint speed (BAD_MEASUREMENT)", qd_max_rad_s, 0, 1000, 1, 0),
+    REAL("max_dqd", "rad/s", "plausibility: largest speed change between consecutive samples (BAD_MEASUREMENT)",
+         max_dqd_rad_s, 0, 1000, 1, 0),
 };
 
 _Static_assert(sizeof keys / sizeof keys[0] == NSM_PARAMS_COUNT, "NSM_PARAMS_COUNT must match the key table");
