@@ -184,6 +184,9 @@ FIRMWARE_KEYS: dict[str, tuple[float, float]] = {
     "q2_max": (-10.0, 10.0),
     "r_min": (0.0, 2.0),
     "r_max": (0.0, 2.0),
+    "max_jump": (0.0, 1.0),
+    "qd_max": (0.0, 1000.0),
+    "max_dqd": (0.0, 1000.0),
 }
 #: Firmware keys that the scenario sets from other sections (not allowed in [firmware]).
 DERIVED_FIRMWARE_KEYS = ("offset_x", "offset_y", "approach_s", "hold_s", "laps")
