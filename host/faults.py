@@ -28,7 +28,8 @@ clear_faults     ``nsm_sil_clear_faults`` (once): the operator's reset, for the 
 ===============  ===================================================================
 
 A fault spec (:class:`FaultSpec`, or a dict with the same keys; in a scenario TOML
-one ``[[faults]]`` table each, see :func:`load_scenario`)::
+one ``[[faults]]`` table each: a first-class section of :mod:`host.scenario`, run by
+``nsm-sil run`` through :func:`run_scenario`)::
 
     [[faults]]
     type = "drop"            # one of FAULT_TYPES
@@ -43,10 +44,10 @@ Everything is deterministic: the random streams are ``random.Random`` seeded per
 spec and drawn only for matching frames, so a run is a pure function of the
 scenario and the specs (the trace of two runs is byte-identical).
 
-Command line::
+Command line (``nsm-faults`` is the same)::
 
     build/venv/bin/python -m host.faults matrix [--variant float|fixed] [--scenario NAME] [--cases a,b]
-    build/venv/bin/python -m host.faults run SCENARIO_WITH_FAULTS.toml [--variant ...] [--set k=v]
+    build/venv/bin/python -m host.faults run SCENARIO [...]    # = nsm-sil run: trace, metrics, plots
     build/venv/bin/python -m host.faults types
 """
 
@@ -54,12 +55,12 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import json
 import math
 import random
 import struct
 import sys
 import time
-import tomllib
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -713,32 +714,10 @@ class Injector(L.FrameInjector):
 def load_scenario(
     name_or_path: str, overrides: Sequence[str] = (), firmware_names: Iterable[str] | None = None
 ) -> tuple[S.Scenario, list[FaultSpec]]:
-    """A scenario TOML with optional ``[[faults]]`` tables -> ``(Scenario, specs)``.
-
-    The rest of the file is validated by :func:`host.scenario.validate` as usual
-    (``host.sil run`` itself does not know ``[[faults]]``).
-    """
-    path = S.resolve_path(name_or_path)
-    try:
-        with path.open("rb") as f:
-            raw = tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise S.ScenarioError(f"{path}: not valid TOML: {e}") from e
-    faults_raw = raw.pop("faults", [])
-    if not isinstance(faults_raw, list) or not all(isinstance(x, dict) for x in faults_raw):
-        raise S.ScenarioError(f"{path}: faults must be [[faults]] tables")
-    try:
-        specs = [
-            FaultSpec.from_dict(d, where=f"{path} [[faults]] #{k + 1}") for k, d in enumerate(faults_raw)
-        ]
-    except FaultSpecError as e:
-        raise S.ScenarioError(str(e)) from e
-    for ov in overrides:
-        S.apply_override(raw, ov)
-    scn = S.validate(
-        raw, name=path.stem, source=path, overrides=list(overrides), firmware_names=firmware_names
-    )
-    return scn, specs
+    """A scenario with optional ``[[faults]]`` tables -> ``(Scenario, specs)`` (:func:`host.scenario.load`
+    validates both; the specs are ``scenario.faults``)."""
+    scn = S.load(name_or_path, overrides, firmware_names=firmware_names)
+    return scn, list(scn.faults)
 
 
 # --------------------------------------------------------------------------- analysis (from the bus)
@@ -965,6 +944,161 @@ def analyze(res: L.LockstepResult, inj: Injector, onset_tick: int | None = None)
         estops_sent=est,
         max_tec=int(tec.max()) if tec.size else 0,
     )
+
+
+# --------------------------------------------------------------------------- a scenario run with [[faults]]
+
+
+def tracking_segments(tracking: np.ndarray) -> list[tuple[int, int]]:
+    """``[start, end)`` tick ranges of the runs of ``True`` in a tracking mask."""
+    m = np.concatenate(([False], np.asarray(tracking, dtype=bool), [False])).astype(np.int8)
+    edges = np.nonzero(np.diff(m))[0]
+    return [(int(a), int(b)) for a, b in edges.reshape(-1, 2)]
+
+
+def segment_reference(res: L.LockstepResult) -> np.ndarray:
+    """``X_d(t)`` restarted at every tracking segment, NaN outside tracking.
+
+    After a recovery the firmware approaches the path's start again and its reference restarts
+    there (checked against its own Delta X); the harness's ``xd_m`` runs on from the first start.
+    """
+    xd = np.full((res.t_s.size, 2), np.nan)
+    for a, b in tracking_segments(res.tracking):
+        xd[a:b] = M.PAPER_CIRCLE.eval(res.t_s[a:b] - res.t_s[a])[0]
+    return xd
+
+
+def outcome_summary(o: Outcome) -> dict[str, Any]:
+    """The fault outcome for metrics.json and the console: times in ms after the first fault."""
+    return {
+        "onset_s": o.onset_tick * TICK_S,
+        "code": o.code,
+        "detect_ms": o.ms(o.detect_tick),
+        "zero_torque_from_ms": o.ms(o.zero_tick),
+        "drives_apply_zero_from_ms": o.ms(o.applied_off_tick),
+        "zero_torque_ticks_1s": o.zero_torque_ticks,
+        "nonfinite_torques": o.nonfinite_torques,
+        "kept_tracking": o.kept_tracking,
+        "states": list(o.states),
+        "cleared_at_s": None if o.clear_tick is None else o.clear_tick * TICK_S,
+        "recovered": o.recovered,
+        "retrack_ms": o.retrack_ms,
+        "rms_1s_after_mm": o.rms_mm,
+    }
+
+
+#: Metrics of the tracking segment after a recovery (``metrics["after_recovery"]``).
+_AFTER_KEYS = (
+    "tracking_start_s",
+    "tracking_s",
+    "rms_track_mm",
+    "rms_window_mm",
+    "max_window_mm",
+    "settle_1mm_s",
+    "peak_torque_Nm",
+    "tv_ratio",
+)
+
+
+def fault_checks(scn: S.Scenario, m: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The ``[thresholds]`` that judge the injected faults, from the metrics of :func:`run_scenario`
+    (``m["fault"]``: :func:`outcome_summary`; ``m["after_recovery"]``): ``expect_fault``,
+    ``zero_torque_ms``, ``require_recovery``, ``recovery_rms_window_mm``, and always: no NaN/Inf
+    torque commanded."""
+    th = scn.values["thresholds"]
+    f = m["fault"]
+
+    def check(name: str, value: Any, limit: Any, ok: bool) -> dict[str, Any]:
+        return {"name": name, "value": value, "limit": limit, "ok": bool(ok)}
+
+    out = [check("no_nonfinite_torque", f["nonfinite_torques"], 0, f["nonfinite_torques"] == 0)]
+    if th["expect_fault"] is not None:
+        out.append(check("fault_code", f["code"], th["expect_fault"], f["code"] == th["expect_fault"]))
+    lim = th["zero_torque_ms"]
+    if lim is not None:
+        v = f["zero_torque_from_ms"]
+        out.append(check("zero_torque_ms", v, lim, v is not None and v <= lim))
+    if th["require_recovery"]:
+        out.append(check("recovered", f["recovered"], True, bool(f["recovered"])))
+    lim = th["recovery_rms_window_mm"]
+    if lim is not None:
+        v = (m.get("after_recovery") or {}).get("rms_window_mm")
+        out.append(check("recovery_rms_window_mm", v, lim, v is not None and v <= lim))
+    return out
+
+
+def run_scenario(
+    scn: S.Scenario,
+    variant: str = "float",
+    out_dir: Path | None = None,
+    plots: bool = True,
+    trace: bool = True,
+    progress: L.ProgressFn | None = None,
+    lib: SilLib | None = None,
+    seed: int = 0,
+) -> L.RunReport:
+    """:func:`host.lockstep.run_scenario` for a scenario with ``[[faults]]``: the same outputs
+    (``trace.log``, ``metrics.json``, the PNGs) from a run with the :class:`Injector`, plus the
+    fault outcome measured on the bus (:func:`analyze`).
+
+    ``metrics`` are those of a good run over the first tracking segment (the whole run if the
+    arm kept TRACKING; up to the fault if one latched), ``metrics["fault"]`` the outcome
+    (:func:`outcome_summary`) and, after a recovery, ``metrics["after_recovery"]`` the metrics
+    of the last tracking segment (from its own start). The plots show every segment, each
+    against the reference restarted at its start (:func:`segment_reference`).
+    """
+    if out_dir is None:
+        out_dir = L.OUT_ROOT / (scn.name if variant == "float" else f"{scn.name}-{variant}")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    trace_path = out_dir / "trace.log" if trace else None
+    inj = Injector(scn.faults, seed=seed)
+    res = L.run_lockstep(scn, variant, trace_path=trace_path, lib=lib, progress=progress, injector=inj)
+    full = replace(res, xd_m=segment_reference(res))
+    o = analyze(full, inj)
+    segs = tracking_segments(full.tracking)
+    first = full
+    if len(segs) > 1:
+        a, b = segs[0]
+        mask = np.zeros_like(full.tracking)
+        mask[a:b] = True
+        first = replace(full, tracking=mask)
+    m = first.metrics()
+    m["tracking_segments"] = len(segs)
+    m["fault"] = outcome_summary(o)
+    if len(segs) > 1:
+        a, b = segs[-1]
+        mask = np.zeros_like(full.tracking)
+        mask[a:b] = True
+        after = replace(full, tracking=mask).metrics()
+        m["after_recovery"] = {k: after.get(k) for k in _AFTER_KEYS}
+    checks = L.check_thresholds(scn, m) + fault_checks(scn, m)
+    files: list[Path] = [trace_path] if trace_path is not None else []
+    oc = asdict(o)
+    doc = {
+        "scenario": scn.as_dict(),
+        "variant": res.variant,
+        "library": res.library,
+        "firmware_params": dict(res.firmware_params),
+        "start_q_rad": list(L.start_pose(scn)),
+        "duration_s": res.duration_s,
+        "wall_s": round(res.wall_s, 3),
+        "speed_ratio": round(res.speed_ratio, 2),
+        "metrics": m,
+        "checks": checks,
+        "passed": all(c["ok"] for c in checks),
+        "drive_counters": res.drive_counters,
+        "fault_outcome": oc,
+        "fault_frames": inj.affected(),
+        "fault_events": [{"tick": i, "spec": k, "what": w} for i, k, w in inj.events],
+    }
+    mpath = out_dir / "metrics.json"
+    mpath.write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
+    files.append(mpath)
+    if plots:
+        from host import plots as PL
+
+        files.extend(PL.plot_run(full, out_dir))
+    return L.RunReport(result=full, metrics=m, checks=checks, out_dir=out_dir, files=files)
 
 
 # --------------------------------------------------------------------------- the matrix
@@ -1341,22 +1475,6 @@ def _cmd_matrix(a: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
-def _cmd_run(a: argparse.Namespace) -> int:
-    scn, specs = load_scenario(a.scenario, a.set or [])
-    if not specs:
-        print(f"{scn.name}: no [[faults]] in the scenario", file=sys.stderr)
-    inj = Injector(specs, seed=a.seed)
-    res = L.run_lockstep(scn, a.variant, injector=inj)
-    o = analyze(res, inj)
-    ff = fault_name(int(res.final_fault)) if res.final_fault.isdigit() else res.final_fault
-    print(f"{scn.name} ({res.variant}): final state {res.final_state}, fault {ff}")
-    for s, n in zip(inj.specs, inj.affected(), strict=True):
-        print(f"  {s.label()}: {n} frames" if n else f"  {s.label()}")
-    for k, v in asdict(o).items():
-        print(f"  {k}: {v}")
-    return 0
-
-
 def _cmd_types(a: argparse.Namespace) -> int:
     for t, opts in FAULT_TYPES.items():
         o = ", ".join(f"{k}={v!r}" for k, v in opts.items())
@@ -1365,6 +1483,11 @@ def _cmd_types(a: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if args[:1] == ["run"]:  # one run command: nsm-sil run (trace, metrics.json, plots, exit status)
+        from host import sil
+
+        return sil.main(args)
     ap = argparse.ArgumentParser(
         prog="python -m host.faults", description="SIL fault injection (docs/faults.md)"
     )
@@ -1380,15 +1503,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     p.add_argument("--quiet", action="store_true", help="no progress on stderr")
     p.set_defaults(fn=_cmd_matrix)
-    p = sub.add_parser("run", help="run a scenario TOML with [[faults]] tables and print the outcome")
-    p.add_argument("scenario")
-    p.add_argument("--variant", choices=("float", "fixed"), default="float")
-    p.add_argument("--set", action="append", metavar="KEY=VALUE")
-    p.add_argument("--seed", type=int, default=0)
-    p.set_defaults(fn=_cmd_run)
+    sub.add_parser(
+        "run",
+        help="= nsm-sil run: a scenario with [[faults]] tables -> trace.log, metrics.json (with the fault "
+        "outcome), plots (`run --help` for the options)",
+    )
     p = sub.add_parser("types", help="list the fault types and their options")
     p.set_defaults(fn=_cmd_types)
-    a = ap.parse_args(argv)
+    a = ap.parse_args(args)
     try:
         return int(a.fn(a))
     except (S.ScenarioError, FaultSpecError, KeyError) as e:

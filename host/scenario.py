@@ -29,7 +29,7 @@ Format (every key, its type, range and default: :data:`SCHEMA`; docs/sil.md)::
     coulomb_Nm = [0.0, 0.0]
 
     [drive]
-    cpr = 65536                         # encoder counts per turn (0 = ideal encoder)
+    cpr = 1048576                       # encoder counts per turn (default 65536; 0 = ideal encoder)
     pll_bandwidth_rad_s = 1000.0        # velocity-estimate PLL (0 = report the true velocity)
     torque_limit_Nm = [60.0, 20.0]
 
@@ -41,10 +41,20 @@ Format (every key, its type, range and default: :data:`SCHEMA`; docs/sil.md)::
     [thresholds]                        # pass/fail; each one optional
     rms_window_mm = 0.5
     ...
+    expect_fault = "FEEDBACK_TIMEOUT"   # with [[faults]]: the Fault_Code the run must report
+    require_recovery = true             # with [[faults]] and a clear_faults: back to TRACKING
+
+    [[faults]]                          # fault injection (host/faults.py, docs/faults.md), one table each
+    type = "silence"
+    target = "drive1"
+    start_s = 3.0
+    duration_s = 0.02
 
 Overrides: ``--set section.key=value`` (value in TOML syntax: ``1e-3``,
 ``[0.05, 0]``, ``"pd"``); a bare ``key=value`` works when the key exists in
-one section only (``kd1=300`` is ``firmware.kd1``).
+one section only (``kd1=300`` is ``firmware.kd1``). ``faults=[]`` drops the
+``[[faults]]`` (the same run without them); ``faults=[{type="estop", start_s=3.0}]``
+replaces them.
 """
 
 from __future__ import annotations
@@ -58,7 +68,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from host.sil_lib import LAWS, PRESETS
+from host.sil_lib import FAULTS, LAWS, PRESETS
 
 SCENARIO_DIR: Path = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -139,8 +149,36 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "tv_ratio": Key("float", None, "max TV/s over the perfect tracker's, either joint", 0.0, _INF),
         "require_tracking": Key("bool", True, "the run must reach TRACKING"),
         "allow_fault": Key("bool", False, "a FAULT does not fail the run"),
+        # with [[faults]] only (host/faults.py judges them from the bus)
+        "expect_fault": Key(
+            "choice",
+            None,
+            "with [[faults]]: the Fault_Code the firmware must report after the first fault (NONE: none)",
+            choices=tuple(FAULTS.values()),
+        ),
+        "zero_torque_ms": Key(
+            "float",
+            None,
+            "with [[faults]]: zero torque commanded from at most this many ms after the first fault",
+            0.0,
+            _INF,
+        ),
+        "require_recovery": Key(
+            "bool",
+            False,
+            "with [[faults]] and a clear_faults: the app goes back through WAIT_DRIVES to TRACKING",
+        ),
+        "recovery_rms_window_mm": Key(
+            "float",
+            None,
+            "with [[faults]]: max RMS error over t >= window_s of the tracking segment after the recovery, mm",
+            0.0,
+            _INF,
+        ),
     },
 }
+#: Threshold keys that only make sense with ``[[faults]]``.
+FAULT_THRESHOLDS = ("expect_fault", "zero_torque_ms", "require_recovery", "recovery_rms_window_mm")
 
 #: Firmware parameters (firmware/ports/common/nsm_params.c, the keys of `nsm_linux --param`) with their
 #: accepted ranges, so a scenario is checked without loading the library; the library checks again.
@@ -204,6 +242,8 @@ class Scenario:
     firmware: dict[str, float | int]
     source: Path | None = None
     overrides: list[str] = field(default_factory=list)
+    #: ``[[faults]]``: :class:`host.faults.FaultSpec` objects, in file order (empty: no injection).
+    faults: list[Any] = field(default_factory=list)
 
     # --- convenient views -------------------------------------------------------
 
@@ -247,6 +287,7 @@ class Scenario:
             "est_scale": self.est_scale,
             "firmware": dict(self.firmware),
             **{s: copy.deepcopy(v) for s, v in self.values.items()},
+            "faults": [f.as_dict() for f in self.faults],
         }
 
 
@@ -322,6 +363,14 @@ def apply_override(raw: dict[str, Any], text: str) -> None:
         if k == "description":
             raw[k] = value
             return
+        if k == "faults":
+            if not isinstance(value, list):
+                raise ScenarioError(
+                    f"bad --set {text!r}: faults takes a list of tables, e.g. faults=[] (none) or "
+                    'faults=[{type="estop", start_s=3.0}]'
+                )
+            raw[k] = value
+            return
         owners = [s for s, keys in SCHEMA.items() if k in keys]
         if k in FIRMWARE_KEYS or k in ("preset", "law") or k in raw.get("firmware", {}):
             owners.append("firmware")
@@ -333,6 +382,8 @@ def apply_override(raw: dict[str, Any], text: str) -> None:
     if len(parts) != 2:
         raise ScenarioError(f"bad --set {text!r}: keys are section.key (e.g. arm.payload_kg=1.0)")
     sec, k = parts
+    if sec == "faults":
+        raise ScenarioError(f"bad --set {text!r}: [[faults]] is a list; replace it whole (faults=[...])")
     if sec not in SCHEMA and sec != "firmware":
         raise ScenarioError(f"bad --set {text!r}: unknown section {sec!r} ({', '.join(_sections())})")
     raw.setdefault(sec, {})
@@ -350,7 +401,7 @@ def apply_override(raw: dict[str, Any], text: str) -> None:
 
 
 def _sections() -> list[str]:
-    return ["firmware", *SCHEMA]
+    return ["firmware", *SCHEMA, "faults"]
 
 
 def _unknown(where: str, key: str, known: Iterable[str]) -> ScenarioError:
@@ -455,7 +506,7 @@ def validate(
     fname = str(source) if source else name
     fwn = set(firmware_names) if firmware_names is not None else None
     for top in raw:
-        if top not in SCHEMA and top not in ("description", "firmware"):
+        if top not in SCHEMA and top not in ("description", "firmware", "faults"):
             raise _unknown(fname, top, ["description", *_sections()])
     desc = raw.get("description")
     if not isinstance(desc, str) or not desc.strip():
@@ -496,6 +547,17 @@ def validate(
             raise ScenarioError(
                 f"{fname}: arm.start_m puts the arm at |X| = {rr:.3f} m, outside 0.2 .. 0.8 m"
             )
+    faults = _faults(fname, raw.get("faults", []))
+    th_given = raw.get("thresholds", {})
+    if not faults:
+        given = [k for k in FAULT_THRESHOLDS if k in th_given]
+        if given:
+            raise ScenarioError(f"{fname}: thresholds.{given[0]} needs [[faults]] (there are none)")
+    if values["thresholds"]["require_recovery"] and not any(f.type == "clear_faults" for f in faults):
+        raise ScenarioError(
+            f"{fname}: thresholds.require_recovery needs a [[faults]] table with type = "
+            '"clear_faults" (the operator\'s reset) after the fault'
+        )
     return Scenario(
         name=name,
         description=desc.strip(),
@@ -503,4 +565,19 @@ def validate(
         firmware=firmware,
         source=source,
         overrides=list(overrides or []),
+        faults=faults,
     )
+
+
+def _faults(fname: str, raw: Any) -> list[Any]:
+    """The ``[[faults]]`` tables as validated :class:`host.faults.FaultSpec` objects."""
+    if not isinstance(raw, list) or not all(isinstance(x, dict) for x in raw):
+        raise ScenarioError(f"{fname}: faults must be [[faults]] tables (type = ..., start_s = ...)")
+    if not raw:
+        return []
+    from host.faults import FaultSpec, FaultSpecError  # imports the SIL machinery: only when needed
+
+    try:
+        return [FaultSpec.from_dict(d, where=f"{fname} [[faults]] #{k + 1}") for k, d in enumerate(raw)]
+    except FaultSpecError as e:
+        raise ScenarioError(str(e)) from e

@@ -2,12 +2,15 @@
 
 Commands::
 
-    run SCENARIO [--variant float|fixed] [--set k=v ...] [--out DIR] [--no-plots] [--no-trace]
+    run SCENARIO [--variant float|fixed] [--set k=v ...] [--out DIR] [--no-plots] [--no-trace] [--seed N]
     compare [--variant float|fixed|both] [--set k=v ...] [--no-plots] [--out DIR]
     list
     params [--variant float|fixed]
     realtime SCENARIO [--transport slcan-pty|vcan] [--duration S] [--variant ...] [--set k=v ...] [--out DIR]
              [--allow-timing-faults] [--rt-prio N] [--rms-limit MM]
+
+A scenario with ``[[faults]]`` runs with the fault injector (host/faults.py) and writes the same
+outputs plus the fault outcome.
 
 Exit status: 0 all thresholds passed, 1 a threshold failed, 2 a usage, scenario or library error.
 See docs/sil.md.
@@ -61,6 +64,45 @@ def _load(name: str, overrides: Sequence[str], lib: SilLib | None) -> S.Scenario
         raise CliError(str(e)) from e
 
 
+def run_any(scn: S.Scenario, variant: str, **kw: Any) -> Any:
+    """One lockstep run with outputs: :func:`host.lockstep.run_scenario`, or with ``[[faults]]``
+    :func:`host.faults.run_scenario` (same outputs plus the fault outcome). Returns a ``RunReport``."""
+    seed = kw.pop("seed", 0)
+    if scn.faults:
+        from host import faults as F
+
+        return F.run_scenario(scn, variant, seed=seed, **kw)
+    from host.lockstep import run_scenario
+
+    return run_scenario(scn, variant, **kw)
+
+
+def _fault_line(m: dict[str, Any]) -> str | None:
+    """One line of the fault outcome (``metrics["fault"]``), or None for a run without faults."""
+    f = m.get("fault")
+    if f is None:
+        return None
+    if f["recovered"] is None:
+        rec = "kept TRACKING" if f["kept_tracking"] else "no clear: " + " > ".join(f["states"])
+    else:
+        rec = (
+            f"recovered ({_fmt(f['retrack_ms'], 0)} ms from the clear to TRACKING)"
+            if f["recovered"]
+            else "NOT recovered: " + " > ".join(f["states"])
+        )
+    line = (
+        f"  fault outcome: reported {f['code']}, zero torque commanded from {_fmt(f['zero_torque_from_ms'], 0)} ms "
+        f"after t = {f['onset_s']:g} s, NaN/Inf torques {f['nonfinite_torques']}, {rec}"
+    )
+    a = m.get("after_recovery")
+    if a is not None:
+        line += (
+            f"\n  after the recovery: RMS t>=1s {_fmt(a['rms_window_mm'])} mm, "
+            f"whole segment {_fmt(a['rms_track_mm'])} mm over {_fmt(a['tracking_s'], 2)} s"
+        )
+    return line
+
+
 def _fmt(v: Any, nd: int = 3) -> str:
     if v is None:
         return "-"
@@ -88,13 +130,11 @@ def _one_line(name: str, rep: Any) -> str:
 
 
 def cmd_run(a: argparse.Namespace) -> int:
-    from host.lockstep import run_scenario
-
     lib = _lib(a.variant)
     scn = _load(a.scenario, a.set, lib)
     prog = Progress(f"{scn.name} ({a.variant})")
     try:
-        rep = run_scenario(
+        rep = run_any(
             scn,
             a.variant,
             out_dir=Path(a.out) if a.out else None,
@@ -102,10 +142,14 @@ def cmd_run(a: argparse.Namespace) -> int:
             trace=not a.no_trace,
             progress=prog,
             lib=lib,
+            seed=a.seed,
         )
     except SilLibraryError as e:
         raise CliError(f"{scn.source}: {e}") from e
     print(_one_line(f"{scn.name} ({rep.result.variant})", rep))
+    fl = _fault_line(rep.metrics)
+    if fl:
+        print(fl)
     for c in rep.checks:
         print(f"  {'ok  ' if c['ok'] else 'FAIL'} {c['name']}: {_fmt(c['value'])} (limit {_fmt(c['limit'])})")
     print(f"outputs in {rep.out_dir}/:")
@@ -116,8 +160,6 @@ def cmd_run(a: argparse.Namespace) -> int:
 
 
 def cmd_compare(a: argparse.Namespace) -> int:
-    from host.lockstep import run_scenario
-
     variants = ("float", "fixed") if a.variant == "both" else (a.variant,)
     rows = []
     ok = True
@@ -126,7 +168,7 @@ def cmd_compare(a: argparse.Namespace) -> int:
         for label, name in COMPARE:
             scn = _load(name, a.set, lib)
             out = Path(a.out) / (name if v == "float" else f"{name}-{v}") if a.out else None
-            rep = run_scenario(
+            rep = run_any(
                 scn, v, out_dir=out, plots=not a.no_plots, progress=Progress(f"{name} ({v})"), lib=lib
             )
             ok = ok and rep.passed
@@ -258,6 +300,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default out/<scenario>[-fixed])")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.add_argument("--no-trace", action="store_true", help="skip the CAN trace (and the S_x plot)")
+    p.add_argument(
+        "--seed", type=int, default=0, help="with [[faults]]: base seed of the specs without one (default 0)"
+    )
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser(

@@ -268,8 +268,10 @@ def test_scenario_toml_faults_tables(tmp_path: Path) -> None:
     bad = _write_scenario(tmp_path, '[[faults]]\ntype = "drop"\nrat = 0.1\n', "bad")
     with pytest.raises(S.ScenarioError, match=r"bad.toml \[\[faults\]\] #1: drop has no option 'rat'"):
         F.load_scenario(str(bad))
-    with pytest.raises(S.ScenarioError, match="unknown key 'faults'"):
-        S.load(str(p))  # host.scenario itself does not know [[faults]] (host.faults.load_scenario does)
+    # [[faults]] is a section of host.scenario itself: the same specs
+    assert S.load(str(p), ["run.duration_s=3.1"]).faults == specs
+    with pytest.raises(S.ScenarioError, match=r"bad.toml \[\[faults\]\] #1"):
+        S.load(str(bad))
 
 
 # ------------------------------------------------------------------ through the SIL
@@ -331,10 +333,25 @@ def test_cli(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "| fault |" in out and "| estop | estop | ESTOP | ESTOP | 0 | 0 | 0.000 |" in out
     assert F.main(["types"]) == 0
     assert "silence" in capsys.readouterr().out
+    # run = nsm-sil run: outputs, the fault outcome, exit status from the thresholds
     p = _write_scenario(tmp_path, '[[faults]]\ntype = "estop"\nstart_s = 3.0\n')
-    assert F.main(["run", str(p), "--set", "run.duration_s=3.05"]) == 0
+    out_dir = tmp_path / "out"
+    assert F.main(["run", str(p), "--set", "run.duration_s=3.05", "--no-plots", "--out", str(out_dir)]) == 1
     out = capsys.readouterr().out
-    assert "fault ESTOP" in out and "code: ESTOP" in out
+    assert "FAULT ESTOP" in out and "reported ESTOP" in out and "FAIL no_fault: ESTOP" in out
+    assert (out_dir / "trace.log").exists() and (out_dir / "metrics.json").exists()
+    ok = [
+        "--set",
+        "thresholds.allow_fault=true",
+        "--set",
+        "thresholds.expect_fault=ESTOP",
+        "--set",
+        "rms_window_mm=1",
+    ]
+    assert (
+        F.main(["run", str(p), "--set", "run.duration_s=3.05", *ok, "--no-plots", "--out", str(out_dir)]) == 0
+    )
+    assert "ok   fault_code: ESTOP" in capsys.readouterr().out
     assert F.main(["matrix", "--cases", "nope"]) == 2
 
 
