@@ -3,14 +3,15 @@
 Commands::
 
     run SCENARIO [--variant float|fixed] [--set k=v ...] [--out DIR] [--no-plots] [--no-trace] [--seed N]
-    compare [--variant float|fixed|both] [--set k=v ...] [--no-plots] [--out DIR]
+    compare [SET] [--scenarios a,b,...] [--variant float|fixed|both] [--set k=v ...] [--no-plots] [--out DIR]
     list
     params [--variant float|fixed]
     realtime SCENARIO [--transport slcan-pty|vcan] [--duration S] [--variant ...] [--set k=v ...] [--out DIR]
-             [--allow-timing-faults] [--rt-prio N] [--rms-limit MM]
+             [--allow-timing-faults] [--rt-prio N] [--rms-limit MM] [--no-plots]
 
 A scenario with ``[[faults]]`` runs with the fault injector (host/faults.py) and writes the same
-outputs plus the fault outcome.
+outputs plus the fault outcome. ``compare`` runs a named list of scenarios (:data:`COMPARE_SETS`:
+``90``, the default, = ``make sil``; ``paper``: the paper's two experiments) or ``--scenarios``.
 
 Exit status: 0 all thresholds passed, 1 a threshold failed, 2 a usage, scenario or library error.
 See docs/sil.md.
@@ -44,6 +45,24 @@ COMPARE: tuple[tuple[str, str], ...] = (
     ("JT-PD tuned", "tuned-90-plus-jtpd"),
     ("NSMC paper Table 2 B", "paper-90-B-plus"),
 )
+#: The paper's two experiments as published (Fig. 3-4: gain set A, 75%, on the path; Fig. 5-7: set B,
+#: 90%, 5 cm off), NSMC and each baseline law with the same gain set, and the tuned NSMC in each.
+PAPER: tuple[tuple[str, str], ...] = (
+    ("NSMC paper Table 2 A", "paper-75-A"),
+    ("adaptive (Thm 1) A", "paper-75-A-adaptive"),
+    ("PD A", "paper-75-A-pd"),
+    ("JT-PD", "paper-75-A-jtpd"),
+    ("NSMC tuned", "tuned-75"),
+    ("NSMC paper Table 2 B", "paper-90-B"),
+    ("adaptive (Thm 1) B", "paper-90-B-adaptive"),
+    ("PD B", "paper-90-B-pd"),
+    ("JT-PD", "paper-90-B-jtpd"),
+    ("NSMC tuned", "tuned-90-minus"),
+)
+#: Named lists of ``(label, scenario)`` for ``compare SET``.
+COMPARE_SETS: dict[str, tuple[tuple[str, str], ...]] = {"90": COMPARE, "paper": PAPER}
+_LAW_LABELS = {0: "NSMC", 1: "adaptive (Thm 1)", 2: "PD", 3: "JT-PD"}
+_PRESET_NAMES = {v: k for k, v in S.PRESETS.items()}
 
 
 class CliError(Exception):
@@ -75,6 +94,13 @@ def run_any(scn: S.Scenario, variant: str, **kw: Any) -> Any:
     from host.lockstep import run_scenario
 
     return run_scenario(scn, variant, **kw)
+
+
+def _label(scn: S.Scenario) -> str:
+    """A table label from the scenario's law and preset (for ``compare --scenarios``)."""
+    law = _LAW_LABELS.get(int(scn.firmware.get("law", 0)), "?")
+    preset = _PRESET_NAMES.get(int(scn.firmware.get("preset", S.PRESETS["tuned"])), "?")
+    return f"{law} {preset}" + (" + faults" if scn.faults else "")
 
 
 def _fault_line(m: dict[str, Any]) -> str | None:
@@ -161,16 +187,32 @@ def cmd_run(a: argparse.Namespace) -> int:
 
 def cmd_compare(a: argparse.Namespace) -> int:
     variants = ("float", "fixed") if a.variant == "both" else (a.variant,)
+    if a.scenarios and a.set_name:
+        raise CliError(f"give either a SET ({a.set_name}) or --scenarios, not both")
+    if a.scenarios:
+        names = [n.strip() for n in a.scenarios.split(",") if n.strip()]
+        if not names:
+            raise CliError("--scenarios: give scenario names separated by commas")
+        entries: list[tuple[str | None, str]] = [(None, n) for n in names]
+        title = f"compare: {', '.join(names)}"
+    else:
+        set_name = a.set_name or "90"
+        entries = list(COMPARE_SETS[set_name])
+        title = f"compare {set_name}: {len(entries)} scenarios"
+    libs = {v: _lib(v) for v in variants}
+    # every scenario checked before the first run
+    scns = {v: [(label, _load(name, a.set, libs[v])) for label, name in entries] for v in variants}
     rows = []
     ok = True
     for v in variants:
-        lib = _lib(v)
-        for label, name in COMPARE:
-            scn = _load(name, a.set, lib)
+        lib = libs[v]
+        for label, scn in scns[v]:
+            name = scn.name
             out = Path(a.out) / (name if v == "float" else f"{name}-{v}") if a.out else None
             rep = run_any(
                 scn, v, out_dir=out, plots=not a.no_plots, progress=Progress(f"{name} ({v})"), lib=lib
             )
+            label = label or _label(scn)
             ok = ok and rep.passed
             rows.append((label, scn, v, rep))
             print(_one_line(f"  {name} ({v})", rep), file=sys.stderr)
@@ -193,6 +235,9 @@ def cmd_compare(a: argparse.Namespace) -> int:
         state = (
             "" if m["final_state"] in ("TRACKING", "STOPPED") else f" ({m['final_state']} {m['final_fault']})"
         )
+        f = m.get("fault")
+        if f is not None:
+            state += f" (fault {f['code']}{', recovered' if f['recovered'] else ''})"
         table.append(
             (
                 label,
@@ -208,6 +253,7 @@ def cmd_compare(a: argparse.Namespace) -> int:
                 ("yes" if rep.passed else "NO") + state,
             )
         )
+    print(title)
     widths = [max(len(r[i]) for r in [hdr, *table]) for i in range(len(hdr))]
     line = "  ".join(h.ljust(w) for h, w in zip(hdr, widths, strict=True))
     print(line)
@@ -306,8 +352,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser(
-        "compare", help="the 90%% experiment: tuned NSMC vs the baselines vs the paper's gains"
+        "compare",
+        help="a table of several scenarios: the 90%% experiment (default), the paper's two (paper), or a list",
     )
+    p.add_argument(
+        "set_name",
+        nargs="?",
+        choices=tuple(COMPARE_SETS),
+        metavar="SET",
+        help="90 (default, make sil): tuned NSMC vs the baselines vs the paper's gains at 90%%, both "
+        "directions; paper: the paper's 75%% (set A) and 90%% (set B) experiments with each law",
+    )
+    p.add_argument("--scenarios", help="instead of a SET: scenario names separated by commas")
     common(p, both=True)
     p.add_argument("--out", help="output root (default out/)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")

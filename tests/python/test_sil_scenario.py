@@ -8,9 +8,19 @@ import pytest
 
 from host import scenario as S
 
-REQUIRED = ["paper-75-A", "paper-90-B", "tuned-90-minus", "tuned-90-plus", "tuned-0"] + [
-    f"tuned-90-{d}-{law}" for d in ("minus", "plus") for law in ("adaptive", "pd", "jtpd")
-]
+REQUIRED = (
+    [
+        "paper-75-A",
+        "paper-90-B",
+        "tuned-90-minus",
+        "tuned-90-plus",
+        "tuned-0",
+        "tuned-75",
+        "fault-silence-drive1",
+    ]
+    + [f"tuned-90-{d}-{law}" for d in ("minus", "plus") for law in ("adaptive", "pd", "jtpd")]
+    + [f"{exp}-{law}" for exp in ("paper-75-A", "paper-90-B") for law in ("adaptive", "pd", "jtpd")]
+)
 
 
 def write(tmp: Path, text: str, name: str = "x") -> Path:
@@ -41,6 +51,14 @@ def test_every_scenario_file_is_valid() -> None:
         ("tuned-90-plus-jtpd", 1.9, 3, 2, 0.05),
         ("tuned-90-minus-adaptive", 0.1, 1, 2, 0.05),
         ("tuned-0", 1.0, 0, 2, 0.05),
+        ("tuned-75", 0.25, 0, 2, 0.0),
+        ("paper-75-A-adaptive", 0.25, 1, 0, 0.0),
+        ("paper-75-A-pd", 0.25, 2, 0, 0.0),
+        ("paper-75-A-jtpd", 0.25, 3, 0, 0.0),
+        ("paper-90-B-adaptive", 0.1, 1, 1, 0.05),
+        ("paper-90-B-pd", 0.1, 2, 1, 0.05),
+        ("paper-90-B-jtpd", 0.1, 3, 1, 0.05),
+        ("fault-silence-drive1", 0.1, 0, 2, 0.05),
     ],
 )
 def test_experiments_mean_what_their_names_say(
@@ -54,6 +72,16 @@ def test_experiments_mean_what_their_names_say(
     assert fw["offset_x"] == pytest.approx(offset) and fw["offset_y"] == 0.0
     assert scn.get("arm", "gravity") is False  # horizontal plane by default
     assert scn.get("run", "window_s") == 1.0
+
+
+def test_every_compare_set_names_existing_scenarios() -> None:
+    from host.sil import COMPARE, COMPARE_SETS
+
+    assert COMPARE_SETS["90"] == COMPARE  # make sil
+    names = set(S.scenario_names())
+    for set_name, entries in COMPARE_SETS.items():
+        missing = [n for _, n in entries if n not in names]
+        assert not missing, (set_name, missing)
 
 
 def test_firmware_params_order_preset_first_then_law_then_est_scale(tmp_path: Path) -> None:
