@@ -130,15 +130,37 @@ def test_decodes_every_stream_with_the_dbc(synth_log: Path) -> None:
     assert td.gaps == []
 
 
-@pytest.mark.parametrize("suffix", [".asc", ".blf", ".log.gz"])
+#: every format host.trace advertises (SUPPORTED_FORMATS), plain and gzip-compressed
+ALL_FORMATS = [*T.SUPPORTED_FORMATS, *(f"{suf}.gz" for suf in T.SUPPORTED_FORMATS)]
+
+
+def convert(src: Path, dst: Path) -> Path:
+    """``src`` (a .log) as ``dst``: python-can's writers (what can.logconvert does), then gzip for ``.gz``
+    (python-can writes ``.gz`` for the text formats but not for .blf; it reads every one)."""
+    base = dst.with_suffix("") if dst.suffix == ".gz" else dst
+    if base.suffix != ".log":
+        with can.LogReader(str(src)) as r, can.Logger(str(base)) as w:
+            for msg in r:
+                w.on_message_received(msg)
+        src = base
+    if dst.suffix == ".gz":
+        with src.open("rb") as f, gzip.open(dst, "wb") as g:
+            shutil.copyfileobj(f, g)
+    return dst
+
+
+def test_every_advertised_format_is_tested() -> None:
+    assert set(T.SUPPORTED_FORMATS) == {".log", ".asc", ".blf", ".trc", ".csv"}
+    assert T.check_format("x.trc.gz") == ".trc" and T.check_format("x.CSV") == ".csv"
+
+
+@pytest.mark.parametrize("suffix", [f for f in ALL_FORMATS if f != ".log"])
 def test_other_formats_decode_to_the_same_series(tmp_path: Path, synth_log: Path, suffix: str) -> None:
     ref = T.read_trace(synth_log)
-    p = tmp_path / f"trace{suffix}"
-    if suffix == ".log.gz":
-        with synth_log.open("rb") as f, gzip.open(p, "wb") as g:
-            shutil.copyfileobj(f, g)
-    else:
-        write(p, list(can.LogReader(str(synth_log))))  # python-can's writers: what can.logconvert does
+    p = convert(synth_log, tmp_path / f"trace{suffix}")
+    if suffix in (".trc", ".csv"):  # written by python-can's own writer, not just renamed
+        head = p.read_text()[:200]
+        assert head.startswith(";$FILEVERSION") if suffix == ".trc" else head.startswith("timestamp,")
     td = T.read_trace(p)
     assert td.counts == ref.counts
     for a in range(2):
@@ -147,6 +169,52 @@ def test_other_formats_decode_to_the_same_series(tmp_path: Path, synth_log: Path
         assert np.array_equal(td.torque_Nm[a], ref.torque_Nm[a])
     assert np.array_equal(td.status_state, ref.status_state)
     assert np.allclose(td.err_m, ref.err_m)
+    ph, ph_ref = T.tracking_phase(td), T.tracking_phase(ref)
+    assert ph is not None and ph_ref is not None and ph.start_s == pytest.approx(ph_ref.start_s, abs=2e-6)
+
+
+@pytest.fixture(scope="module")
+def sil_trace(tmp_path_factory: pytest.TempPathFactory, sil_libraries: None) -> Path:
+    """A short trace written by the lockstep SIL itself (``python -m host.sil run``: 2 s, reaches TRACKING)."""
+    import subprocess
+    import sys
+
+    out = tmp_path_factory.mktemp("sil")
+    cmd = [sys.executable, "-m", "host.sil", "run", "tuned-90-minus", "--set", "jacobian.uncertainty_pct=0",
+           "--set", "run.duration_s=2.0", "--out", str(out), "--no-plots"]
+    r = subprocess.run(cmd, check=False, cwd=Path(__file__).resolve().parents[2], capture_output=True, text=True,
+                       timeout=300)
+    if not (out / "trace.log").exists():
+        pytest.fail(f"host.sil wrote no trace (exit {r.returncode}): {r.stdout[-1500:]} {r.stderr[-1500:]}")
+    return out / "trace.log"
+
+
+@pytest.mark.parametrize("suffix", [f for f in ALL_FORMATS if f != ".log"])
+def test_sil_trace_in_every_format_reads_the_same(sil_trace: Path, tmp_path: Path, suffix: str) -> None:
+    ref = T.read_trace(sil_trace)
+    assert ref.counts["Board_Telemetry"] > 500 and (ref.status_state == TRACKING).any()
+    td = T.read_trace(convert(sil_trace, tmp_path / f"trace{suffix}"))
+    assert td.counts == ref.counts and td.unknown_ids == ref.unknown_ids and td.gaps == ref.gaps
+    for a in range(2):
+        assert np.array_equal(td.enc_q_rad[a], ref.enc_q_rad[a])
+        assert np.array_equal(td.torque_Nm[a], ref.torque_Nm[a])
+        assert np.allclose(td.torque_t_s[a], ref.torque_t_s[a], atol=2e-6)
+    assert np.allclose(td.telem_t_s, ref.telem_t_s, atol=2e-6)
+    # the analysis of the converted trace is the original's
+    m, m_ref = A.analyze(td)["metrics"], A.analyze(ref)["metrics"]
+    assert m["tracking_start_s"] == pytest.approx(m_ref["tracking_start_s"], abs=2e-6)
+    assert m["bus_load"] == pytest.approx(m_ref["bus_load"], rel=1e-9)
+    for k in ("rms_track_mm", "fw_rms_window_mm"):
+        assert m[k] == pytest.approx(m_ref[k], rel=1e-6, abs=1e-9)
+
+
+def test_sil_trace_gz_through_the_clis(sil_trace: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    gz = convert(sil_trace, tmp_path / "trace.log.gz")
+    assert A.main([str(gz), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["metrics"]["reached_tracking"] is True
+    assert PT.main([str(tmp_path / "trace.log.gz"), "--out", str(tmp_path / "plots")]) == 0
+    assert all((tmp_path / "plots" / f).stat().st_size > 10000 for f in PT.FIGURES)
 
 
 def test_times_are_relative_to_the_first_frame(tmp_path: Path) -> None:
