@@ -76,6 +76,8 @@ $(BUILD)/host-$(1)/bench_step: $(BUILD)/host-$(1)/obj/tests/bench/bench_step.o $
 	$(CC) $$^ -lm -o $$@
 $(BUILD)/host-$(1)/tune: $(BUILD)/host-$(1)/obj/tests/bench/tune.o $(patsubst %.c,$(BUILD)/host-$(1)/obj/%.o,$(CORE_SRC) $(SUPPORT_SRC))
 	$(CC) $$^ -lm -o $$@
+$(BUILD)/host-$(1)/ctrl_io: $(BUILD)/host-$(1)/obj/tests/support/tools/ctrl_io.o $(patsubst %.c,$(BUILD)/host-$(1)/obj/%.o,$(CORE_SRC) $(SUPPORT_SRC))
+	$(CC) $(EXTRA_CFLAGS) $$^ -lm -o $$@
 endef
 $(foreach v,$(VARIANTS),$(eval $(call unity_rules,$(v))))
 
@@ -98,7 +100,10 @@ test-unity: $(UNITY_DIR)/src/unity.c ## Build and run the Unity tests (float and
 	  tail -n 3 $$out | grep -E 'Tests' | sed "s|^|  $$v/$$n: |"; \
 	done; exit $$rc
 
-test-python: $(STAMP_SETUP) ports-host ## Run the pytest suite (builds the host ports it tests first)
+# Host programs the pytest suite runs besides the ports: the closed-loop benchmark (fixed vs float RMS)
+# and the one-step controller tool (fixed vs float torques on the same inputs).
+PYTEST_HOST_BINS := $(foreach v,$(VARIANTS),$(BUILD)/host-$(v)/tune $(BUILD)/host-$(v)/ctrl_io)
+test-python: $(STAMP_SETUP) ports-host $(PYTEST_HOST_BINS) ## Run the pytest suite (builds the host ports and programs it tests first)
 	@mkdir -p $(BUILD)/results
 	$(PY) -m pytest tests/python -q --junitxml=$(BUILD)/results/pytest.xml
 

@@ -81,90 +81,163 @@ static void test_ctrl_config_check_rejects_bad_values(void)
 #endif
 }
 
-/* Set the firmware's and the reference's states to the same values: S_d and
- * weights small, sigma near the value that holds S_e = 0 while tracking
- * velocity v under the Jacobian scale k: K_i sigma = (1 - k) v. */
-static void set_state(nsm_ctrl *fw, ref_state *rs, uint64_t *rng, double k, double ki, const double v[2])
+/* One controller state of the state grid: measurement, reference and integrator states (SI units). */
+typedef struct {
+    double q[2], qd[2];          /* rad, rad/s */
+    double xd[2], vd[2], ad[2];  /* desired X (m), Xdot (m/s), Xddot (m/s^2) */
+    double sd[2], sigma[2];      /* S_d (m/s), sigma (s) */
+    double w[2][4];              /* ADALINE weights */
+} grid_state;
+
+/* The kinds of state of the grid (each on both elbow branches, sign of q2 drawn at random). */
+enum {
+    GRID_TRACKING = 0, /* on the circle task's neighbourhood, errors 0.2 mm and 2 mm/s */
+    GRID_REACHING,     /* converging from up to 5 cm off: errors up to 5 cm and 0.3 m/s, S_d between 0 and S_x */
+    GRID_NEAR_GUARD,   /* |sin q2| in [1.01, 3] x sin_q2_min (stretched or folded), errors 2 mm and 20 mm/s */
+    GRID_KINDS
+};
+static const char *const grid_kind_name[GRID_KINDS] = {"tracking", "reaching", "near the guard"};
+
+/* A grid state of the given kind, for Jacobian scale k and the gains ki (m/s^2), alpha (1/s): the
+ * Cartesian velocity v of the arm (m/s), the errors dX = X - X_d and dXdot, sigma near the value
+ * that holds S_e = 0 while tracking under k (K_i sigma = (1 - k) Xd_dot), S_d and the weights. */
+static void grid_gen(uint64_t *rng, int kind, double k, double ki, double alpha, grid_state *g)
+{
+    const double l1 = 0.5, l2 = 0.35, PI = 3.14159265358979323846;
+    const double elbow = tu_uniform(rng, -1, 1) < 0 ? -1.0 : 1.0;
+    double xe[2];
+    if (kind == GRID_NEAR_GUARD) {
+        double s2 = tu_uniform(rng, 1.01, 3.0) * 0.05;
+        double q2 = tu_uniform(rng, 0, 1) < 0.5 ? asin(s2) : PI - asin(s2); /* stretched or folded */
+        g->q[1] = elbow * q2;
+        g->q[0] = tu_uniform(rng, -PI, PI);
+        xe[0] = l1 * cos(g->q[0]) + l2 * cos(g->q[0] + g->q[1]);
+        xe[1] = l1 * sin(g->q[0]) + l2 * sin(g->q[0] + g->q[1]);
+    } else {
+        xe[0] = tu_uniform(rng, 0.35, 0.75);
+        xe[1] = tu_uniform(rng, -0.25, 0.25);
+        double r2 = xe[0] * xe[0] + xe[1] * xe[1];
+        g->q[1] = elbow * acos((r2 - l1 * l1 - l2 * l2) / (2 * l1 * l2));
+        g->q[0] = atan2(xe[1], xe[0]) - atan2(l2 * sin(g->q[1]), l1 + l2 * cos(g->q[1]));
+    }
+    const double vmax = kind == GRID_NEAR_GUARD ? 0.05 : 0.3;
+    double v[2] = {tu_uniform(rng, -vmax, vmax), tu_uniform(rng, -vmax, vmax)};
+    double s1 = sin(g->q[0]), c1 = cos(g->q[0]), s12 = sin(g->q[0] + g->q[1]), c12 = cos(g->q[0] + g->q[1]);
+    double det = l1 * l2 * sin(g->q[1]);
+    g->qd[0] = (l2 * c12 * v[0] + l2 * s12 * v[1]) / det;
+    g->qd[1] = (-(l1 * c1 + l2 * c12) * v[0] - (l1 * s1 + l2 * s12) * v[1]) / det;
+    const double ex[GRID_KINDS] = {2e-4, 0.05, 2e-3}, ev[GRID_KINDS] = {2e-3, 0.3, 0.02};
+    const double wmax = kind == GRID_TRACKING ? 0.1 : 1.0;
+    for (int i = 0; i < 2; i++) {
+        double dx = tu_uniform(rng, -ex[kind], ex[kind]), dxd = tu_uniform(rng, -ev[kind], ev[kind]);
+        g->xd[i] = xe[i] - dx;
+        g->vd[i] = v[i] - dxd;
+        g->ad[i] = tu_uniform(rng, -0.7, 0.7);
+        g->sigma[i] = ((1.0 - k) * g->vd[i] + tu_uniform(rng, -0.005, 0.005)) / ki;
+        /* reaching: S_d decays from S_x(t0) while the sliding mode holds S_e near 0 */
+        g->sd[i] = kind == GRID_REACHING ? tu_uniform(rng, 0, 1) * (dxd + alpha * dx) : tu_uniform(rng, -0.005, 0.005);
+        for (int j = 0; j < 4; j++) g->w[i][j] = tu_uniform(rng, -wmax, wmax);
+    }
+}
+
+/* Load a grid state into the firmware controller (already initialised) and the reference. */
+static void grid_load(const grid_state *g, nsm_ctrl *fw, ref_state *rs, nsm_meas *m, nsm_traj_sample *r)
 {
     fw->started = 1;
     rs->started = 1;
     for (int i = 0; i < 2; i++) {
-        rs->sd[i] = tu_uniform(rng, -0.005, 0.005);
-        rs->sigma[i] = ((1.0 - k) * v[i] + tu_uniform(rng, -0.005, 0.005)) / ki;
-        fw->sd[i] = nsm_acc_from_double(rs->sd[i]);
-        fw->sigma[i] = nsm_acc_from_double(rs->sigma[i]);
+        rs->sd[i] = g->sd[i];
+        rs->sigma[i] = g->sigma[i];
+        fw->sd[i] = nsm_acc_from_double(g->sd[i]);
+        fw->sigma[i] = nsm_acc_from_double(g->sigma[i]);
         for (int j = 0; j < 4; j++) {
-            rs->w[i][j] = tu_uniform(rng, -0.1, 0.1);
-            fw->w[i][j] = nsm_acc_from_double(rs->w[i][j]);
+            rs->w[i][j] = g->w[i][j];
+            fw->w[i][j] = nsm_acc_from_double(g->w[i][j]);
         }
     }
+    meas(m, g->q[0], g->q[1], g->qd[0], g->qd[1]);
+    ref(r, g->xd, g->vd, g->ad);
 }
 
-/* 10,000+ states over the workspace, 3 Jacobian uncertainties: the firmware
- * step (float or fixed) against the double-precision reference. The bound is
- * 0.5% of the torque limit, the fixed-vs-float target of the design. */
+/* 10,200 states, 3 Jacobian uncertainties x 3 kinds x both elbow branches: the firmware step (float or
+ * fixed) against the double-precision reference, on the torque each drive would get (both clamped to
+ * its limit, 50 / 20 N*m: a 1-Lipschitz map, so a difference is never hidden, only cut at the limit);
+ * torques beyond the limit are also compared unclamped, relative to their size. No state is skipped.
+ * The bound is 0.5% of the torque limit, the fixed-vs-float target of the design, with one measured
+ * exception: the fixed build near the guard at 0.1x, where |Jh^-1| reaches 1e3 rad/m and multiplies
+ * the Q15.16 rounding of the velocities (Xd_dot, Xdot = J qdot, Jh_dot qr_dot: ~1e-5 m/s, times alpha
+ * for the nominal acceleration) into qr_dot and qdd_cont: measured 1.84%, bound 2.5% (docs/design.md).
+ * The reference is given the link lengths this build holds (cl_ref_cfg): the fixed build's Q15.16
+ * 0.35 m (6.1e-6 m off) is a geometric bias, not an arithmetic error; the direct float vs fixed
+ * comparison on the same inputs, and that bias: tests/python/test_ctrl_fixed_vs_float.py. */
 static void test_ctrl_nsmc_step_matches_double_reference_on_state_grid(void)
 {
     const double ks[3] = {0.1, 1.0, 1.9};
+    const int per_kind[GRID_KINDS] = {1400, 1200, 800};
+    const double lim[2] = {50.0, 20.0}; /* the drives' torque limits */
     uint64_t rng = 0x9E3779B97F4A7C15u;
-    double worst = 0, worst_rel_tau_max = 0;
-    int n = 0, n_beyond = 0;
+    double worst[3][GRID_KINDS] = {{0}}, worst_beyond[3][GRID_KINDS] = {{0}};
+    int n = 0, n_beyond = 0, n_elbow_neg = 0;
     for (int kk = 0; kk < 3; kk++) {
         nsm_ctrl_config cfg;
         nsm_ctrl_preset(NSM_PRESET_TUNED, &cfg);
         cfg.geom_est.l1_m = tu_r(0.5 * ks[kk]);
         cfg.geom_est.l2_m = tu_r(0.35 * ks[kk]);
-        cfg.tau_max_Nm[0] = cfg.tau_max_Nm[1] = tu_r(20000.0); /* compare unsaturated torques */
+        cfg.tau_max_Nm[0] = cfg.tau_max_Nm[1] = tu_r(30000.0); /* compare unsaturated torques */
         TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_init(&c, &cfg));
         ref_cfg rc = cl_ref_cfg(&cfg);
-        for (int it = 0; it < 3400; it++) {
-            /* a tracking state of the circle task's neighbourhood: end effector within
-             * 0.15 m of the circle's box, elbow down, Cartesian speed up to 0.3 m/s,
-             * errors of 0.2 mm and 2 mm/s, integrators near their tracking values */
-            double xe[2] = {tu_uniform(&rng, 0.35, 0.75), tu_uniform(&rng, -0.25, 0.25)}, q[2];
-            double r2 = xe[0] * xe[0] + xe[1] * xe[1];
-            q[1] = acos((r2 - 0.25 - 0.1225) / (2 * 0.5 * 0.35));
-            q[0] = atan2(xe[1], xe[0]) - atan2(0.35 * sin(q[1]), 0.5 + 0.35 * cos(q[1]));
-            double v[2] = {tu_uniform(&rng, -0.3, 0.3), tu_uniform(&rng, -0.3, 0.3)}, qd[2];
-            double det = 0.5 * 0.35 * sin(q[1]);
-            qd[0] = (0.35 * cos(q[0] + q[1]) * v[0] + 0.35 * sin(q[0] + q[1]) * v[1]) / det;
-            qd[1] = (-(0.5 * cos(q[0]) + 0.35 * cos(q[0] + q[1])) * v[0] - (0.5 * sin(q[0]) + 0.35 * sin(q[0] + q[1])) * v[1]) / det;
-            double xd[2] = {xe[0] + tu_uniform(&rng, -2e-4, 2e-4), xe[1] + tu_uniform(&rng, -2e-4, 2e-4)};
-            double vd[2] = {v[0] + tu_uniform(&rng, -0.002, 0.002), v[1] + tu_uniform(&rng, -0.002, 0.002)};
-            double ad[2] = {tu_uniform(&rng, -0.7, 0.7), tu_uniform(&rng, -0.7, 0.7)};
-            ref_state rs;
-            set_state(&c, &rs, &rng, ks[kk], tu_d(cfg.ki[0]), v);
-            nsm_meas m;
-            nsm_traj_sample r;
-            nsm_ctrl_out o;
-            ref_out ro;
-            meas(&m, q[0], q[1], qd[0], qd[1]);
-            ref(&r, xd, vd, ad);
-            TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_step(&c, &m, &r, 1000u, &o));
-            ref_ctrl_step(&rc, &rs, q, qd, xd, vd, ad, 1e-3, &ro);
-            for (int i = 0; i < 2; i++) {
-                double e = fabs(tu_d(o.tau_Nm.v[i]) - ro.tau[i]);
-                double lim = i == 0 ? 50.0 : 20.0; /* the drives' torque limits */
-                if (fabs(ro.tau[i]) > lim) {
-                    n_beyond++; /* would saturate: the difference there does not reach a drive */
-                } else {
-                    worst = fmax(worst, e);
-                    worst_rel_tau_max = fmax(worst_rel_tau_max, e / lim);
+        for (int kind = 0; kind < GRID_KINDS; kind++) {
+            for (int it = 0; it < per_kind[kind]; it++) {
+                grid_state g;
+                grid_gen(&rng, kind, ks[kk], tu_d(cfg.ki[0]), tu_d(cfg.alpha[0]), &g);
+                ref_state rs;
+                nsm_meas m;
+                nsm_traj_sample r;
+                nsm_ctrl_out o;
+                ref_out ro;
+                grid_load(&g, &c, &rs, &m, &r);
+                TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_step(&c, &m, &r, 1000u, &o));
+                ref_ctrl_step(&rc, &rs, g.q, g.qd, g.xd, g.vd, g.ad, 1e-3, &ro);
+                for (int i = 0; i < 2; i++) {
+                    double tf = tu_d(o.tau_Nm.v[i]), tr = ro.tau[i];
+                    double e = fabs(fmax(-lim[i], fmin(lim[i], tf)) - fmax(-lim[i], fmin(lim[i], tr)));
+                    worst[kk][kind] = fmax(worst[kk][kind], e / lim[i]);
+                    if (fabs(tr) > lim[i]) {
+                        n_beyond++;
+                        worst_beyond[kk][kind] = fmax(worst_beyond[kk][kind], fabs(tf - tr) / fabs(tr));
+                    }
+                    /* the states advanced the same way */
+                    char msg[160];
+                    snprintf(msg, sizeof msg, "k %.1f %s q %.3f %.3f qd %.3f %.3f flags %u/%d tau %.3f/%.3f se %.5f/%.5f",
+                             ks[kk], grid_kind_name[kind], g.q[0], g.q[1], g.qd[0], g.qd[1], o.flags, ro.saturated, tf,
+                             tr, tu_d(o.se_m_s.v[i]), ro.se[i]);
+                    TEST_ASSERT_EQUAL_INT_MESSAGE(0, (int)o.flags, msg);
+                    TEST_ASSERT_DOUBLE_WITHIN_MESSAGE(TU_TOL(1e-5, 1e-4), rs.sigma[i], nsm_acc_to_double(c.sigma[i]), msg);
                 }
-                /* the states advanced the same way */
-                char msg[160];
-                snprintf(msg, sizeof msg, "k %.1f q %.3f %.3f qd %.3f %.3f flags %u/%d tau %.3f/%.3f se %.5f/%.5f", ks[kk], q[0],
-                         q[1], qd[0], qd[1], o.flags, ro.saturated, tu_d(o.tau_Nm.v[i]), ro.tau[i], tu_d(o.se_m_s.v[i]), ro.se[i]);
-                TEST_ASSERT_DOUBLE_WITHIN_MESSAGE(TU_TOL(1e-5, 1e-4), rs.sigma[i], nsm_acc_to_double(c.sigma[i]), msg);
+                if (g.q[1] < 0) n_elbow_neg++;
+                n++;
             }
-            n++;
         }
     }
     TEST_ASSERT_TRUE(n >= 10000);
-    printf("  nsmc step vs double reference: %d states (%d joint torques beyond the limit), max |dtau| = %.3g N*m "
-           "(%.3g%% of the torque limit)\n", n, n_beyond, worst, 100.0 * worst_rel_tau_max);
-    TU_ASSERT_BELOW(n_beyond, n / 4); /* most of the grid is in the unsaturated range */
-    TU_ASSERT_BELOW(worst_rel_tau_max, 0.005);
+    printf("  nsmc step vs double reference: %d states (%d x 3 k: tracking, reaching, near the guard; %d with q2 < 0), "
+           "%d joint torques beyond the limit. max |dtau| in %% of the torque limit (beyond the limit: %% of |tau|):\n",
+           n, per_kind[0] + per_kind[1] + per_kind[2], n_elbow_neg, n_beyond);
+    for (int kk = 0; kk < 3; kk++) {
+        printf("    Jh x%.1f:", ks[kk]);
+        for (int kind = 0; kind < GRID_KINDS; kind++) {
+            printf(" %s %.3g%% (%.3g%%)%s", grid_kind_name[kind], 100.0 * worst[kk][kind], 100.0 * worst_beyond[kk][kind],
+                   kind + 1 < GRID_KINDS ? "," : "\n");
+        }
+    }
+    TU_ASSERT_ABOVE(n_elbow_neg, n / 3); /* both elbow branches */
+    for (int kk = 0; kk < 3; kk++) {
+        for (int kind = 0; kind < GRID_KINDS; kind++) {
+            double bound = (TU_FIXED && kind == GRID_NEAR_GUARD && ks[kk] < 0.5) ? 0.025 : 0.005;
+            TU_ASSERT_BELOW(worst[kk][kind], bound);
+            TU_ASSERT_BELOW(worst_beyond[kk][kind], bound);
+        }
+    }
 }
 
 static void test_ctrl_first_step_has_no_reaching_phase(void)
