@@ -20,6 +20,10 @@ The tracking error: the firmware's tracking start is known only from its
 Board_Status frames (every 10 ms), so the start of the desired path is fitted
 to the controller's own Delta X (Board_Telemetry): ``X_d = X_true - Delta X``
 has the circle's phase ``omega (t - t0)``; ``t0`` is the circular mean.
+
+Outputs: ``trace.log`` (wall-clock timestamps), ``metrics.json``, ``nsm_linux-stats.json`` and the
+PNG plots of a lockstep run (:func:`host.plots.plot_run`, from the plant's samples and the
+trace's Board_Telemetry).
 """
 
 from __future__ import annotations
@@ -44,7 +48,15 @@ import numpy as np
 
 from host import metrics as M
 from host.bus import TapBus
-from host.lockstep import OUT_ROOT, REPO_ROOT, arm_params, drive_configs, elbow_sign, start_pose
+from host.lockstep import (
+    OUT_ROOT,
+    REPO_ROOT,
+    LockstepResult,
+    arm_params,
+    drive_configs,
+    elbow_sign,
+    start_pose,
+)
 from host.scenario import Scenario
 from host.sil_lib import FAULTS, STATE_TRACKING, STATES
 from host.trace import TRACE_CHANNEL, TraceError, TraceWriter, decode_frames
@@ -96,8 +108,15 @@ class TraceTap:
 
     def __call__(self, msg: can.Message, sent: bool) -> None:
         if sent:  # a drive's frame: a copy, marked as transmitted
-            msg = can.Message(timestamp=msg.timestamp, arbitration_id=msg.arbitration_id, is_extended_id=False,
-                              dlc=msg.dlc, data=msg.data, is_rx=False, is_remote_frame=msg.is_remote_frame)
+            msg = can.Message(
+                timestamp=msg.timestamp,
+                arbitration_id=msg.arbitration_id,
+                is_extended_id=False,
+                dlc=msg.dlc,
+                data=msg.data,
+                is_rx=False,
+                is_remote_frame=msg.is_remote_frame,
+            )
         else:
             self.board_frames.append((self.clock(), msg))
         msg.channel = TRACE_CHANNEL
@@ -217,6 +236,7 @@ def run_realtime(
     rms_limit_mm: float = 5.0,
     allow_timing_faults: bool = False,
     rt_prio: int = 40,
+    plots: bool = True,
 ) -> RealtimeReport:
     """Run ``scn`` in real time for ``duration_s`` (plant time) against ``nsm_linux``.
 
@@ -226,6 +246,7 @@ def run_realtime(
     1 kHz) after TRACKING was reached is accepted; the error is then taken until the fault.
     ``rt_prio``: SCHED_FIFO priority asked for this process while the plant runs (below nsm_linux's
     80; 0 = do not ask; refused silently without the privilege, see ``metrics['plant_sched_fifo']``).
+    ``plots``: write the PNGs of a lockstep run (errors, path, torques, S_x) into ``out_dir``.
     """
     if transport not in TRANSPORTS:
         raise RealtimeError(f"unknown transport {transport!r} ({', '.join(TRANSPORTS)})")
@@ -291,7 +312,7 @@ def run_realtime(
                 pass  # the pty vanished with the executable
         writer.close()
     stats = json.loads(stats_path.read_text()) if stats_path.exists() else {}
-    m = _metrics(scn, rows, rec.board_frames, duration_s)
+    m, series = _metrics(scn, rows, rec.board_frames, duration_s)
     m["plant_sched_fifo"] = got_prio
     m["plant_late_ticks"] = pstats.late_ticks
     m["plant_resyncs"] = pstats.resyncs
@@ -351,7 +372,40 @@ def run_realtime(
     }
     (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
     rep.files = [out_dir / "metrics.json", stats_path] + ([out_dir / "trace.log"] if trace else [])
+    if plots:
+        from host import plots as PL
+
+        res = plot_result(scn, variant, series, m, out_dir / "trace.log" if trace else None)
+        rep.files.extend(PL.plot_run(res, out_dir))
     return rep
+
+
+def plot_result(
+    scn: Scenario, variant: str, series: dict[str, np.ndarray], m: dict[str, Any], trace_path: Path | None
+) -> LockstepResult:
+    """The plant's samples of a real-time run as a :class:`host.lockstep.LockstepResult`, the input of
+    :func:`host.plots.plot_run` (time: the plant's, from its start; the trace's starts with its first
+    frame, within a tick of it)."""
+    t = series["t_s"]
+    return LockstepResult(
+        scenario=scn,
+        variant=f"{variant}, real time",
+        t_s=t,
+        q_rad=series["q_rad"],
+        qd_rad_s=series["qd_rad_s"],
+        tau_Nm=series["tau_Nm"],
+        state=np.zeros(t.size, dtype=np.int64),
+        tracking=series["tracking"],
+        xd_m=series["xd_m"],
+        fw_dx_m=series["fw_dx_m"],
+        final_state="TRACKING" if m.get("reached_tracking") else "-",
+        final_fault=str(m.get("fault_before_stop", "NONE")),
+        overruns=int(m.get("fw_overruns") or 0),
+        frame_dlcs=[],
+        trace_path=trace_path if trace_path is not None and trace_path.exists() else None,
+        wall_s=float(t[-1]) if t.size else 0.0,
+        firmware_params=scn.firmware_params(),
+    )
 
 
 def _metrics(
@@ -359,12 +413,24 @@ def _metrics(
     rows: Sequence[tuple[float, ...]],
     board: list[tuple[float, can.Message]],
     duration_s: float,
-) -> dict[str, Any]:
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The metrics of a real-time run, and the series to plot (plant time ``t_s``, ``q_rad``,
+    ``qd_rad_s``, ``tau_Nm`` applied from ``t_s``, the ``tracking`` mask, ``xd_m`` and the
+    controller's ``fw_dx_m`` from Board_Telemetry, NaN outside tracking)."""
     params = arm_params(scn)
     arr = np.array(rows, dtype=float)
     t, q, tau = arr[:, 0], arr[:, 1:3], arr[:, 5:7]
     # the torque in row k was applied during the step that ended at t_k: shift to "applied from t_k"
     tau_from = np.vstack((tau[1:], tau[-1:]))
+    series: dict[str, np.ndarray] = {
+        "t_s": t,
+        "q_rad": q,
+        "qd_rad_s": arr[:, 3:5],
+        "tau_Nm": tau_from,
+        "tracking": np.zeros(t.size, dtype=bool),
+        "xd_m": np.full((t.size, 2), np.nan),
+        "fw_dx_m": np.full((t.size, 2), np.nan),
+    }
     out: dict[str, Any] = {}
     try:
         td = decode_frames((m for _, m in board), source="board frames")
@@ -379,7 +445,7 @@ def _metrics(
             max_window_mm=None,
             board_frames_error=str(e),
         )
-        return out
+        return out, series
     # simulated time at which the drives read each board frame
     t_st = np.array([ts for ts, m in board if m.arbitration_id == 0x201 and m.dlc == 8])
     t_tm = np.array([ts for ts, m in board if m.arbitration_id == 0x202 and m.dlc == 8])
@@ -395,13 +461,13 @@ def _metrics(
     out["telemetry_frames"] = int(td.telem_t_s.size)
     if not tracking_idx.size or t_tm.size == 0:
         out.update(rms_window_mm=None, max_window_mm=None)
-        return out
+        return out, series
     t_first = float(t_st[tracking_idx[0]])
     last_tr = float(t_st[tracking_idx[-1]])
     sel = (t_tm >= t_first) & (t_tm <= last_tr)
     if not sel.any():
         out.update(rms_window_mm=None, max_window_mm=None)
-        return out
+        return out, series
     x_true = M.ee_position(np.column_stack([np.interp(t_tm[sel], t, q[:, j]) for j in range(2)]), params)
     t0 = fit_tracking_start(t_tm[sel], x_true, td.err_m[sel], t_first)
     out["tracking_start_fit_s"] = t0
@@ -426,7 +492,11 @@ def _metrics(
     win = tr >= scn.values["run"]["window_s"]
     fw_err = np.hypot(td.err_m[sel][:, 0], td.err_m[sel][:, 1])
     out["fw_rms_window_mm"] = M.rms(fw_err[win]) * 1e3 if win.any() else None
-    return out
+    fw_dx = np.full((t.size, 2), np.nan)
+    for j in range(2):
+        fw_dx[mask, j] = np.interp(t[mask], t_tm[sel], td.err_m[sel][:, j])
+    series.update(tracking=mask, xd_m=xd, fw_dx_m=fw_dx)
+    return out, series
 
 
 def format_report(rep: RealtimeReport) -> str:

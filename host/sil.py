@@ -312,6 +312,7 @@ def cmd_realtime(a: argparse.Namespace) -> int:
             allow_timing_faults=a.allow_timing_faults,
             rt_prio=a.rt_prio,
             rms_limit_mm=a.rms_limit,
+            plots=not a.no_plots,
         )
     except RT.RealtimeError as e:
         raise CliError(str(e)) from e
@@ -399,6 +400,7 @@ def build_parser() -> argparse.ArgumentParser:
         help="SCHED_FIFO priority of the plant process while it runs (0 = do not ask; default 40)",
     )
     p.add_argument("--rms-limit", type=float, default=5.0, help="pass limit of the RMS error, mm (default 5)")
+    p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.set_defaults(func=cmd_realtime)
     return ap
 

@@ -18,6 +18,7 @@ from host import realtime as RT
 from host import scenario as S
 
 ATTEMPTS = 3
+PNGS = ("errors.png", "path.png", "torques.png", "sx.png")
 
 
 def run_with_retries(transport: str, out: Path) -> RT.RealtimeReport:
@@ -56,6 +57,38 @@ def test_realtime_over_slcan_pty_reaches_tracking_with_bounded_error(nsm_linux: 
     assert m["fw_jitter_p999_us"] is not None
     assert (rep.out_dir / "trace.log").stat().st_size > 10_000
     assert (rep.out_dir / "nsm_linux-stats.json").exists()
+    for f in PNGS:  # the plots of a lockstep run
+        assert (rep.out_dir / f).stat().st_size > 0 and rep.out_dir / f in rep.files, f
+
+
+@pytest.mark.usefixtures("sil_libraries")
+def test_realtime_analysis_and_plots_from_a_lockstep_run(tmp_path: Path) -> None:
+    """The real-time harness's analysis (tracking start fitted from Board_Telemetry) and its plots,
+    fed with a lockstep run as the plant and the board would have produced it in real time: the
+    metrics equal the lockstep ones, and the four PNGs of a lockstep run are written."""
+    import can
+    import numpy as np
+
+    from host import lockstep as L
+    from host import plots as PL
+
+    scn = S.load("tuned-0", ["run.duration_s=2.5"])
+    trace = tmp_path / "trace.log"
+    r = L.run_lockstep(scn, "float", trace_path=trace)
+    # plant rows: state at t_k after the step, torque applied during the step that ended at t_k
+    rows = [(0.0, *r.q_rad[0], *r.qd_rad_s[0], 0.0, 0.0)]
+    rows += [(r.t_s[k], *r.q_rad[k], *r.qd_rad_s[k], *r.tau_Nm[k - 1]) for k in range(1, r.t_s.size)]
+    # the board's frames of tick i reach the drives at their step i + 1
+    board = [(m.timestamp + 1e-3, m) for m in can.LogReader(str(trace)) if not m.is_rx]
+    m, series = RT._metrics(scn, rows, board, r.duration_s)
+    ref = r.metrics()
+    assert m["reached_tracking"] and abs(m["tracking_start_fit_s"] - ref["tracking_start_s"]) < 2e-4
+    assert m["rms_window_mm"] == pytest.approx(ref["rms_window_mm"], rel=0.02)
+    assert series["tracking"].sum() == pytest.approx(r.tracking.sum(), abs=12)
+    assert np.nanmax(np.abs(series["fw_dx_m"] - r.fw_dx_m)[series["tracking"] & r.tracking]) < 5e-4
+    res = RT.plot_result(scn, "float", series, m, trace)
+    files = PL.plot_run(res, tmp_path)
+    assert [f.name for f in files] == list(PNGS) and all(f.stat().st_size > 0 for f in files)
 
 
 def test_realtime_over_vcan(nsm_linux: Path, tmp_path: Path) -> None:
