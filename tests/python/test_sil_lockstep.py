@@ -39,7 +39,7 @@ def run(name: str, variant: str = "float", overrides: tuple[str, ...] = ()) -> L
 
 @pytest.mark.parametrize("direction", ["minus", "plus"])
 def test_tuned_nsmc_under_90pct_uncertainty_tracks_within_half_a_millimetre(direction: str) -> None:
-    """Tuned NSMC, est_scale 0.1 / 1.9, 5 cm off the path, 2^16 counts/turn and the drives' PLL velocity."""
+    """Tuned NSMC, est_scale 0.1 / 1.9, 5 cm off the path, 2^20 counts/turn and the drives' PLL velocity."""
     r = run(f"tuned-90-{direction}")
     m = r.metrics()
     assert m["reached_tracking"], f"never reached TRACKING (final {r.final_state} {r.final_fault})"
@@ -86,16 +86,71 @@ def test_exact_jacobian_with_ideal_sensors_is_near_perfect() -> None:
 SHORT = ("run.duration_s=1.5", "path.approach_s=0.3", "path.hold_s=0.1")
 
 
-def test_two_runs_give_byte_identical_traces(tmp_path: Path) -> None:
+@pytest.mark.parametrize("variant", ["float", "fixed"])
+def test_two_runs_give_byte_identical_traces(tmp_path: Path, variant: str) -> None:
     scn = S.load("tuned-90-plus", list(SHORT))
     a, b = tmp_path / "a.log", tmp_path / "b.log"
-    L.run_lockstep(scn, "float", trace_path=a)
-    L.run_lockstep(scn, "float", trace_path=b)
+    L.run_lockstep(scn, variant, trace_path=a)
+    L.run_lockstep(scn, variant, trace_path=b)
     assert a.read_bytes() == b.read_bytes()
     assert a.stat().st_size > 100_000
     c = tmp_path / "c.log"
-    L.run_lockstep(S.load("tuned-90-plus", [*SHORT, "arm.payload_kg=0.5"]), "float", trace_path=c)
+    L.run_lockstep(S.load("tuned-90-plus", [*SHORT, "arm.payload_kg=0.5"]), variant, trace_path=c)
     assert c.read_bytes() != a.read_bytes()  # and it is not trivially constant
+
+
+def test_float_and_fixed_builds_give_different_traces(tmp_path: Path) -> None:
+    """The determinism above is per build: the two builds are not bit-identical (so the fixed-build
+    test above did run the fixed library)."""
+    scn = S.load("tuned-90-plus", list(SHORT))
+    a, b = tmp_path / "float.log", tmp_path / "fixed.log"
+    assert (
+        L.run_lockstep(scn, "float", trace_path=a).library
+        != L.run_lockstep(scn, "fixed", trace_path=b).library
+    )
+    assert a.read_bytes() != b.read_bytes()
+
+
+def _nsm_sil() -> list[str]:
+    """The console script next to this interpreter (the venv's), else ``python -m host.sil``."""
+    exe = Path(sys.executable).parent / "nsm-sil"
+    return [str(exe)] if exe.exists() else [sys.executable, "-m", "host.sil"]
+
+
+@pytest.mark.parametrize("variant", ["float", "fixed"])
+def test_two_processes_give_byte_identical_traces(tmp_path: Path, variant: str) -> None:
+    """`nsm-sil run` in two separate processes: the same trace bytes, and the same metrics.json but
+    for the wall time and the speed ratio (nothing depends on the process, its clock or its ids)."""
+    docs = []
+    for k in ("a", "b"):
+        r = subprocess.run(
+            [
+                *_nsm_sil(),
+                "run",
+                "tuned-90-plus",
+                "--variant",
+                variant,
+                "--no-plots",
+                "--out",
+                str(tmp_path / k),
+            ]
+            + [a for kv in SHORT for a in ("--set", kv)],
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=120,
+            check=False,
+        )
+        assert r.returncode in (0, 1), r.stdout + r.stderr  # 1: the 0.5 mm threshold over a 1.5 s run
+        doc = json.loads((tmp_path / k / "metrics.json").read_text())
+        assert doc["variant"] == variant
+        for key in ("wall_s", "speed_ratio"):
+            doc.pop(key)
+        docs.append(doc)
+    a, b = (tmp_path / k / "trace.log" for k in ("a", "b"))
+    assert a.stat().st_size > 100_000
+    assert a.read_bytes() == b.read_bytes()
+    assert docs[0] == docs[1]
 
 
 def test_trace_is_candump_log_with_simulated_time_and_all_protocol_frames(tmp_path: Path) -> None:
@@ -128,7 +183,7 @@ def test_trace_is_candump_log_with_simulated_time_and_all_protocol_frames(tmp_pa
 def test_desired_path_is_the_firmware_reference_tick_for_tick(name: str, tol_m: float) -> None:
     """The harness's X_d(t) is the firmware's own reference: the controller's Delta X equals
     X_true - X_d to float precision with ideal sensors (one tick off would be 5e-5 m), and to the
-    measurement error with 2^16 counts and the PLL."""
+    measurement error with 2^20 counts and the PLL."""
     r = run(name)
     idx = np.nonzero(r.tracking)[0]
     assert idx.size > 4000
