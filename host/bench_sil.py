@@ -11,7 +11,9 @@ Runs a scenario several times with the full stack (plant, both python-can
   the library: rx_push, tick, tx_pop, status, and the frame objects of the
   board's frames), the trace writer (python-can's CanutilsLogWriter) and the
   rest (loop, recording), from separately timed runs (the timers add about
-  1 us per tick).
+  1 us per tick);
+- the median ratio against the target (:data:`TARGET_RATIO`, 10x real time: "PASS" or "below
+  target"); the exit status stays 0 either way (a loaded machine is not a failure of the code).
 """
 
 from __future__ import annotations
@@ -27,6 +29,21 @@ from pathlib import Path
 from host import scenario as S
 from host.lockstep import run_lockstep
 from host.sil_lib import SilLib, SilLibraryError
+
+#: Speed target of the lockstep SIL: simulated time over wall time (docs/sil.md).
+TARGET_RATIO = 10.0
+
+
+def target_line(ratios: list[float], target: float = TARGET_RATIO) -> str:
+    """The verdict line: the median ratio against ``target`` (PASS / below target), never a failure."""
+    med, best = statistics.median(ratios), max(ratios)
+    if med >= target:
+        verdict = "PASS"
+    elif best >= target:
+        verdict = f"below target (the best run reached {best:.1f}x: other load on the machine?)"
+    else:
+        verdict = "below target"
+    return f"  target {target:g}x real time: median {med:.1f}x = {med / target:.2f} of the target: {verdict}"
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -71,6 +88,7 @@ def main(argv: list[str] | None = None) -> int:
         f"  speed ratio (simulated / wall): best {max(ratios):.1f}x, median {statistics.median(ratios):.1f}x "
         f"(per tick: best {min(per_tick):.1f} us, median {statistics.median(per_tick):.1f} us)"
     )
+    print(target_line(ratios))
     print("  cost per 1 ms tick [us]      best    median")
     for key, label in (
         ("plant_s", "plant (arm + drives)"),
