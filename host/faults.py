@@ -138,7 +138,7 @@ FAULT_TYPES: dict[str, dict[str, Any]] = {
     "corrupt": {**_FRAME_OPTS, "mode": "bits", "bits": 1, "xor": None},
     "silence": {"target": "bus"},
     "nan": {"target": "drive1", "field": "pos", "value": math.nan, "rate": 1.0, "seed": None},
-    "drive_error": {"target": "drive1", "error": P.MOTOR_FAILED},
+    "drive_error": {"target": "drive1", "error": P.DRV_FAULT},
     "drive_idle": {"target": "drive1"},
     "estop": {},
     "bus_off": {"silence": True},
@@ -155,7 +155,7 @@ FAULT_HELP: dict[str, str] = {
     "corrupt": "mode=bits: flip `bits` random payload bits (or XOR `xor`, hex); dlc: wrong DLC; id: id not in the DBC",
     "silence": "target drive1|drive2: its frames vanish; board: the board's frames vanish; bus: everything",
     "nan": "encoder frame of target drive with field pos|vel = value (default NaN float32)",
-    "drive_error": "emulated drive latches Axis_Error `error` (default MOTOR_FAILED) and goes IDLE",
+    "drive_error": "emulated drive latches Axis_Error `error` (default DRV_FAULT) and goes IDLE",
     "drive_idle": "emulated drive goes IDLE without an error",
     "estop": "nsm_sil_request_estop",
     "bus_off": "nsm_sil_set_health(bus_off=1) while active; silence: the board is off the bus",
@@ -616,7 +616,7 @@ class Injector(L.FrameInjector):
         for k, s in enumerate(self._actions):
             if s.type == "drive_error" and s.start_tick <= i < s.end_tick:
                 d = self.plant.drives[int(s.target[-1])]  # type: ignore[index]
-                err = s.error or P.MOTOR_FAILED
+                err = s.error or P.DRV_FAULT
                 if (d.axis_error & err) != err or d.axis_state != P.IDLE:
                     d._fault(err)  # the drive's own fault path: latch the error, go IDLE
                     self.events.append((i, k, f"{s.target} Axis_Error |= 0x{err:x}, IDLE"))

@@ -1,10 +1,10 @@
 """Emulated ODrive-like motor drives as CAN nodes on any python-can bus.
 
-Each :class:`Drive` speaks the "CAN Simple" subset in the project's DBC
-(:mod:`sim.protocol`): it receives ``Set_Axis_State``, ``Set_Controller_Mode``,
-``Set_Input_Torque``, ``Estop`` and ``Clear_Errors`` and sends ``Heartbeat``
-(every ``heartbeat_ms``) and ``Get_Encoder_Estimates`` (every ``encoder_ms``;
-also on a remote-frame request, like ODrive).
+Each :class:`Drive` speaks the ODrive firmware 0.6.x "CAN Simple" subset in the
+project's DBC (:mod:`sim.protocol`): it receives ``Set_Axis_State``,
+``Set_Controller_Mode``, ``Set_Input_Torque``, ``Estop`` and ``Clear_Errors``
+and sends ``Heartbeat`` (every ``heartbeat_ms``) and ``Get_Encoder_Estimates``
+(every ``encoder_ms``; also on a remote-frame request, like ODrive).
 
 Time is always passed in (``now_s``); nothing here reads a clock, so the same
 code runs in simulated time (deterministic, the caller advances 1 ms at a time)
@@ -17,10 +17,12 @@ State machine (see ``docs/plant.md`` for the full table):
 
 - boot: ``IDLE``, no error, control mode ``default_control_mode``.
 - ``Set_Axis_State(CLOSED_LOOP_CONTROL)``: enters closed loop only if there is
-  no error and the control mode is ``TORQUE_CONTROL``; a wrong control mode
-  sets ``INVALID_STATE`` (as ODrive does for a state it cannot enter).
-  Any other requested state except ``IDLE`` sets ``INVALID_STATE`` and goes
-  ``IDLE`` (calibration and the other procedures are not emulated).
+  no error and the control mode is ``TORQUE_CONTROL``. A request the
+  emulation cannot carry out (closed loop in another control mode, any state
+  but ``IDLE`` and ``CLOSED_LOOP_CONTROL``: calibration and the other
+  procedures are not emulated) goes ``IDLE`` and reports
+  ``Procedure_Result = INVALID_STATE`` (ODrive 0.6 reports a refused state
+  request there, not in ``Axis_Error``); no error bit is set.
 - ``Set_Input_Torque``: stored; applied, clamped to ``torque_limit_Nm``, only
   in closed loop. It feeds the command watchdog.
 - watchdog: in closed loop, more than ``watchdog_ms`` without a
@@ -166,6 +168,8 @@ class Drive:
         """Power-on state: IDLE, no error, default control mode, encoder unknown."""
         self.axis_state = P.IDLE
         self.axis_error = P.AXIS_ERROR_NONE
+        #: Heartbeat.Procedure_Result: SUCCESS, or INVALID_STATE after a refused state request.
+        self.procedure_result = P.PROCEDURE_RESULT_SUCCESS
         self.control_mode = self.config.default_control_mode
         self.input_mode = P.INPUT_MODE_PASSTHROUGH
         self.input_torque_Nm = 0.0
@@ -212,9 +216,15 @@ class Drive:
         self.axis_error |= error_bits
         self._set_state(P.IDLE)
 
+    def _refuse(self) -> None:
+        """A request the emulation cannot carry out: IDLE, Procedure_Result INVALID_STATE, no error bit."""
+        self.procedure_result = P.PROCEDURE_RESULT_INVALID_STATE
+        self._set_state(P.IDLE)
+
     def _on_set_axis_state(self, data: bytes, now_s: float) -> None:
         (requested,) = _STATE.unpack(data)
         if requested == P.IDLE:
+            self.procedure_result = P.PROCEDURE_RESULT_SUCCESS
             self._set_state(P.IDLE)
         elif requested == P.CLOSED_LOOP_CONTROL:
             if self.axis_state == P.CLOSED_LOOP_CONTROL:
@@ -223,13 +233,14 @@ class Drive:
                 self.counters["closed_loop_refused_error"] += 1
             elif self.control_mode != P.TORQUE_CONTROL:
                 self.counters["closed_loop_refused_mode"] += 1
-                self._fault(P.INVALID_STATE)
+                self._refuse()
             else:
+                self.procedure_result = P.PROCEDURE_RESULT_SUCCESS
                 self._set_state(P.CLOSED_LOOP_CONTROL)
                 self.last_torque_cmd_s = now_s  # entering closed loop feeds the watchdog
         else:
             self.counters["unsupported_state"] += 1
-            self._fault(P.INVALID_STATE)
+            self._refuse()
 
     def _on_set_controller_mode(self, data: bytes, now_s: float) -> None:
         control_mode, input_mode = _MODE.unpack(data)
@@ -240,7 +251,8 @@ class Drive:
         self.input_mode = input_mode
         if self.axis_state == P.CLOSED_LOOP_CONTROL and control_mode != P.TORQUE_CONTROL:
             # Only torque control is emulated: leave closed loop visibly.
-            self._fault(P.INVALID_STATE)
+            self.counters["closed_loop_left_mode"] += 1
+            self._refuse()
 
     def _on_set_input_torque(self, data: bytes, now_s: float) -> None:
         (t,) = _TORQUE.unpack(data)
@@ -356,7 +368,7 @@ class Drive:
     def _heartbeat_msg(self, now_s: float) -> can.Message:
         return can.Message(
             arbitration_id=self.id_heartbeat,
-            data=_HB.pack(self.axis_error & 0xFFFFFFFF, self.axis_state, 0, 0),
+            data=_HB.pack(self.axis_error & 0xFFFFFFFF, self.axis_state, self.procedure_result, 0),
             is_extended_id=False,
             timestamp=now_s + self.timestamp_offset_s,
         )

@@ -1,7 +1,7 @@
 """The arm's CAN protocol, loaded from the project's DBC file.
 
 The DBC (``firmware/protocol/nsmc_arm.dbc``) is the one source of truth. It
-describes ODrive's "CAN Simple" protocol: 11-bit ids ``node_id << 5 | cmd_id``,
+describes ODrive firmware 0.6.x's "CAN Simple" protocol (0.6.9 or later): 11-bit ids ``node_id << 5 | cmd_id``,
 drive 1 is node 1 (joint 1), drive 2 is node 2 (joint 2), plus the controller
 board's own frames ``Board_Status`` (0x201) and ``Board_Telemetry`` (0x202).
 
@@ -34,7 +34,8 @@ AXES: tuple[int, int] = (1, 2)
 CMD_BITS: int = 5
 CMD_MASK: int = (1 << CMD_BITS) - 1
 
-# --- ODrive enums used by the emulated drives (values as in the DBC's VAL_ tables).
+# --- ODrive firmware 0.6.x enums (values as in the DBC's VAL_ tables; tests/python/test_sim_protocol.py
+# checks every one against the DBC).
 #: Axis states.
 AXIS_STATE_UNDEFINED: int = 0
 AXIS_STATE_IDLE: int = 1
@@ -48,18 +49,62 @@ TORQUE_CONTROL: int = 1
 VELOCITY_CONTROL: int = 2
 POSITION_CONTROL: int = 3
 
-#: Input modes.
+#: Input modes (ODrive.Controller.InputMode).
 INPUT_MODE_INACTIVE: int = 0
 INPUT_MODE_PASSTHROUGH: int = 1
+INPUT_MODE_VEL_RAMP: int = 2
+INPUT_MODE_POS_FILTER: int = 3
+INPUT_MODE_MIX_CHANNELS: int = 4
+INPUT_MODE_TRAP_TRAJ: int = 5
+INPUT_MODE_TORQUE_RAMP: int = 6
+INPUT_MODE_MIRROR: int = 7
+INPUT_MODE_TUNING: int = 8
 
-#: Axis error bits (a bit field; several may be set at once).
+#: Procedure results (ODrive.ProcedureResult, Heartbeat.Procedure_Result).
+PROCEDURE_RESULT_SUCCESS: int = 0
+PROCEDURE_RESULT_BUSY: int = 1
+PROCEDURE_RESULT_CANCELLED: int = 2
+PROCEDURE_RESULT_DISARMED: int = 3
+PROCEDURE_RESULT_NO_RESPONSE: int = 4
+PROCEDURE_RESULT_POLE_PAIR_CPR_MISMATCH: int = 5
+PROCEDURE_RESULT_PHASE_RESISTANCE_OUT_OF_RANGE: int = 6
+PROCEDURE_RESULT_PHASE_INDUCTANCE_OUT_OF_RANGE: int = 7
+PROCEDURE_RESULT_UNBALANCED_PHASES: int = 8
+PROCEDURE_RESULT_INVALID_MOTOR_TYPE: int = 9
+PROCEDURE_RESULT_ILLEGAL_HALL_STATE: int = 10
+PROCEDURE_RESULT_TIMEOUT: int = 11
+PROCEDURE_RESULT_HOMING_WITHOUT_ENDSTOP: int = 12
+PROCEDURE_RESULT_INVALID_STATE: int = 13
+PROCEDURE_RESULT_NOT_CALIBRATED: int = 14
+PROCEDURE_RESULT_NOT_CONVERGING: int = 15
+
+#: Axis error flags (ODrive 0.6 ODrive.Error; a bit field, several may be set at once).
+#: Not 0.5's AxisError values (there WATCHDOG_TIMER_EXPIRED was 0x800, ESTOP_REQUESTED 0x4000).
 AXIS_ERROR_NONE: int = 0
-INVALID_STATE: int = 0x1
-MOTOR_FAILED: int = 0x40
-ENCODER_FAILED: int = 0x100
-CONTROLLER_FAILED: int = 0x200
-WATCHDOG_TIMER_EXPIRED: int = 0x800
-ESTOP_REQUESTED: int = 0x4000
+INITIALIZING: int = 0x1
+SYSTEM_LEVEL: int = 0x2
+TIMING_ERROR: int = 0x4
+MISSING_ESTIMATE: int = 0x8
+BAD_CONFIG: int = 0x10
+DRV_FAULT: int = 0x20
+MISSING_INPUT: int = 0x40
+DC_BUS_OVER_VOLTAGE: int = 0x100
+DC_BUS_UNDER_VOLTAGE: int = 0x200
+DC_BUS_OVER_CURRENT: int = 0x400
+DC_BUS_OVER_REGEN_CURRENT: int = 0x800
+CURRENT_LIMIT_VIOLATION: int = 0x1000
+MOTOR_OVER_TEMP: int = 0x2000
+INVERTER_OVER_TEMP: int = 0x4000
+VELOCITY_LIMIT_VIOLATION: int = 0x8000
+POSITION_LIMIT_VIOLATION: int = 0x10000
+WATCHDOG_TIMER_EXPIRED: int = 0x1000000
+ESTOP_REQUESTED: int = 0x2000000
+SPINOUT_DETECTED: int = 0x4000000
+BRAKE_RESISTOR_DISARMED: int = 0x8000000
+THERMISTOR_DISCONNECTED: int = 0x10000000
+CALIBRATION_ERROR: int = 0x40000000
+#: Deprecated 0.5 name, kept only for callers not yet moved to DRV_FAULT (0.6 has no MOTOR_FAILED).
+MOTOR_FAILED: int = DRV_FAULT
 
 #: Ids of the controller board's own frames.
 BOARD_STATUS_ID: int = 0x201

@@ -281,7 +281,7 @@ int nsm_proto_decode_set_axis_state(const nsm_can_frame *f, uint8_t *axis, uint3
 int nsm_proto_encode_controller_mode(uint8_t axis, uint32_t control_mode, uint32_t input_mode, nsm_can_frame *f)
 {
     if (!valid_axis(axis) || f == NULL) return NSM_ERR_ARG;
-    if (control_mode > 3u || input_mode > 7u) return NSM_ERR_VALUE;
+    if (control_mode > NSM_PROTO_CONTROL_MODE_MAX || input_mode > NSM_PROTO_INPUT_MODE_MAX) return NSM_ERR_VALUE;
     frame_start(f, nsm_proto_id(axis, NSM_CMD_SET_CONTROLLER_MODE), NSM_PROTO_DLC_SET_CONTROLLER_MODE);
     put_u32(&f->data[0], control_mode);
     put_u32(&f->data[4], input_mode);

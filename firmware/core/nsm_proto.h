@@ -3,10 +3,10 @@
  * CAN codec for every message of firmware/protocol/nsmc_arm.dbc (the one
  * source of truth; tests/vectors/can_golden.json checks this codec against it).
  *
- * Drive messages are ODrive "CAN Simple": 11-bit id = node_id << 5 | cmd_id,
- * drive 1 (joint 1) is node 1, drive 2 (joint 2) is node 2; little-endian
- * signals. The board's own frames are Board_Status (0x201) and
- * Board_Telemetry (0x202).
+ * Drive messages are ODrive firmware 0.6.x "CAN Simple" (0.6.9 or later):
+ * 11-bit id = node_id << 5 | cmd_id, drive 1 (joint 1) is node 1, drive 2
+ * (joint 2) is node 2; little-endian signals. The board's own frames are
+ * Board_Status (0x201) and Board_Telemetry (0x202).
  *
  * Every decoder checks the id (NSM_ERR_FRAME if the frame is not its message)
  * and the DLC (NSM_ERR_FRAME unless it equals the DBC length), never reads
@@ -64,15 +64,40 @@ typedef enum {
 #define NSM_PROTO_DLC_BOARD_STATUS 8u
 #define NSM_PROTO_DLC_BOARD_TELEMETRY 8u
 
-/* ODrive values used by the board (DBC value tables). */
+/* ODrive firmware 0.6.x values (DBC value tables; tests/python/test_proto_golden.py checks them).
+ * The board only tests Axis_Error != 0; the flags are named for tests and tools. */
 #define NSM_AXIS_STATE_UNDEFINED 0u
 #define NSM_AXIS_STATE_IDLE 1u
 #define NSM_AXIS_STATE_CLOSED_LOOP_CONTROL 8u
 #define NSM_CONTROL_MODE_TORQUE 1u
 #define NSM_INPUT_MODE_PASSTHROUGH 1u
+/** Largest Control_Mode / Input_Mode the codec sends (DBC ranges: POSITION_CONTROL, TUNING). */
+#define NSM_PROTO_CONTROL_MODE_MAX 3u
+#define NSM_PROTO_INPUT_MODE_MAX 8u
+/** ODrive 0.6 ODrive.Error flags (Heartbeat.Axis_Error; 0.5's AxisError values differ). */
 #define NSM_AXIS_ERROR_NONE 0x0u
-#define NSM_AXIS_ERROR_WATCHDOG_TIMER_EXPIRED 0x800u
-#define NSM_AXIS_ERROR_ESTOP_REQUESTED 0x4000u
+#define NSM_AXIS_ERROR_INITIALIZING 0x1u
+#define NSM_AXIS_ERROR_SYSTEM_LEVEL 0x2u
+#define NSM_AXIS_ERROR_TIMING_ERROR 0x4u
+#define NSM_AXIS_ERROR_MISSING_ESTIMATE 0x8u
+#define NSM_AXIS_ERROR_BAD_CONFIG 0x10u
+#define NSM_AXIS_ERROR_DRV_FAULT 0x20u
+#define NSM_AXIS_ERROR_MISSING_INPUT 0x40u
+#define NSM_AXIS_ERROR_DC_BUS_OVER_VOLTAGE 0x100u
+#define NSM_AXIS_ERROR_DC_BUS_UNDER_VOLTAGE 0x200u
+#define NSM_AXIS_ERROR_DC_BUS_OVER_CURRENT 0x400u
+#define NSM_AXIS_ERROR_DC_BUS_OVER_REGEN_CURRENT 0x800u
+#define NSM_AXIS_ERROR_CURRENT_LIMIT_VIOLATION 0x1000u
+#define NSM_AXIS_ERROR_MOTOR_OVER_TEMP 0x2000u
+#define NSM_AXIS_ERROR_INVERTER_OVER_TEMP 0x4000u
+#define NSM_AXIS_ERROR_VELOCITY_LIMIT_VIOLATION 0x8000u
+#define NSM_AXIS_ERROR_POSITION_LIMIT_VIOLATION 0x10000u
+#define NSM_AXIS_ERROR_WATCHDOG_TIMER_EXPIRED 0x1000000u
+#define NSM_AXIS_ERROR_ESTOP_REQUESTED 0x2000000u
+#define NSM_AXIS_ERROR_SPINOUT_DETECTED 0x4000000u
+#define NSM_AXIS_ERROR_BRAKE_RESISTOR_DISARMED 0x8000000u
+#define NSM_AXIS_ERROR_THERMISTOR_DISCONNECTED 0x10000000u
+#define NSM_AXIS_ERROR_CALIBRATION_ERROR 0x40000000u
 
 /** Largest |Pos_Estimate| accepted, turns: the DBC range (float build), or a range the fixed
  *  build's wide products keep exact (fixed; a joint of this arm never turns that far). */
@@ -155,7 +180,8 @@ int nsm_proto_encode_set_axis_state(uint8_t axis, uint32_t state, nsm_can_frame 
 /** Decode Set_Axis_State (raw 32-bit requested state). NSM_ERR_FRAME wrong id/DLC. */
 int nsm_proto_decode_set_axis_state(const nsm_can_frame *f, uint8_t *axis, uint32_t *state);
 
-/** Encode Set_Controller_Mode. NSM_ERR_ARG bad axis; NSM_ERR_VALUE if control_mode > 3 or input_mode > 7. */
+/** Encode Set_Controller_Mode. NSM_ERR_ARG bad axis; NSM_ERR_VALUE if control_mode > NSM_PROTO_CONTROL_MODE_MAX
+ *  or input_mode > NSM_PROTO_INPUT_MODE_MAX. */
 int nsm_proto_encode_controller_mode(uint8_t axis, uint32_t control_mode, uint32_t input_mode, nsm_can_frame *f);
 /** Decode Set_Controller_Mode (raw values). NSM_ERR_FRAME wrong id/DLC. */
 int nsm_proto_decode_controller_mode(const nsm_can_frame *f, uint8_t *axis, uint32_t *control_mode,

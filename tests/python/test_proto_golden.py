@@ -151,9 +151,15 @@ def test_d_drive_ids_and_values_match_dbc(db: cantools.database.can.Database) ->
         _dbc_choices(db, "Axis1_Set_Controller_Mode", "Input_Mode")["PASSTHROUGH"]
         == (_c_enum(CORE / "nsm_proto.h", "NSM_INPUT_MODE_")["PASSTHROUGH"])
     )
+    # The whole ODrive 0.6 ODrive.Error table, both ways (0.5's AxisError values differ).
     errors = _c_enum(CORE / "nsm_proto.h", "NSM_AXIS_ERROR_")
-    dbc_errors = _dbc_choices(db, "Axis1_Heartbeat", "Axis_Error")
-    for name, value in errors.items():
-        assert dbc_errors[name] == value, name
+    for axis in (1, 2):
+        assert errors == _dbc_choices(db, f"Axis{axis}_Heartbeat", "Axis_Error")
+    assert errors["WATCHDOG_TIMER_EXPIRED"] == 0x1000000 and errors["ESTOP_REQUESTED"] == 0x2000000
+    # The codec's Control_Mode / Input_Mode limits are the DBC ranges' ends.
+    limits = _c_enum(CORE / "nsm_proto.h", "NSM_PROTO_")
+    mode = db.get_message_by_name("Axis1_Set_Controller_Mode")
+    assert limits["CONTROL_MODE_MAX"] == mode.get_signal_by_name("Control_Mode").maximum
+    assert limits["INPUT_MODE_MAX"] == mode.get_signal_by_name("Input_Mode").maximum
     board = {m.name: m for m in db.messages}
     assert board["Board_Status"].frame_id == 0x201 and board["Board_Telemetry"].frame_id == 0x202

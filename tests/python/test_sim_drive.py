@@ -88,11 +88,12 @@ def test_closed_loop_needs_torque_control_mode(rig: Rig) -> None:
     rig.step()
     d = rig.pair[1]
     assert d.axis_state == P.IDLE
-    assert d.axis_error & P.INVALID_STATE
-    rig.send(1, "Clear_Errors", Identify=0)
+    assert d.axis_error == 0 and d.procedure_result == P.PROCEDURE_RESULT_INVALID_STATE  # ODrive 0.6 style
+    assert heartbeats(rig.received(), 1)[-1]["Procedure_Result"] == P.PROCEDURE_RESULT_INVALID_STATE
     rig.enable(1)
     rig.step()
     assert d.axis_state == P.CLOSED_LOOP_CONTROL and d.axis_error == 0
+    assert d.procedure_result == P.PROCEDURE_RESULT_SUCCESS
     assert rig.pair[2].axis_state == P.IDLE  # the other node is untouched
 
 
@@ -200,7 +201,7 @@ def test_errors_accumulate_as_bits(rig: Rig) -> None:
     rig.step()
     assert rig.pair[1].axis_error == P.WATCHDOG_TIMER_EXPIRED | P.ESTOP_REQUESTED
     rig.step(10)
-    assert heartbeats(rig.received(), 1)[-1]["Axis_Error"] == 0x4800
+    assert heartbeats(rig.received(), 1)[-1]["Axis_Error"] == 0x3000000  # ODrive 0.6 flag values
 
 
 @pytest.mark.parametrize("state", [0, 3, 4, 7, 11, 200])
@@ -208,7 +209,9 @@ def test_unsupported_requested_state(rig: Rig, state: int) -> None:
     rig.send(1, "Set_Axis_State", Axis_Requested_State=state)
     rig.step()
     assert rig.pair[1].axis_state == P.IDLE
-    assert rig.pair[1].axis_error == P.INVALID_STATE
+    assert rig.pair[1].axis_error == 0
+    assert rig.pair[1].procedure_result == P.PROCEDURE_RESULT_INVALID_STATE
+    assert rig.pair[1].counters["unsupported_state"] == 1
 
 
 def test_leaving_torque_mode_in_closed_loop(rig: Rig) -> None:
@@ -216,7 +219,9 @@ def test_leaving_torque_mode_in_closed_loop(rig: Rig) -> None:
     rig.step()
     rig.send(1, "Set_Controller_Mode", Control_Mode=P.POSITION_CONTROL, Input_Mode=1)
     rig.step()
-    assert rig.pair[1].axis_state == P.IDLE and rig.pair[1].axis_error == P.INVALID_STATE
+    d = rig.pair[1]
+    assert d.axis_state == P.IDLE and d.axis_error == 0
+    assert d.procedure_result == P.PROCEDURE_RESULT_INVALID_STATE and d.counters["closed_loop_left_mode"] == 1
 
 
 # --- malformed frames -------------------------------------------------------------

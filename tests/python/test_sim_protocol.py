@@ -99,15 +99,49 @@ def _choices(msg_name: str, signal: str) -> dict[str, int]:
 
 
 def test_constants_match_dbc_value_tables() -> None:
+    """Every ODrive 0.6 value the DBC names has its sim.protocol constant, with the DBC's value."""
     states = _choices("Heartbeat", "Axis_State")
     errors = _choices("Heartbeat", "Axis_Error")
+    results = _choices("Heartbeat", "Procedure_Result")
     modes = _choices("Set_Controller_Mode", "Control_Mode")
+    inputs = _choices("Set_Controller_Mode", "Input_Mode")
     assert (states["IDLE"], states["CLOSED_LOOP_CONTROL"]) == (P.IDLE, P.CLOSED_LOOP_CONTROL) == (1, 8)
-    assert modes["TORQUE_CONTROL"] == P.TORQUE_CONTROL == 1
-    assert modes["POSITION_CONTROL"] == P.POSITION_CONTROL
-    assert errors["WATCHDOG_TIMER_EXPIRED"] == P.WATCHDOG_TIMER_EXPIRED == 0x800
-    assert errors["ESTOP_REQUESTED"] == P.ESTOP_REQUESTED == 0x4000
-    assert errors["INVALID_STATE"] == P.INVALID_STATE == 0x1
+    assert modes == {
+        "VOLTAGE_CONTROL": P.VOLTAGE_CONTROL,
+        "TORQUE_CONTROL": P.TORQUE_CONTROL,
+        "VELOCITY_CONTROL": P.VELOCITY_CONTROL,
+        "POSITION_CONTROL": P.POSITION_CONTROL,
+    }
+    assert errors == {name: getattr(P, "AXIS_ERROR_NONE" if name == "NONE" else name) for name in errors}
+    assert results == {name: getattr(P, f"PROCEDURE_RESULT_{name}") for name in results}
+    assert inputs == {name: getattr(P, f"INPUT_MODE_{name}") for name in inputs}
+    # ODrive 0.6's ODrive.Error, not 0.5's AxisError (0x800 / 0x4000 there).
+    assert errors["WATCHDOG_TIMER_EXPIRED"] == P.WATCHDOG_TIMER_EXPIRED == 0x1000000
+    assert errors["ESTOP_REQUESTED"] == P.ESTOP_REQUESTED == 0x2000000
+    assert errors["DRV_FAULT"] == P.DRV_FAULT == 0x20
+    assert "MOTOR_FAILED" not in errors and "INVALID_STATE" not in errors
+    assert all(v & (v - 1) == 0 for v in errors.values())  # single flags
+    assert len(errors) == 23 and len(results) == 16 and len(inputs) == 9
+    assert results["INVALID_STATE"] == P.PROCEDURE_RESULT_INVALID_STATE == 13
+    assert inputs["TUNING"] == P.INPUT_MODE_TUNING == 8
+
+
+def test_value_tables_fit_their_signals() -> None:
+    """Each VAL_ entry is inside its signal's DBC range (e.g. Input_Mode TUNING = 8)."""
+    for m in DB.messages:
+        for sig in m.signals:
+            for value in sig.choices or {}:
+                lo = sig.minimum if sig.minimum is not None else 0
+                hi = sig.maximum if sig.maximum is not None else 2**sig.length - 1
+                assert lo <= int(value) <= hi and int(value) < 2**sig.length, (m.name, sig.name, value)
+
+
+def test_dbc_pins_odrive_0_6_and_board_frames_go_to_host() -> None:
+    text = P.DBC_PATH.read_text()
+    assert "ODrive firmware 0.6.x CAN Simple" in text
+    for name in ("Board_Status", "Board_Telemetry"):
+        for sig in DB.get_message_by_name(name).signals:
+            assert sig.receivers == ["Host"], (name, sig.name)
 
 
 @pytest.mark.parametrize("axis", P.AXES)

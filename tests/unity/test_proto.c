@@ -474,7 +474,7 @@ static void test_proto_encoders_reject_bad_axis_and_values(void)
     }
     TEST_ASSERT_EQUAL_INT(NSM_ERR_VALUE, nsm_proto_encode_set_axis_state(1, 256, &f));
     TEST_ASSERT_EQUAL_INT(NSM_ERR_VALUE, nsm_proto_encode_controller_mode(1, 4, 1, &f));
-    TEST_ASSERT_EQUAL_INT(NSM_ERR_VALUE, nsm_proto_encode_controller_mode(1, 1, 8, &f));
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_VALUE, nsm_proto_encode_controller_mode(1, 1, 9, &f)); /* TUNING (8) is the last */
     TEST_ASSERT_EQUAL_INT(NSM_ERR_VALUE, nsm_proto_encode_clear_errors(2, 2, &f));
     TEST_ASSERT_EQUAL_HEX32(0x5A5A5A5Au, f.id);
     /* heartbeat's 1-bit flag: any non-zero value sends 1, the unused bits stay 0 */

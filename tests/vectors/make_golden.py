@@ -50,8 +50,10 @@ VALUES: dict[str, list[dict[str, float | int]]] = {
     "heartbeat": [
         {"Axis_Error": 0, "Axis_State": 1, "Procedure_Result": 0, "Trajectory_Done_Flag": 0},
         {"Axis_Error": 0, "Axis_State": 8, "Procedure_Result": 0, "Trajectory_Done_Flag": 1},
-        {"Axis_Error": 0x800, "Axis_State": 1, "Procedure_Result": 0, "Trajectory_Done_Flag": 0},
-        {"Axis_Error": 0x4041, "Axis_State": 1, "Procedure_Result": 255, "Trajectory_Done_Flag": 0},
+        # ODrive 0.6 ODrive.Error flags: WATCHDOG_TIMER_EXPIRED; ESTOP_REQUESTED | DRV_FAULT | INITIALIZING
+        {"Axis_Error": 0x1000000, "Axis_State": 1, "Procedure_Result": 0, "Trajectory_Done_Flag": 0},
+        {"Axis_Error": 0x2000021, "Axis_State": 1, "Procedure_Result": 13, "Trajectory_Done_Flag": 0},
+        {"Axis_Error": 0x40000000, "Axis_State": 14, "Procedure_Result": 255, "Trajectory_Done_Flag": 0},
         {"Axis_Error": 0xFFFFFFFF, "Axis_State": 255, "Procedure_Result": 255, "Trajectory_Done_Flag": 1},
     ],
     "encoder": [
@@ -81,7 +83,8 @@ VALUES: dict[str, list[dict[str, float | int]]] = {
     "controller_mode": [
         {"Control_Mode": 1, "Input_Mode": 1},
         {"Control_Mode": 0, "Input_Mode": 0},
-        {"Control_Mode": 3, "Input_Mode": 7},
+        {"Control_Mode": 3, "Input_Mode": 8},  # POSITION_CONTROL, TUNING: the DBC ranges' ends
+        {"Control_Mode": 1, "Input_Mode": 6},
         {"Control_Mode": 2, "Input_Mode": 2},
     ],
     "estop": [{}],
