@@ -29,6 +29,11 @@ State machine (see ``docs/plant.md`` for the full table):
   ``Set_Input_Torque`` sets ``WATCHDOG_TIMER_EXPIRED`` and goes ``IDLE``.
 - ``Estop``: sets ``ESTOP_REQUESTED`` and goes ``IDLE``; ``Clear_Errors``
   clears all error bits (the state stays ``IDLE``).
+- A joint state the encoder cannot represent (NaN/inf from a blown-up
+  simulation, or so large that the count or the float32 estimate overflows)
+  never raises: it is counted (``plant_fault``), sets ``MISSING_ESTIMATE``
+  and goes ``IDLE``; the encoder estimates keep their last values and the PLL
+  re-locks on the next usable sample.
 - Every state change zeroes the stored input torque, so a drive never resumes
   on a torque commanded before it was last disarmed.
 
@@ -66,6 +71,7 @@ from sim import protocol as P
 
 TWO_PI = 2.0 * math.pi
 _EPS_S = 1e-9  # tolerance on time comparisons (sums of 1 ms steps)
+_F32_MAX = 3.4028234663852886e38  # largest float32: an estimate beyond it cannot be sent
 
 _ENC = struct.Struct(P.FAST_CODECS["Get_Encoder_Estimates"].fmt)
 _HB = struct.Struct(P.FAST_CODECS["Heartbeat"].fmt)
@@ -301,7 +307,22 @@ class Drive:
         ):
             self.counters["watchdog_expired"] += 1
             self._fault(P.WATCHDOG_TIMER_EXPIRED)
-        self._update_encoder(q_rad / TWO_PI, qd_rad_s / TWO_PI, now_s)
+        held = (self.pos_estimate_turns, self.vel_estimate_turns_s, self.count)
+        try:
+            ok = math.isfinite(q_rad) and math.isfinite(qd_rad_s)
+            if ok:
+                self._update_encoder(q_rad / TWO_PI, qd_rad_s / TWO_PI, now_s)
+                ok = abs(self.pos_estimate_turns) <= _F32_MAX and abs(self.vel_estimate_turns_s) <= _F32_MAX
+        except (OverflowError, ValueError):  # a count or PLL state too large for an int / a float
+            ok = False
+        if not ok:
+            # A blown-up plant must not crash the node: report it as a drive reports a lost
+            # estimate (MISSING_ESTIMATE), disarm, keep the last estimates (the frames stay
+            # packable), and re-lock the PLL on the next usable sample.
+            self.counters["plant_fault"] += 1
+            self._fault(P.MISSING_ESTIMATE)
+            self.pos_estimate_turns, self.vel_estimate_turns_s, self.count = held
+            self._last_turns = self._last_update_s = None
 
     def _update_encoder(self, turns: float, vel_turns_s: float, now_s: float) -> None:
         cpr = self._cpr

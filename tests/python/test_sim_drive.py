@@ -224,6 +224,44 @@ def test_leaving_torque_mode_in_closed_loop(rig: Rig) -> None:
     assert d.procedure_result == P.PROCEDURE_RESULT_INVALID_STATE and d.counters["closed_loop_left_mode"] == 1
 
 
+@pytest.mark.parametrize(
+    "bad",
+    [(math.nan, 0.0), (0.0, math.nan), (math.inf, 0.0), (-math.inf, 1.0), (0.0, math.inf), (1e300, 0.0)],
+)
+def test_unrepresentable_joint_state_is_a_plant_fault_not_a_crash(rig: Rig, bad: tuple[float, float]) -> None:
+    """A blown-up plant (NaN/inf, or a count that overflows) disarms the drive with an error, never raises."""
+    d = rig.pair[1]
+    rig.enable(1)
+    rig.q = [0.3, 0.0]
+    rig.step()
+    rig.send(1, "Set_Input_Torque", Input_Torque=1.0)
+    rig.step()
+    assert d.closed_loop and d.torque_Nm == 1.0
+    held = d.pos_estimate_turns
+    rig.q, rig.qd = [bad[0], 0.0], [bad[1], 0.0]
+    rig.step()  # must not raise
+    assert d.counters["plant_fault"] == 1
+    assert d.axis_error == P.MISSING_ESTIMATE and d.axis_state == P.IDLE and d.torque_Nm == 0.0
+    assert rig.pair[2].counters["plant_fault"] == 0 and rig.pair[2].axis_error == 0
+    rig.step(10)  # keeps reporting, one count per bad sample, frames stay finite and sendable
+    assert d.counters["plant_fault"] == 11 and d.counters["tx_error"] == 0
+    frames = rig.received()
+    enc = [s for n, s, _ in frames if n == "Axis1_Get_Encoder_Estimates"]
+    assert enc and all(math.isfinite(e["Pos_Estimate"]) and math.isfinite(e["Vel_Estimate"]) for e in enc)
+    assert enc[-1]["Pos_Estimate"] == pytest.approx(held, abs=1e-6)
+    assert heartbeats(frames, 1)[-1]["Axis_Error"] == P.MISSING_ESTIMATE
+    # Back to a finite state: the PLL re-locks; Clear_Errors and closed loop work again.
+    rig.q, rig.qd = [0.5, 0.0], [0.0, 0.0]
+    rig.step()
+    rig.send(1, "Clear_Errors", Identify=0)
+    rig.step()
+    assert d.axis_error == 0
+    assert d.pos_estimate_turns == pytest.approx(0.5 / (2 * math.pi), abs=2.0 / 2**16)
+    rig.enable(1)
+    rig.step()
+    assert d.closed_loop and d.counters["plant_fault"] == 11
+
+
 # --- malformed frames -------------------------------------------------------------
 
 
