@@ -23,6 +23,7 @@ import platform
 import struct
 import time
 import uuid
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import can
@@ -215,8 +216,14 @@ class FakeController:
             self.bus.send(m)
 
 
-def plant_cost_us_per_ms(n_ms: int = 5000, chunks: int = 5) -> tuple[float, float, dict[str, int]]:
+def plant_cost_us_per_ms(
+    n_ms: int = 5000, chunks: int = 5, timer: Callable[[], float] = time.perf_counter
+) -> tuple[float, float, dict[str, int]]:
     """Cost of :meth:`Plant.step_1ms` with drives on a virtual bus [us per ms], best chunk.
+
+    ``timer`` is wall clock by default; ``time.process_time`` gives this
+    process's CPU time, which other load on the machine hardly inflates (the
+    tests use it).
 
     Returns ``(plant_side_us, total_with_fake_controller_us, drive1_counters)``.
     """
@@ -229,7 +236,7 @@ def plant_cost_us_per_ms(n_ms: int = 5000, chunks: int = 5) -> tuple[float, floa
         ctl.enable()
         per = max(1, n_ms // chunks)
         best_plant = best_total = math.inf
-        perf = time.perf_counter
+        perf = timer
         for _ in range(chunks):
             plant_s = 0.0
             t0 = perf()

@@ -115,27 +115,89 @@ def test_one_sample_transport_delay(can_bus_pair: tuple[can.BusABC, can.BusABC])
     assert plant.arm.q[0] > q_before[0]
 
 
+#: Attempts of the wall-clock checks: a loaded (2-core CI) machine may stall one run; a real
+#: regression fails every attempt.
+WALL_CLOCK_ATTEMPTS = 3
+
+
 def test_run_realtime_keeps_pace(can_bus_pair: tuple[can.BusABC, can.BusABC]) -> None:
+    """Invariants of the real-time loop on every attempt; its pace within generous bounds on one of them."""
     dev, host = can_bus_pair
-    plant = Plant(dev, ArmParams(gravity=False))
-    seen: list[float] = []
-    t0_wall = time.time()
-    t0 = time.monotonic()
-    stats = run_realtime(plant, 0.2, on_tick=lambda pl: seen.append(pl.t_s))
-    wall = time.monotonic() - t0
-    assert stats.ticks == 200 and plant.steps == 200
-    assert wall >= 0.199 - 1e-3
-    assert stats.max_lateness_s >= 0.0 and stats.mean_lateness_s < 5e-3
-    # Frames carry wall-clock-based timestamps in real time.
-    frames = []
-    while (m := host.recv(0.0)) is not None:
-        frames.append(m)
-    assert len(frames) >= 400
-    assert abs(frames[0].timestamp - t0_wall) < 0.05
+    dt, n, max_lag = 1e-3, 200, 20e-3
+    misses: list[str] = []
+    for _attempt in range(WALL_CLOCK_ATTEMPTS):
+        while host.recv(0.0) is not None:  # frames of an earlier attempt
+            pass
+        plant = Plant(dev, ArmParams(gravity=False))
+        seen: list[tuple[float, float]] = []
+
+        def record(pl: Plant, out: list[tuple[float, float]] = seen) -> None:
+            out.append((time.monotonic(), pl.t_s))
+
+        t0_wall = time.time()
+        t0 = time.monotonic()
+        stats = run_realtime(plant, n * dt, on_tick=record, max_lag_s=max_lag)
+        wall = time.monotonic() - t0
+        # Load-independent invariants: these fail only if run_realtime is wrong.
+        assert stats.ticks == n and plant.steps == n and len(seen) == n
+        assert [t for _, t in seen] == pytest.approx([(k + 1) * dt for k in range(n)], abs=1e-12)
+        # No tick runs ahead of its deadline (resyncs only ever move deadlines later).
+        assert all(tw - t0 >= k * dt - 1e-4 for k, (tw, _) in enumerate(seen)), "a tick ran early"
+        assert wall >= (n - 1) * dt - 1e-4
+        assert len(stats.lateness_s) == n and min(stats.lateness_s) >= 0.0
+        assert stats.max_lateness_s == max(stats.lateness_s) <= max_lag + 1e-9  # a resync caps it
+        assert stats.mean_lateness_s <= stats.max_lateness_s and stats.p99_lateness_s <= stats.max_lateness_s
+        assert stats.late_ticks == sum(x > 0.5e-3 for x in stats.lateness_s)
+        assert (stats.resyncs == 0) == (stats.skipped_ticks == 0)
+        frames = []
+        while (m := host.recv(0.0)) is not None:
+            frames.append(m)
+        assert len(frames) == 2 * n + 2 * (n // 10)  # 1 ms encoders and 10 ms heartbeats of both drives
+        # Pace (depends on the machine): generous bounds, retried.
+        if stats.resyncs == 0 and stats.mean_lateness_s < 5e-3 and wall < n * dt + 0.1:
+            if abs(frames[0].timestamp - t0_wall) < 0.05:  # frames carry wall-clock-based timestamps
+                return
+            misses.append(f"first frame stamped {frames[0].timestamp - t0_wall:+.3f} s from the start")
+        else:
+            misses.append(
+                f"wall {wall:.3f} s for {n * dt:.3f} s, mean lateness {stats.mean_lateness_s * 1e3:.2f} ms, "
+                f"{stats.resyncs} resyncs"
+            )
+    pytest.fail(f"real time not kept in {WALL_CLOCK_ATTEMPTS} attempts: {misses}")
 
 
 def test_plant_cost_is_far_below_real_time() -> None:
-    """Loose guard against a slow regression (measured ~40 us plant-side per ms)."""
-    plant_us, _total_us, counters = plant_cost_us_per_ms(n_ms=1000)
-    assert plant_us < 300.0
-    assert counters["rx_ok"] >= 1000
+    """Guard against a slow regression: plant-side CPU time per simulated ms (measured ~40 us).
+
+    CPU time of this process (``time.process_time``), best chunk, best of a few
+    attempts: other load on the machine does not count, a plant 7x slower does.
+    """
+    best = math.inf
+    for _ in range(WALL_CLOCK_ATTEMPTS):
+        plant_us, _total_us, counters = plant_cost_us_per_ms(n_ms=1000, timer=time.process_time)
+        assert counters["rx_ok"] >= 1000
+        best = min(best, plant_us)
+        if best < 300.0:
+            break
+    assert 0.0 < best < 300.0
+
+
+def test_blown_up_arm_state_does_not_crash_the_plant(can_bus_pair: tuple[can.BusABC, can.BusABC]) -> None:
+    """A NaN arm state (e.g. an integrator blow-up) disarms both drives with MISSING_ESTIMATE."""
+    dev, host = can_bus_pair
+    plant = Plant(dev, ArmParams(gravity=True), q0_rad=(0.3, 1.2))
+    ctl = PdController(host, plant.arm.params, q_ref=(0.3, 1.2))
+    ctl.enable()
+    for _ in range(20):
+        plant.step_1ms()
+        ctl.tick()
+    assert plant.drives[1].closed_loop and plant.drives[2].closed_loop
+    plant.arm.link1.angular_velocity = math.nan
+    for _ in range(20):
+        plant.step_1ms()  # must not raise
+        ctl.tick()
+    for d in plant.drives.drives:
+        assert d.axis_state == P.IDLE and d.axis_error & P.MISSING_ESTIMATE
+        assert d.counters["plant_fault"] >= 19
+    assert plant.tau_Nm == (0.0, 0.0)
+    assert ctl.heartbeat[1]["Axis_Error"] == P.MISSING_ESTIMATE
