@@ -21,8 +21,8 @@ State machine (see ``docs/plant.md`` for the full table):
   emulation cannot carry out (closed loop in another control mode, any state
   but ``IDLE`` and ``CLOSED_LOOP_CONTROL``: calibration and the other
   procedures are not emulated) goes ``IDLE`` and reports
-  ``Procedure_Result = INVALID_STATE`` (ODrive 0.6 reports a refused state
-  request there, not in ``Axis_Error``); no error bit is set.
+  ``Procedure_Result = INVALID_STATE`` (0.6 has INVALID_STATE as a procedure
+  result; its ``Axis_Error`` bit 0x1 is INITIALIZING); no error bit is set.
 - ``Set_Input_Torque``: stored; applied, clamped to ``torque_limit_Nm``, only
   in closed loop. It feeds the command watchdog.
 - watchdog: in closed loop, more than ``watchdog_ms`` without a

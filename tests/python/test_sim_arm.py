@@ -3,16 +3,22 @@
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from sim import model as M
-from sim.arm import DEFAULT_SUBSTEPS, Arm
+from sim.arm import DEFAULT_ITERATIONS, DEFAULT_SUBSTEPS, Arm
 from sim.bench import chirp_deviation, energy_drift
 from sim.model import ArmParams
 
 DEV_BOUND_RAD = 5e-4
+#: Relative energy drift bounds over 5 s (docs/plant.md, "Energy drift", lists the same).
+ENERGY_BOUND_HORIZONTAL = 1e-3
+ENERGY_BOUND_VERTICAL_SMALL = 1.2e-3
+PLANT_MD = Path(__file__).resolve().parents[2] / "docs" / "plant.md"
 
 
 @pytest.mark.parametrize(
@@ -40,13 +46,13 @@ def test_chirp_one_substep_is_not_enough() -> None:
 def test_pymunk_energy_drift_horizontal() -> None:
     rk4, pm = energy_drift(ArmParams(gravity=False), (0.3, 1.2), (2.0, -3.0), 5.0)
     assert rk4 < 1e-9
-    assert pm < 1e-3  # measured 6.8e-4 over 5 s (pymunk loses energy at O(h))
+    assert pm < ENERGY_BOUND_HORIZONTAL  # measured 6.8e-4 over 5 s (pymunk loses energy at O(h))
 
 
 def test_pymunk_energy_drift_vertical_small_swing() -> None:
     rk4, pm = energy_drift(ArmParams(gravity=True), (-math.pi / 2 + 0.3, 0.3), (0.0, 0.0), 5.0)
     assert rk4 < 1e-9
-    assert pm < 1.2e-3  # measured 8.6e-4 over 5 s
+    assert pm < ENERGY_BOUND_VERTICAL_SMALL  # measured 8.5e-4 over 5 s
 
 
 def test_set_state_round_trip_and_body_energy() -> None:
@@ -198,4 +204,29 @@ def test_joint_limits(limited: bool) -> None:
 
 
 def test_default_substeps_documented() -> None:
-    assert DEFAULT_SUBSTEPS == 5  # docs/plant.md reports the numbers for this choice
+    """docs/plant.md reports its numbers for the defaults: the doc's stated choice is the code's."""
+    text = " ".join(PLANT_MD.read_text().split())  # one line, single spaces
+    m = re.search(r"chosen \*\*(\d+) substeps \(([\d.]+) ms\), (\d+) iterations\*\*", text)
+    assert m, "docs/plant.md: 'chosen **N substeps (h ms), M iterations**' not found"
+    substeps, h_ms, iterations = int(m.group(1)), float(m.group(2)), int(m.group(3))
+    assert (substeps, iterations) == (DEFAULT_SUBSTEPS, DEFAULT_ITERATIONS)
+    assert h_ms == pytest.approx(1.0 / DEFAULT_SUBSTEPS)
+    # The bold row of the substeps sweep table and the "Chosen: **N**" iteration count agree.
+    assert re.findall(r"^\| \*\*(\d+)\*\* \|", PLANT_MD.read_text(), re.MULTILINE) == [str(DEFAULT_SUBSTEPS)]
+    assert re.findall(r"Chosen: \*\*(\d+)\*\*", text) == [str(DEFAULT_ITERATIONS)]
+    bounds = {float(x) for x in re.findall(r"bound ([0-9.]+e-[0-9]+) rad", text)}
+    assert bounds == {DEV_BOUND_RAD}
+
+
+def test_energy_bounds_documented() -> None:
+    """The energy table's "test bound" column is what the energy tests assert."""
+    rows = re.findall(
+        r"^\| (horizontal|vertical, small swing)[^|]*\|[^|]*\|[^|]*\| ([0-9.e-]+) \|$",
+        PLANT_MD.read_text(),
+        re.MULTILINE,
+    )
+    documented = {name: float(bound) for name, bound in rows}
+    assert documented == {
+        "horizontal": ENERGY_BOUND_HORIZONTAL,
+        "vertical, small swing": ENERGY_BOUND_VERTICAL_SMALL,
+    }
