@@ -71,45 +71,119 @@ static void test_traj_circle_has_no_drift_after_many_laps(void)
     TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-7, 8e-6), 0.6, nsm_acc_to_double(s0.x_m.v[0]));
 }
 
-static void test_traj_move_meets_endpoints_with_zero_velocity_and_acceleration(void)
+/* Quintic moves (from, to, duration) with different directions and lengths in x and y. */
+typedef struct {
+    double p0[2], p1[2], t_s;
+} move_case;
+static const move_case MOVES[3] = {
+    {{0.3, -0.2}, {0.6, 0.1}, 1.5}, {{0.65, 0.05}, {0.6, 0.0}, 2.0}, {{0.5, 0.2}, {0.62, -0.15}, 0.8}};
+
+static void make_move(const move_case *mc, nsm_traj *tr, double d[2])
 {
-    nsm_traj tr;
-    nsm_vec2 p0 = {{tu_r(0.65), tu_r(0.05)}}, p1 = {{tu_r(0.6), tu_r(0.0)}};
-    nsm_traj_move(&tr, &p0, &p1, 2000000u);
-    double x[2], v[2], a[2];
-    sample(&tr, 0.0, x, v, a);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.65, x[0]);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.05, x[1]);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-6, 0.0, v[0]);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-6, 0.0, a[0]);
-    sample(&tr, 2.0, x, v, a);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.6, x[0]);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.0, x[1]);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-6, 0.0, v[1]);
-    sample(&tr, 5.0, x, v, a); /* holds at the end */
-    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.6, x[0]);
-    /* midpoint: s(1/2) = 1/2, s'(1/2) = 15/8 per unit time */
-    sample(&tr, 1.0, x, v, a);
-    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.625, x[0]);
-    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-5, 2e-4), -0.05 * 1.875 / 2.0, v[0]);
+    nsm_vec2 p0 = {{tu_r(mc->p0[0]), tu_r(mc->p0[1])}}, p1 = {{tu_r(mc->p1[0]), tu_r(mc->p1[1])}};
+    nsm_traj_move(tr, &p0, &p1, (uint32_t)llround(mc->t_s * 1e6));
+    for (int i = 0; i < 2; i++) d[i] = tu_d(p1.v[i]) - tu_d(p0.v[i]); /* the displacement this build holds */
 }
 
-static void test_traj_move_velocity_is_derivative_of_position(void)
+/* s(u) = 10u^3 - 15u^4 + 6u^5 and its first two derivatives in u, in double */
+static void quintic(double u, double s[3])
 {
-    nsm_traj tr;
-    nsm_vec2 p0 = {{tu_r(0.3), tu_r(-0.2)}}, p1 = {{tu_r(0.6), tu_r(0.1)}};
-    nsm_traj_move(&tr, &p0, &p1, 1500000u);
-    const double h = 1e-3;
-    double worst = 0;
-    for (int k = 1; k < 30; k++) {
-        double t = k * 0.05, xp[2], xm[2], v[2], d[2];
-        sample(&tr, t + h, xp, d, d);
-        sample(&tr, t - h, xm, d, d);
-        sample(&tr, t, d, v, d);
-        for (int i = 0; i < 2; i++) worst = fmax(worst, fabs((xp[i] - xm[i]) / (2 * h) - v[i]));
+    s[0] = u * u * u * (10 + u * (-15 + 6 * u));
+    s[1] = u * u * (30 + u * (-60 + 30 * u));
+    s[2] = u * (60 + u * (-180 + 120 * u));
+}
+
+static void test_traj_move_meets_endpoints_with_zero_velocity_and_acceleration(void)
+{
+    for (int m = 0; m < 3; m++) {
+        nsm_traj tr;
+        double d[2], x[2], v[2], a[2];
+        make_move(&MOVES[m], &tr, d);
+        const double T = MOVES[m].t_s;
+        /* start and end: the position, and both components of velocity and acceleration exactly 0 */
+        sample(&tr, 0.0, x, v, a);
+        for (int i = 0; i < 2; i++) {
+            TEST_ASSERT_DOUBLE_WITHIN(1e-5, MOVES[m].p0[i], x[i]);
+            TEST_ASSERT_EQUAL_DOUBLE(0.0, v[i]);
+            TEST_ASSERT_EQUAL_DOUBLE(0.0, a[i]);
+        }
+        sample(&tr, T, x, v, a);
+        for (int i = 0; i < 2; i++) {
+            TEST_ASSERT_DOUBLE_WITHIN(1e-5, MOVES[m].p1[i], x[i]);
+            TEST_ASSERT_EQUAL_DOUBLE(0.0, v[i]);
+            TEST_ASSERT_EQUAL_DOUBLE(0.0, a[i]);
+        }
+        /* continuous into the end points, 1 ms inside: s' = 30 e^2 (1-e)^2, s'' = +-60 e (1-e)(1-2e) with
+         * e = 1 ms / T. Near u = 1 the Horner forms cancel (30 - 60 u + 30 u^2): a few rounding units of
+         * 30, absolute (float: 1e-6; fixed: ~6 LSB of s'). Fixed build: u = t/T is rounded down to
+         * 2^-16, which moves s'' by up to 60 * 2^-16 (its slope at the ends is 60), plus 2 LSB */
+        const double e = 1e-3 / T;
+        const double t_edge[2] = {1e-3, T - 1e-3}, sgn_edge[2] = {1.0, -1.0};
+        for (int end = 0; end < 2; end++) {
+            sample(&tr, t_edge[end], x, v, a);
+            for (int i = 0; i < 2; i++) {
+                TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-6, 6 * fabs(d[i]) / 65536.0 / T + 8e-6),
+                                          30 * e * e * (1 - e) * (1 - e) * d[i] / T, v[i]);
+                TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-6, 60 * fabs(d[i]) / 65536.0 / (T * T) + 3e-5),
+                                          sgn_edge[end] * 60 * e * (1 - e) * (1 - 2 * e) * d[i] / (T * T), a[i]);
+            }
+        }
+        sample(&tr, T + 3.0, x, v, a); /* holds at the end */
+        for (int i = 0; i < 2; i++) {
+            TEST_ASSERT_DOUBLE_WITHIN(1e-5, MOVES[m].p1[i], x[i]);
+            TEST_ASSERT_EQUAL_DOUBLE(0.0, v[i]);
+            TEST_ASSERT_EQUAL_DOUBLE(0.0, a[i]);
+        }
+        /* midpoint: s(1/2) = 1/2, s'(1/2) = 15/8, s''(1/2) = 0 */
+        sample(&tr, T / 2, x, v, a);
+        for (int i = 0; i < 2; i++) {
+            TEST_ASSERT_DOUBLE_WITHIN(1e-5, MOVES[m].p0[i] + 0.5 * d[i], x[i]);
+            TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-6, 2e-5), d[i] * 1.875 / T, v[i]);
+            TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-6, 2e-5), 0.0, a[i]);
+        }
     }
-    /* fixed: the quintic is evaluated in Q15.16 (u resolution 1.5e-5) */
-    TU_ASSERT_BELOW(worst, TU_TOL(3e-4, 2e-2));
+}
+
+/* The move's position, velocity and acceleration against the quintic in double over the whole move
+ * (every 7 ms), both components; and v, a against central differences of x and v (h = 5 ms; the
+ * truncation h^2/6 x''' and h^2/6 x'''' reach 1.7e-4 m/s and 1.3e-3 m/s^2 on the 0.8 s move).
+ * Fixed build: s, s', s'' are Q15.16, u = t/T rounded down to 2^-16 and 3-4 rounded products each:
+ * x is within ~5 LSB of s times |d| (2.4e-5 m), v and a within what the floor of u does through
+ * s'' <= 5.8 and s''' <= 60 (9e-5 m/s, 4e-4 m/s^2); the differences of x over 2h see x's rounding
+ * (2.4e-5 m / 5 ms = 5e-3 m/s), those of v v's. Measured: float 2.9e-7 m, 7.0e-7 m/s, 2.6e-6 m/s^2,
+ * differences 1.6e-4 m/s, 1.3e-3 m/s^2; fixed 2.4e-5 m, 9.4e-5 m/s, 3.9e-4 m/s^2, 3.9e-3 m/s,
+ * 1.2e-2 m/s^2. (The old check, velocity against differences of x over 2 ms, allowed 2e-2 m/s.) */
+static void test_traj_move_velocity_and_acceleration_are_derivatives(void)
+{
+    const double h = 5e-3;
+    double worst_x = 0, worst_v = 0, worst_a = 0, worst_fd_v = 0, worst_fd_a = 0;
+    for (int m = 0; m < 3; m++) {
+        nsm_traj tr;
+        double d[2];
+        make_move(&MOVES[m], &tr, d);
+        const double T = MOVES[m].t_s;
+        for (int k = 1; k * 7e-3 < T - h; k++) {
+            double t = k * 7e-3, x[2], v[2], a[2], xp[2], vp[2], ap[2], xm[2], vm[2], am[2], s[3];
+            sample(&tr, t, x, v, a);
+            sample(&tr, t + h, xp, vp, ap);
+            sample(&tr, t - h, xm, vm, am);
+            quintic(t / T, s);
+            for (int i = 0; i < 2; i++) {
+                worst_x = fmax(worst_x, fabs(x[i] - (tu_d(tu_r(MOVES[m].p0[i])) + d[i] * s[0])));
+                worst_v = fmax(worst_v, fabs(v[i] - d[i] * s[1] / T));
+                worst_a = fmax(worst_a, fabs(a[i] - d[i] * s[2] / (T * T)));
+                worst_fd_v = fmax(worst_fd_v, fabs((xp[i] - xm[i]) / (2 * h) - v[i]));
+                worst_fd_a = fmax(worst_fd_a, fabs((vp[i] - vm[i]) / (2 * h) - a[i]));
+            }
+        }
+    }
+    printf("  move vs the quintic: x %.3g m, v %.3g m/s, a %.3g m/s^2; central differences: v %.3g m/s, a %.3g m/s^2\n",
+           worst_x, worst_v, worst_a, worst_fd_v, worst_fd_a);
+    TU_ASSERT_BELOW(worst_x, TU_TOL(5e-7, 3e-5));
+    TU_ASSERT_BELOW(worst_v, TU_TOL(1e-6, 1.2e-4));
+    TU_ASSERT_BELOW(worst_a, TU_TOL(4e-6, 5e-4));
+    TU_ASSERT_BELOW(worst_fd_v, TU_TOL(2.5e-4, 5e-3));
+    TU_ASSERT_BELOW(worst_fd_a, TU_TOL(2e-3, 1.6e-2));
 }
 
 static void test_traj_hold_is_constant(void)
@@ -134,7 +208,7 @@ int main(void)
     RUN_TEST(test_traj_circle_velocity_and_acceleration_are_derivatives);
     RUN_TEST(test_traj_circle_has_no_drift_after_many_laps);
     RUN_TEST(test_traj_move_meets_endpoints_with_zero_velocity_and_acceleration);
-    RUN_TEST(test_traj_move_velocity_is_derivative_of_position);
+    RUN_TEST(test_traj_move_velocity_and_acceleration_are_derivatives);
     RUN_TEST(test_traj_hold_is_constant);
     return UNITY_END();
 }
