@@ -139,11 +139,19 @@ cross: $(STAMP_SETUP) ## Compile the portable core for Cortex-M4F (float) and Co
 	  $(ARM_CC) $(ARM_WARN) -Os $(ARM_M3) -I$(CORE_DIR) -c $$f -o $(BUILD)/cross-m3/$$(basename $${f%.c}).o || exit 1; \
 	done; echo "cross: core compiles for cortex-m4f (float) and cortex-m3 (fixed)"
 
+# <...>: the C library headers only; "...": only headers of firmware/core itself (no path, file present),
+# so neither a vendor/OS header nor a port's header can come in through quotes.
 check-portable: ## Check that the portable core includes only the C library and its own headers
-	@bad=$$(grep -hoE '#include *<[^>]+>' $(CORE_DIR)/*.[ch] | sort -u | \
-	  grep -vE '<(stdint|stddef|stdbool|string|math|limits|float)\.h>' || true); \
-	if [ -n "$$bad" ]; then echo "non-portable includes in $(CORE_DIR): $$bad"; exit 1; fi; \
-	echo "check-portable: ok"
+	@bad=$$(grep -hoE '^[[:space:]]*#[[:space:]]*include[[:space:]]*<[^>]+>' $(CORE_DIR)/*.[ch] | sed 's/.*</</' | sort -u | \
+	  grep -vE '^<(stdint|stddef|stdbool|string|math|limits|float)\.h>$$' || true); \
+	for f in $(CORE_DIR)/*.[ch]; do \
+	  for h in $$(sed -nE 's/^[[:space:]]*#[[:space:]]*include[[:space:]]*"([^"]*)".*/\1/p' $$f); do \
+	    case "$$h" in */*|..*) bad="$$bad $$f:\"$$h\"";; *) [ -f "$(CORE_DIR)/$$h" ] || bad="$$bad $$f:\"$$h\"";; esac; \
+	  done; \
+	done; \
+	if grep -nE '^[[:space:]]*#[[:space:]]*include[[:space:]]*[^<"[:space:]]' $(CORE_DIR)/*.[ch]; then bad="$$bad (computed include above)"; fi; \
+	if [ -n "$$bad" ]; then echo "non-portable includes in $(CORE_DIR):" $$bad; exit 1; fi; \
+	echo "check-portable: ok ($$(ls $(CORE_DIR)/*.[ch] | wc -l) files: C library and firmware/core headers only)"
 
 clean: ## Remove build outputs (keeps the venv and Unity)
 	rm -rf $(BUILD)/host-* $(BUILD)/cross-* $(BUILD)/results $(BUILD)/stm32-* $(BUILD)/sil-* $(BUILD)/linux-* $(BUILD)/san $(BUILD)/coverage $(BUILD)/fuzz
