@@ -71,7 +71,7 @@ def synth(
         q = M.inverse_kinematics([x])[0]
         for a in (1, 2):
             if i % 10 == 0 and keep(f"Axis{a}_Heartbeat", t):
-                out.append(_frame(ta, f"Axis{a}_Heartbeat", True, Axis_Error=0x4000 if faulted else 0,
+                out.append(_frame(ta, f"Axis{a}_Heartbeat", True, Axis_Error=P.ESTOP_REQUESTED if faulted else 0,
                                   Axis_State=1 if faulted or t < 0.1 else 8, Procedure_Result=0,
                                   Trajectory_Done_Flag=0))
             if keep(f"Axis{a}_Get_Encoder_Estimates", t):
