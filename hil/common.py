@@ -8,13 +8,16 @@
       bitrate = 1000000
       # any other key is passed to can.Bus (e.g. tty_baudrate = 115200 for slcan)
 
-      [limits]                       # bench_bringup.py only
+      [limits]                       # bench_bringup.py only (plant_in_loop.py checks it, does not use it)
       torque_Nm = [50.0, 20.0]
       r_min_m = 0.2
       r_max_m = 0.82
       max_speed_m_s = 1.0
+      approach_max_speed_m_s = 0.25
 
-  The command line wins over the file.
+  The command line wins over the file. Every section, key and type is checked
+  (:func:`load_config`, :func:`bus_settings`): an unknown one or a wrong type
+  is a :class:`HilError` naming the known keys (exit status 2).
 - :class:`host.bus.TapBus` (re-exported here): the one python-can bus object
   of the script, seen by the emulated drives and by the script's supervisor.
 - :class:`FrameLog`: a candump ``.log`` (``--log-frames``) of everything the
@@ -27,6 +30,9 @@
 from __future__ import annotations
 
 import argparse
+import importlib
+import inspect
+import math
 import sys
 import time
 import tomllib
@@ -50,6 +56,7 @@ EXIT_OK = 0
 EXIT_STOPPED = 1  #: plant_in_loop: a threshold failed; bench_bringup: an interlock stopped the drives
 EXIT_USAGE = 2  #: bad arguments, config, scenario, or the CAN device cannot be opened
 EXIT_REFUSED = 3  #: a safety check refused to go on (not armed, checks failed, drives on the bus)
+EXIT_ESTOP_FAILED = 4  #: bench_bringup: an Estop could not be sent: the drives may still be powered
 EXIT_INTERRUPTED = 130  #: Ctrl-C / SIGTERM (the drives were stopped first)
 
 
@@ -74,8 +81,41 @@ def add_bus_arguments(ap: argparse.ArgumentParser) -> None:
     ap.add_argument("--config", metavar="TOML", help="settings file ([bus], [limits]; see hil/README.md)")
 
 
-def load_config(path: str | None) -> dict[str, Any]:
-    """The TOML settings file (empty without one); :class:`HilError` if unreadable."""
+#: Sections of the settings file.
+CONFIG_SECTIONS = ("bus", "limits")
+#: [bus] keys of this project (any other key goes to can.Bus, see :func:`bus_options`).
+BUS_KEYS = {"interface": "python-can interface name", "channel": "adapter channel",
+            "bitrate": "CAN bit rate, bit/s"}
+#: [limits] keys (bench_bringup.py).
+LIMIT_KEYS = {
+    "torque_Nm": "host-side torque command limit, N m: a number or [joint 1, joint 2]",
+    "r_min_m": "workspace: smallest |X|, m",
+    "r_max_m": "workspace: largest |X|, m",
+    "max_speed_m_s": "largest end-effector speed, m/s",
+    "approach_max_speed_m_s": "largest end-effector speed while the board is in APPROACH / HOLD, m/s",
+}
+#: Interfaces whose constructor names every option it takes (the rest of their **kwargs go to
+#: can.BusABC): an unknown [bus] key is an error for them. Other interfaces take documented options
+#: through **kwargs (pcan: fd, f_clock, ...; kvaser: accept_virtual, ...): passed on unchecked.
+STRICT_BUS_INTERFACES = ("slcan", "socketcan", "virtual")
+
+
+def _is_number(v: Any) -> bool:
+    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(float(v))
+
+
+def _unknown(where: str, key: str, known: Any) -> HilError:
+    return HilError(f"{where}: unknown key {key!r} (known: {', '.join(known)})")
+
+
+def load_config(path: str | None, sections: tuple[str, ...] = CONFIG_SECTIONS) -> dict[str, Any]:
+    """The TOML settings file (empty without one), checked; :class:`HilError` if unreadable or invalid.
+
+    Checks every section (``sections``), every key of [limits] (:data:`LIMIT_KEYS`: numbers, torque_Nm
+    one or two) and the types of [bus]'s own keys (interface / channel strings, bitrate a positive
+    integer); the other [bus] keys must be plain values (checked against the interface by
+    :func:`bus_settings`).
+    """
     if not path:
         return {}
     p = Path(path)
@@ -86,14 +126,75 @@ def load_config(path: str | None) -> dict[str, Any]:
         raise HilError(f"--config {p}: no such file") from e
     except (OSError, tomllib.TOMLDecodeError) as e:
         raise HilError(f"--config {p}: {e}") from e
-    for sec in cfg:
-        if sec not in ("bus", "limits", "run"):
-            raise HilError(f"--config {p}: unknown section [{sec}] (bus, limits, run)")
+    where = f"--config {p}"
+    for sec, body in cfg.items():
+        if not isinstance(body, dict):
+            raise HilError(f"{where}: {sec} = {body!r} is a key outside any section; "
+                           f"keys go into a section ({', '.join(f'[{s}]' for s in sections)})")
+        if sec not in sections:
+            raise HilError(f"{where}: unknown section [{sec}] (known: {', '.join(sections)})")
+    for key, v in cfg.get("bus", {}).items():
+        w = f"{where}: [bus] {key} = {v!r}"
+        if key == "interface" and not (isinstance(v, str) and v):
+            raise HilError(f"{w}: expected a python-can interface name (a string, e.g. \"slcan\")")
+        if key == "channel" and not ((isinstance(v, str) and v) or (isinstance(v, int) and not isinstance(v, bool))):
+            raise HilError(f"{w}: expected a channel (a string, e.g. \"/dev/ttyACM0\", or an integer)")
+        if key == "bitrate" and not (isinstance(v, int) and not isinstance(v, bool) and v > 0):
+            raise HilError(f"{w}: expected a positive integer, bit/s (e.g. 1000000)")
+        if key not in BUS_KEYS and not isinstance(v, str | int | float | bool):
+            raise HilError(f"{w}: expected a plain value (string, number or boolean) for can.Bus")
+    for key, v in cfg.get("limits", {}).items():
+        w = f"{where}: [limits] {key} = {v!r}"
+        if key not in LIMIT_KEYS:
+            raise _unknown(f"{where}: [limits]", key, LIMIT_KEYS)
+        if key == "torque_Nm":
+            vals = v if isinstance(v, list) else [v]
+            if not (1 <= len(vals) <= 2 and all(_is_number(x) and x > 0 for x in vals)):
+                raise HilError(f"{w}: expected a positive number or two ([joint 1, joint 2]), N m")
+        elif not (_is_number(v) and v >= 0):
+            raise HilError(f"{w}: expected a non-negative number ({LIMIT_KEYS[key]})")
     return cfg
 
 
+def bus_options(interface: str) -> dict[str, Any] | None:
+    """The options (name -> annotation) the interface's bus class names, or ``None`` if it is not one of
+    :data:`STRICT_BUS_INTERFACES` or cannot be imported (then nothing is checked)."""
+    if interface not in STRICT_BUS_INTERFACES:
+        return None
+    from can.interfaces import BACKENDS
+
+    try:
+        mod, cls = BACKENDS[interface]
+        bus_cls = getattr(importlib.import_module(mod), cls)
+        params = dict(inspect.signature(bus_cls.__init__).parameters)
+        params.update({k: v for k, v in inspect.signature(can.BusABC.__init__).parameters.items() if k not in params})
+    except (KeyError, ImportError, AttributeError, ValueError, TypeError):
+        return None
+    return {k: v.annotation for k, v in params.items()
+            if k not in ("self", "channel", "bitrate", "kwargs") and v.kind is not inspect.Parameter.VAR_KEYWORD}
+
+
+def _matches(annotation: Any, v: Any) -> bool:
+    """Whether TOML value ``v`` fits a simple annotation (int, float, bool, str, Optional[...]); others pass."""
+    args = getattr(annotation, "__args__", None)
+    if args is not None:  # Optional[int], Union[...]
+        return any(_matches(a, v) for a in args if a is not type(None))
+    if annotation is bool:
+        return isinstance(v, bool)
+    if annotation is int:
+        return isinstance(v, int) and not isinstance(v, bool)
+    if annotation is float:
+        return _is_number(v)
+    if annotation is str:
+        return isinstance(v, str)
+    return True
+
+
 def bus_settings(args: argparse.Namespace, cfg: dict[str, Any]) -> tuple[str, str | None, int, dict[str, Any]]:
-    """``(interface, channel, bitrate, extra can.Bus kwargs)`` from the command line over the config."""
+    """``(interface, channel, bitrate, extra can.Bus kwargs)`` from the command line over the config.
+
+    The extra [bus] keys are checked against the interface's own options (:func:`bus_options`).
+    """
     b = dict(cfg.get("bus", {}))
     interface = args.interface or b.pop("interface", None) or "slcan"
     b.pop("interface", None)
@@ -101,6 +202,17 @@ def bus_settings(args: argparse.Namespace, cfg: dict[str, Any]) -> tuple[str, st
     b.pop("channel", None)
     bitrate = int(args.bitrate or b.pop("bitrate", 1_000_000))
     b.pop("bitrate", None)
+    if bitrate <= 0:
+        raise HilError(f"--bitrate {bitrate}: must be positive (bit/s, e.g. 1000000)")
+    opts = bus_options(interface)
+    if opts is not None:
+        for k, v in b.items():
+            if k not in opts:
+                raise _unknown(f"--config: [bus] (interface {interface})",
+                               k, [*BUS_KEYS, *sorted(opts)])
+            if not _matches(opts[k], v):
+                raise HilError(f"--config: [bus] {k} = {v!r}: wrong type for interface {interface!r} "
+                               f"(expected {getattr(opts[k], '__name__', opts[k])})")
     if channel is None and interface != "virtual":
         raise HilError("no CAN channel: give --channel (e.g. --interface slcan --channel /dev/ttyACM0) "
                        "or [bus] channel in --config")
@@ -174,3 +286,16 @@ def board_config(params: list[tuple[str, float]]) -> str:
         fv = float(v)
         lines.append(f"{k} = {int(fv) if fv.is_integer() else repr(fv)}")
     return "\n".join(lines) + "\n"
+
+
+def scenario_law(scn: Any) -> str | None:
+    """The scenario's control law as Board_Status.Ctrl_Law names it (NSMC, ADAPTIVE, PD, JT_PD), or
+    ``None`` if the scenario leaves it to the firmware's default."""
+    from host import trace as T
+
+    law = scn.firmware.get("law")
+    if law is None:
+        return None
+    if isinstance(law, str):
+        return law.upper()
+    return T.LAW_NAMES.get(int(law), str(law))

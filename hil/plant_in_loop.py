@@ -17,7 +17,13 @@ heartbeats or encoder frames), because two nodes with the same ids would fight.
 The board's parameters live on the board: ``--board-config FILE`` writes the
 scenario's firmware parameters as an ``nsm_linux --config`` file (for the host
 build; on the STM32 they are the build's defaults / flash settings). The script
-warns if Board_Status's control law differs from the scenario's.
+warns if Board_Status's control law differs from the scenario's (before
+starting and in the summary).
+
+``--dry-run`` prints what it would do (bus, scenario, thresholds, outputs),
+opens the bus and listens ``--listen`` s as a real run does (nothing is sent),
+then exits without starting the plant or writing anything: 0 it would run, 3 it
+would refuse, 2 a usage / config / device error.
 
 Examples::
 
@@ -25,6 +31,7 @@ Examples::
     build/linux-float/nsm_linux --can slcan-pty --config board.conf &    # prints SLCAN_PTY=/dev/pts/N
     python hil/plant_in_loop.py tuned-90-minus --interface slcan --channel /dev/pts/N
     python hil/plant_in_loop.py tuned-90-minus -i slcan -c /dev/ttyACM0 --duration 20 --out out/hil-1
+    python hil/plant_in_loop.py tuned-90-minus -i slcan -c /dev/ttyACM0 --dry-run
 
 Exit status: 0 all thresholds pass; 1 a threshold failed; 2 usage, scenario or
 device error; 3 refused (drives already on the bus); 130 interrupted (outputs
@@ -56,15 +63,17 @@ from sim import protocol as P
 from sim.plant import Plant, RealtimeStats, run_realtime
 
 OUT_ROOT = C.REPO_ROOT / "out"
+#: console name (pyproject.toml [project.scripts])
+PROG = "nsm-hil-plant"
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
-        prog="plant_in_loop.py",
+        prog=PROG,
         description="Plant-in-the-loop: the real board (or nsm_linux) on a CAN adapter; the arm and the two "
         "drives emulated here in real time at 1 kHz. Same scenarios, thresholds and outputs as the SIL.",
-        epilog="Exit: 0 pass, 1 threshold failed, 2 usage/device error, 3 refused (real drives on the bus), "
-        "130 interrupted. See hil/README.md.",
+        epilog="Exit: 0 pass (--dry-run: would run), 1 threshold failed, 2 usage/config/device error, 3 refused "
+        "(real drives on the bus), 130 interrupted. See hil/README.md.",
     )
     ap.add_argument("scenario", help="scenario name (scenarios/*.toml) or path to a .toml")
     C.add_bus_arguments(ap)
@@ -78,13 +87,17 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--listen", type=float, default=0.5,
                     help="seconds to listen before starting (refuses if drives already answer; default 0.5)")
     ap.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    ap.add_argument("--dry-run", action="store_true",
+                    help="print what it would do, open the bus and listen (sends nothing), check the config; do not "
+                    "start the plant or write outputs")
     ap.add_argument("--rt-prio", type=int, default=40, help="SCHED_FIFO priority of the plant loop (0 = none)")
     return ap
 
 
 def listen(tap: C.TapBus, seconds: float) -> dict[str, Any]:
     """Frames seen in ``seconds``: which nodes speak, the board's state."""
-    seen: dict[str, Any] = {"frames": 0, "drive_nodes": set(), "board_state": None, "board_fault": None}
+    seen: dict[str, Any] = {"frames": 0, "drive_nodes": set(), "board_state": None, "board_fault": None,
+                            "board_law": None}
     dec = T.FrameDecoder()
     end = time.monotonic() + seconds
     while time.monotonic() < end:
@@ -102,7 +115,36 @@ def listen(tap: C.TapBus, seconds: float) -> dict[str, Any]:
         elif kind == "status":
             seen["board_state"] = T.state_name(s["Ctrl_State"])
             seen["board_fault"] = T.fault_name(s["Fault_Code"])
+            seen["board_law"] = T.LAW_NAMES.get(int(s["Ctrl_Law"]), str(int(s["Ctrl_Law"])))
     return seen
+
+
+def law_warning(scn: S.Scenario, board_law: str | None) -> str | None:
+    """A warning if the board's control law (Board_Status) is not the scenario's."""
+    want = C.scenario_law(scn)
+    if board_law is None or want is None or want == str(board_law).upper():
+        return None
+    return (f"warning: the board runs law {board_law}, the scenario asks for {want} (its parameters are the "
+            "board's: --board-config for nsm_linux, a rebuild / reflash for the STM32)")
+
+
+def dry_run_plan(scn: S.Scenario, a: argparse.Namespace, desc: str, duration: float, out_dir: Path,
+                 cfg: dict[str, Any]) -> list[str]:
+    """What a run would do, one line each (printed by --dry-run)."""
+    th = {k: v for k, v in scn.values["thresholds"].items() if v is not None}
+    params = ", ".join(f"{k}={int(v) if float(v).is_integer() else v:g}" for k, v in scn.firmware_params())
+    outs = "trace.log, metrics.json" + ("" if a.no_plots else ", trace-*.png")
+    return [
+        f"scenario   {scn.name} ({scn.source or 'built in'})" + (f", overrides {scn.overrides}" if scn.overrides
+                                                                  else ""),
+        f"bus        {desc}" + (f" (--config {a.config})" if a.config else ""),
+        f"listen     {a.listen:g} s first; refuse (exit 3) if drive nodes answer",
+        (f"plant      pymunk arm + emulated drives 1 and 2, real time 1 kHz for {duration:g} s "
+         f"(SCHED_FIFO priority {a.rt_prio} when allowed)"),
+        f"board      expected parameters (--board-config): {params}",
+        "thresholds " + (", ".join(f"{k} = {v}" for k, v in th.items()) or "none"),
+        f"outputs    {out_dir}/: {outs}",
+    ] + (["note       [limits] is bench_bringup's: not used here"] if cfg.get("limits") else [])
 
 
 class Recorder:
@@ -234,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         scn = S.load(a.scenario, a.set)
     except S.ScenarioError as e:
-        print(f"plant_in_loop: error: {e}", file=sys.stderr)
+        print(f"{PROG}: error: {e}", file=sys.stderr)
         return C.EXIT_USAGE
     if a.board_config:
         text = C.board_config(scn.firmware_params())
@@ -246,15 +288,17 @@ def main(argv: list[str] | None = None) -> int:
         return C.EXIT_OK
     duration = float(a.duration if a.duration is not None else scn.values["run"]["duration_s"])
     if not (0.0 < duration <= 3600.0) or not math.isfinite(duration):
-        print("plant_in_loop: error: --duration must be in (0, 3600] s", file=sys.stderr)
+        print(f"{PROG}: error: --duration must be in (0, 3600] s", file=sys.stderr)
         return C.EXIT_USAGE
     out_dir = Path(a.out) if a.out else OUT_ROOT / f"hil-{scn.name}"
     try:
         cfg = C.load_config(a.config)
         bus, desc = C.open_from_args(a, cfg)
     except C.HilError as e:
-        print(f"plant_in_loop: error: {e}", file=sys.stderr)
+        print(f"{PROG}: error: {e}", file=sys.stderr)
         return C.EXIT_USAGE
+    if a.dry_run:
+        return dry_run(scn, a, bus, desc, duration, out_dir, cfg)
     plant_box: list[Plant] = []
     rec = Recorder(plant_box)
     tap = C.TapBus(bus, [rec.hook])
@@ -266,13 +310,16 @@ def main(argv: list[str] | None = None) -> int:
         C.log(f"plant-in-the-loop {scn.name} on {desc}: listening {a.listen:g} s")
         seen = listen(tap, a.listen)
         if seen["drive_nodes"]:
-            print(f"plant_in_loop: refused: drive node(s) {sorted(seen['drive_nodes'])} already send on this bus; "
+            print(f"{PROG}: refused: drive node(s) {sorted(seen['drive_nodes'])} already send on this bus; "
                   "real drives must be disconnected (the plant emulates them with the same ids)", file=sys.stderr)
             return C.EXIT_REFUSED
         if seen["board_state"] is None:
             C.log("warning: no Board_Status heard yet (board off, wrong channel or bit rate?); starting anyway")
         else:
-            C.log(f"board is {seen['board_state']} (fault {seen['board_fault']})")
+            C.log(f"board is {seen['board_state']} (fault {seen['board_fault']}, law {seen['board_law']})")
+            w = law_warning(scn, seen["board_law"])
+            if w:
+                C.log(w)
         rec.frames.clear()
         params = L.arm_params(scn)
         plant = Plant(tap, params, q0_rad=L.start_pose(scn, params), drive_configs=L.drive_configs(scn))  # type: ignore[arg-type]
@@ -306,16 +353,41 @@ def main(argv: list[str] | None = None) -> int:
     for c in checks:
         print(f"  {'ok  ' if c['ok'] else 'FAIL'} {c['name']}: {f(c['value'])} (limit {c['limit']})")
     print(f"outputs in {out_dir}/: {', '.join(p.name for p in files)}")
-    if m.get("board_law") and scn.firmware.get("law") is not None:
-        from host.sil_lib import LAWS
-
-        law = scn.firmware["law"]
-        want = {v: k for k, v in LAWS.items()}.get(int(law)) if isinstance(law, int | float) else str(law)
-        if want and want.upper() != str(m["board_law"]).upper():
-            print(f"  warning: the board runs law {m['board_law']}, the scenario asks for {want}")
+    w = law_warning(scn, m.get("board_law"))
+    if w:
+        print(f"  {w}")
     if interrupted:
         return C.EXIT_INTERRUPTED
     return C.EXIT_OK if doc["passed"] else C.EXIT_STOPPED
+
+
+def dry_run(scn: S.Scenario, a: argparse.Namespace, bus: can.BusABC, desc: str, duration: float, out_dir: Path,
+            cfg: dict[str, Any]) -> int:
+    """--dry-run: the plan, then the listening check on the open bus (sends nothing); no plant, no outputs."""
+    print(f"{PROG}: dry run (nothing is sent, the plant is not started, nothing is written):")
+    for line in dry_run_plan(scn, a, desc, duration, out_dir, cfg):
+        print(f"  {line}")
+    tap = C.TapBus(bus)
+    try:
+        seen = listen(tap, a.listen)
+    finally:
+        try:
+            tap.shutdown()
+        except (can.CanError, OSError):
+            pass
+    nodes = sorted(seen["drive_nodes"])
+    print(f"  heard      {seen['frames']} frames in {a.listen:g} s; board "
+          + (f"{seen['board_state']} (fault {seen['board_fault']}, law {seen['board_law']})"
+             if seen["board_state"] is not None else "silent (no Board_Status: board off, wrong channel or bit rate?)")
+          + f"; drive nodes {nodes or 'none'}")
+    w = law_warning(scn, seen["board_law"])
+    if w:
+        print(f"  {w}")
+    if nodes:
+        print(f"{PROG}: dry run: would refuse: drive node(s) {nodes} already send on this bus", flush=True)
+        return C.EXIT_REFUSED
+    print(f"{PROG}: dry run: would run the plant for {duration:g} s", flush=True)
+    return C.EXIT_OK
 
 
 if __name__ == "__main__":

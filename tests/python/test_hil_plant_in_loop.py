@@ -52,6 +52,7 @@ def board_params(tmp_path: Path) -> dict[str, float]:
 def test_help_board_config_and_missing_device(tmp_path: Path, nsm_linux: Path) -> None:
     r = script(["--help"])
     assert r.returncode == 0 and "--interface" in r.stdout and "--board-config" in r.stdout
+    assert r.stdout.startswith("usage: nsm-hil-plant ") and "--dry-run" in r.stdout  # the console name
     p = board_params(tmp_path)
     assert p["est_scale"] == 1.0 and p["approach_s"] == 0.5 and p["preset"] == 2
     # the stand-in accepts the file as its --config
@@ -87,6 +88,63 @@ def test_refuses_when_drives_already_answer(tmp_path: Path, capsys: pytest.Captu
     assert rc == 3
     assert "refused: drive node(s) [1]" in capsys.readouterr().err
     assert not (tmp_path / "o" / "trace.log").exists()
+
+
+def _board_and_drive(ch: str, stop: threading.Event, law: int, drive: bool) -> None:
+    """A board's Board_Status (WAIT_DRIVES, law ``law``) every 10 ms and, with ``drive``, drive 1's heartbeat."""
+    from sim import protocol as P
+
+    bus = can.Bus(interface="virtual", channel=ch)
+    st = P.load_db().get_message_by_name("Board_Status")
+    data = st.encode({"Ctrl_State": 1, "Fault_Code": 0, "Ctrl_Law": law, "Drives_Alive": 0, "Torque_Saturated": 0,
+                      "Tick_Overruns": 0, "Tick_Time_Max": 0, "Can_Tx_Errors": 0, "Can_Rx_Errors": 0})
+    try:
+        while not stop.is_set():
+            bus.send(can.Message(arbitration_id=st.frame_id, data=data, is_extended_id=False))
+            if drive:
+                bus.send(can.Message(arbitration_id=0x021, data=bytes(8), is_extended_id=False))
+            time.sleep(0.01)
+    finally:
+        bus.shutdown()
+
+
+@pytest.mark.parametrize(("law", "drive", "rc"), [(0, False, 0), (2, False, 0), (0, True, 3)])
+def test_dry_run_prints_the_plan_listens_and_starts_nothing(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                                           law: int, drive: bool, rc: int) -> None:
+    ch = f"pytest-pil-{uuid.uuid4().hex}"
+    stop = threading.Event()
+    th = threading.Thread(target=_board_and_drive, args=(ch, stop, law, drive), daemon=True)
+    th.start()
+    out_dir = tmp_path / "o"
+    try:
+        got = PIL.main(["tuned-90-minus", "--interface", "virtual", "--channel", ch, "--listen", "0.3", "--dry-run",
+                        "--duration", "4", "--out", str(out_dir), "--no-plots"])
+    finally:
+        stop.set()
+        th.join(2)
+    out = capsys.readouterr().out
+    assert got == rc, out
+    for want in ["nsm-hil-plant: dry run (nothing is sent, the plant is not started, nothing is written)",
+                 "scenario   tuned-90-minus", f"bus        virtual {ch} at 1000000 bit/s",
+                 "listen     0.3 s first", "real time 1 kHz for 4 s",
+                 "board      expected parameters (--board-config): preset=2, law=0, est_scale=0.1",
+                 "thresholds rms_window_mm = 0.5", f"outputs    {out_dir}/: trace.log, metrics.json\n",
+                 "board WAIT_DRIVES (fault NONE, law "]:
+        assert want in out, (want, out)
+    assert ("warning: the board runs law PD, the scenario asks for NSMC" in out) == (law == 2)
+    if drive:
+        assert "dry run: would refuse: drive node(s) [1] already send on this bus" in out
+    else:
+        assert "dry run: would run the plant for 4 s" in out
+    assert not out_dir.exists()  # nothing written
+
+
+def test_dry_run_against_the_stand_in(nsm_linux: Path, tmp_path: Path) -> None:
+    with StandIn(RELAXED, extra_args=TOLERANT) as board:
+        r = script(["tuned-90-minus", "-i", "slcan", "-c", board.channel, "--dry-run", "--out", str(tmp_path / "o")])
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "board WAIT_DRIVES (fault NONE, law NSMC); drive nodes none" in r.stdout
+    assert "would run the plant for 6 s" in r.stdout and not (tmp_path / "o").exists()
 
 
 def test_plant_in_loop_reaches_tracking_and_writes_trace_and_metrics(nsm_linux: Path, tmp_path: Path) -> None:
