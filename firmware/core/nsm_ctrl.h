@@ -30,26 +30,35 @@ typedef enum {
 /** Number of parameters of the 2-link regressor (Theorem 1 baseline). */
 #define NSM_REGRESSOR_PARAMS 5
 
-/** Every parameter of the controllers. Units in the field names. */
+/** Every parameter of the controllers, SI units (in the names or the comments). Units follow from the law
+ *  (docs/design.md): S_q = qdot - qr_dot in rad/s, S_x, S_d, S_e, Xr_dot in m/s, sigma in s, and the
+ *  ADALINE input x_i = [q_i, qdot_i, qr_dot_i, qdd_cont_i] in [rad, rad/s, rad/s, rad/s^2]. */
 typedef struct {
     nsm_law law;
     nsm_real kd[2];          /**< K_d, joint damping on S_q, N*m*s/rad */
     nsm_real alpha[2];       /**< alpha, Cartesian position gain in S_x, 1/s */
-    nsm_real ki[2];          /**< K_i, sliding-integral gain, m/s^2 */
+    nsm_real ki[2];          /**< K_i, sliding-integral gain, m/s^2 (K_i sigma is a velocity, sigma in s) */
     nsm_real kappa;          /**< kappa, decay rate of S_d, 1/s */
-    nsm_real gamma;          /**< Gamma, ADALINE learning rate (same for all weights) */
+    nsm_real gamma;          /**< Gamma, ADALINE learning rate (same for all weights): w_ik' = -Gamma x_ik S_q_i with
+                                  w_ik in N*m per unit of x_ik, so N*m/(rad * [x_ik]^2), i.e. N*m/rad^3,
+                                  N*m*s^2/rad^3, N*m*s^2/rad^3, N*m*s^4/rad^3 for q, qdot, qr_dot, qdd_cont:
+                                  the inputs mix units, so one Gamma is a number taken in these SI units */
     nsm_real lambda;         /**< lambda, slope of tanh(lambda S_e), s/m */
     nsm_real gamma_norm;     /**< mu of the normalised (Widrow-Hoff alpha-LMS) update
-                                  w_i' = -Gamma x_i S_q_i / (1 + mu |x_i|^2); 0: eq. 26 as printed */
+                                  w_i' = -Gamma x_i S_q_i / (1 + mu |x_i|^2); 0: eq. 26 as printed.
+                                  1/[x]^2 (|x_i|^2 adds rad^2, rad^2/s^2, rad^2/s^4 as numbers in SI units) */
     int sigma_smooth;        /**< 0: sigma' = sgn(S_e) (paper); 1: sigma' = tanh(lambda S_e) */
     nsm_geom geom_nominal;   /**< link lengths for X = f(q) and Xdot = J(q) qdot, m */
     nsm_geom geom_est;       /**< estimated link lengths for the estimated Jacobian Jh, m */
     nsm_real tau_max_Nm[2];  /**< torque limit per joint, N*m */
-    nsm_real sin_q2_min;     /**< singularity guard: |det(Jh)| / (l1h * l2h) = |sin q2| below this is singular */
-    nsm_real w_max;          /**< box bound on each ADALINE weight (projection) */
+    nsm_real sin_q2_min;     /**< singularity guard, dimensionless: |det(Jh)| / (l1h * l2h) = |sin q2| below this is singular */
+    nsm_real w_max;          /**< box bound on each ADALINE weight (projection), in the weight's unit: N*m/rad,
+                                  N*m*s/rad, N*m*s/rad, N*m*s^2/rad for the inputs q, qdot, qr_dot, qdd_cont */
     nsm_real sigma_max_s;    /**< bound on each component of sigma, s */
-    nsm_real gamma_theta;    /**< Theorem 1: regressor adaptation gain */
-    nsm_real theta_max;      /**< Theorem 1: box bound on each parameter estimate */
+    nsm_real gamma_theta;    /**< Theorem 1: regressor adaptation gain, theta' = -Gamma_theta Y_r^T S_q: kg*m^2*s^2/rad^2
+                                  for the three inertial parameters (their regressor entries in rad/s^2),
+                                  N*m/rad for the two gravity ones (entries cos q, dimensionless) */
+    nsm_real theta_max;      /**< Theorem 1: box bound on each parameter estimate, kg*m^2 (theta 1-3) or N*m (4-5) */
     nsm_real kp_jt[2];       /**< JT-PD: Cartesian stiffness, N/m */
     nsm_real kv_jt[2];       /**< JT-PD: Cartesian damping, N*s/m */
 } nsm_ctrl_config;
@@ -73,14 +82,14 @@ typedef struct {
     nsm_acc dt_s;                         /**< the last dt, s (accumulator format) */
     uint32_t dt_us;                       /**< dt that sd_decay and dt_s were computed for (0: none yet) */
     nsm_acc sigma[2];                     /**< sliding integral sigma, s */
-    nsm_acc w[2][NSM_ADALINE_INPUTS];     /**< ADALINE weights, W(0) = 0 */
-    nsm_acc theta[NSM_REGRESSOR_PARAMS];  /**< Theorem 1 parameter estimates */
+    nsm_acc w[2][NSM_ADALINE_INPUTS];     /**< ADALINE weights, W(0) = 0; N*m/rad, N*m*s/rad, N*m*s/rad, N*m*s^2/rad */
+    nsm_acc theta[NSM_REGRESSOR_PARAMS];  /**< Theorem 1 parameter estimates: kg*m^2 (1-3), N*m (4-5) */
 } nsm_ctrl;
 
 /** Joint measurement. */
 typedef struct {
     nsm_wvec2 q_rad;   /**< joint angles, q2 relative to link 1 (accumulator format: finer than the encoder) */
-    nsm_vec2 qd_rad_s; /**< joint velocities */
+    nsm_vec2 qd_rad_s; /**< joint velocities, rad/s */
 } nsm_meas;
 
 /** Status flags of a step. */
