@@ -28,8 +28,11 @@ fi
 if ! cmp -s requirements.txt "$venv/.requirements.txt"; then
   echo "setup: installing pinned Python packages (requirements.txt)"
   "$venv/bin/pip" install -q --disable-pip-version-check -r requirements.txt
-  # the package itself (console scripts nsm-sil, nsm-plot, ...), built with the pinned setuptools
-  "$venv/bin/pip" install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
+  # the package itself (console scripts nsm-sil, nsm-plot, ...), built with the pinned setuptools;
+  # setuptools' egg_info output (nsmc_arm.egg-info) goes to the build directory, not the source tree
+  egg_cfg="$venv/.setuptools-egg-base.cfg"
+  printf '[egg_info]\negg_base = %s\n' "$(cd "$(dirname "$venv")" && pwd)" > "$egg_cfg"
+  DIST_EXTRA_CONFIG="$egg_cfg" "$venv/bin/pip" install -q --disable-pip-version-check --no-deps --no-build-isolation -e .
   cp requirements.txt "$venv/.requirements.txt"
 fi
 if [ -n "${UNITY_DIR_OVERRIDE:-}" ]; then unity=$UNITY_DIR_OVERRIDE; fi
