@@ -166,9 +166,11 @@ static void t_reply(void *ctx, const char *b, size_t n)
     g_out_len += n;
     g_out[g_out_len] = '\0';
 }
+static unsigned g_status_reads;
 static uint8_t t_status(void *ctx)
 {
     (void)ctx;
+    g_status_reads++;
     return g_flags;
 }
 
@@ -189,6 +191,7 @@ static void reset_adapter(void)
     g_nframes = 0u;
     g_full = 0;
     g_flags = 0u;
+    g_status_reads = 0u;
 }
 
 static void test_slcan_adapter_answers_python_can_open_sequence_like_a_lawicel(void)
@@ -296,6 +299,23 @@ static void test_slcan_adapter_status_flags_timestamps_and_filters(void)
     TEST_ASSERT_EQUAL_STRING("t201142\r", buf);
 }
 
+/* Regression (found by tests/fuzz/fuzz_slcan.c): a rejected F (channel closed, or not a bare "F")
+ * used to read the status callback, which clears the flags on the Linux port (slcan_link): an RX
+ * overflow was then never reported. The flags are read only by an F that reports them. */
+static void test_slcan_adapter_reads_status_flags_only_for_an_answered_f(void)
+{
+    reset_adapter();
+    g_flags = SLCAN_F_RX_FIFO_FULL;
+    TEST_ASSERT_EQUAL_STRING("\a", cmd("F\r")); /* closed */
+    TEST_ASSERT_EQUAL_STRING("\a", cmd("FFF\r"));
+    TEST_ASSERT_EQUAL_UINT(0u, g_status_reads);
+    TEST_ASSERT_EQUAL_STRING("\r", cmd("O\r"));
+    TEST_ASSERT_EQUAL_STRING("\a", cmd("F0\r")); /* open, malformed */
+    TEST_ASSERT_EQUAL_UINT(0u, g_status_reads);
+    TEST_ASSERT_EQUAL_STRING("F01\r", cmd("F\r"));
+    TEST_ASSERT_EQUAL_UINT(1u, g_status_reads);
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -311,5 +331,6 @@ int main(void)
     RUN_TEST(test_slcan_adapter_handles_split_input_crlf_and_several_commands_per_read);
     RUN_TEST(test_slcan_adapter_rejects_overlong_unknown_and_fd_commands);
     RUN_TEST(test_slcan_adapter_status_flags_timestamps_and_filters);
+    RUN_TEST(test_slcan_adapter_reads_status_flags_only_for_an_answered_f);
     return UNITY_END();
 }

@@ -229,11 +229,13 @@ static void command(slcan_adapter *a, const char *c, size_t n, const slcan_sink 
         return;
     case 'F': {
         char r[5];
-        uint8_t fl = s->status != NULL ? s->status(s->ctx) : 0u;
+        uint8_t fl;
         if (n != 1u || !a->open) {
             bell(a, s);
             return;
         }
+        /* Read the flags only to report them: the status callback may clear them (slcan_link does). */
+        fl = s->status != NULL ? s->status(s->ctx) : 0u;
         r[0] = 'F';
         put_hex(r + 1, fl, 2u);
         r[3] = '\r';
