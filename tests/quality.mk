@@ -20,12 +20,20 @@ FUZZ_JOBS ?= 1
 FUZZ_LONG_JOBS ?= 2
 FUZZ_DIR := $(BUILD)/fuzz
 FUZZ_HARNESSES := fuzz_proto fuzz_app
-FUZZ_BINS := $(foreach h,$(FUZZ_HARNESSES),$(foreach v,$(VARIANTS),$(FUZZ_DIR)/bin/$(h)_$(v)))
+# Harnesses of the host ports' byte parsers (SLCAN): independent of NSM_FIXED, built once as bin/<harness>.
+FUZZ_PORT_HARNESSES := fuzz_slcan
+FUZZ_BINS := $(foreach h,$(FUZZ_HARNESSES),$(foreach v,$(VARIANTS),$(FUZZ_DIR)/bin/$(h)_$(v))) \
+             $(foreach h,$(FUZZ_PORT_HARNESSES),$(FUZZ_DIR)/bin/$(h))
 # float-cast-overflow is UB in C but not part of -fsanitize=undefined (float build: float -> int casts).
 FUZZ_SAN := -fsanitize=fuzzer,address,undefined,float-cast-overflow -fno-sanitize-recover=all
 FUZZ_CFLAGS := $(WARN) -O1 -g -fno-omit-frame-pointer $(FUZZ_SAN) -I$(CORE_DIR) -Itests/fuzz $(FUZZ_EXTRA_CFLAGS)
 FUZZ_SRC := tests/fuzz/fuzz_hal.c $(CORE_SRC)
 FUZZ_DEPS := $(FUZZ_SRC) $(CORE_HDR) $(wildcard tests/fuzz/*.h) tests/quality.mk
+# fuzz_slcan: the SLCAN codec/adapter and the Linux port's session glue (no OS includes), nothing of the core.
+FUZZ_SLCAN_SRC := firmware/ports/common/slcan.c firmware/ports/linux/slcan_link.c
+FUZZ_SLCAN_DEPS := $(FUZZ_SLCAN_SRC) firmware/ports/common/slcan.h firmware/ports/common/frame_queue.h \
+                   firmware/ports/linux/slcan_link.h firmware/ports/linux/transport.h $(CORE_HDR) \
+                   $(wildcard tests/fuzz/*.h) tests/quality.mk
 
 SAN_BUILD := $(BUILD)/san
 SAN_FLAGS := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all -fno-omit-frame-pointer
@@ -74,8 +82,11 @@ $(FUZZ_DIR)/bin/%_float: tests/fuzz/%.c $(FUZZ_DEPS) $(FUZZ_FLAGS_STAMP)
 $(FUZZ_DIR)/bin/%_fixed: tests/fuzz/%.c $(FUZZ_DEPS) $(FUZZ_FLAGS_STAMP)
 	@mkdir -p $(@D)
 	$(FUZZ_CC) $(FUZZ_CFLAGS) -DNSM_FIXED=1 $< $(FUZZ_SRC) -lm -o $@
+$(FUZZ_DIR)/bin/fuzz_slcan: tests/fuzz/fuzz_slcan.c $(FUZZ_SLCAN_DEPS) $(FUZZ_FLAGS_STAMP)
+	@mkdir -p $(@D)
+	$(FUZZ_CC) $(FUZZ_CFLAGS) -Ifirmware/ports/common -Ifirmware/ports/linux $< $(FUZZ_SLCAN_SRC) -o $@
 
-fuzz-build: $(FUZZ_BINS) ## Build the libFuzzer harnesses (proto, app x float, fixed) in build/fuzz/bin
+fuzz-build: $(FUZZ_BINS) ## Build the libFuzzer harnesses (proto, app x float, fixed; slcan) in build/fuzz/bin
 
 fuzz: $(FUZZ_BINS) ## Fuzz each harness FUZZ_SECONDS (60) s; print executions; fail on a crash
 	@FUZZ_JOBS=$(FUZZ_JOBS) bash tests/fuzz/run_fuzz.sh "$(FUZZ_DIR)" -max_total_time=$(FUZZ_SECONDS) -- $(FUZZ_BINS)

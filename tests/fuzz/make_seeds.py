@@ -81,3 +81,29 @@ write("fuzz_app", "huge_gains_nan_torque", bytes.fromhex(
     "41d11300874605ffff3374404109090909090909090909090909090909090909090909090909090909090909090969090909090909090909090909090909090909"
     "0909090909090909090909090909090909090909090909098909090949090909d1d10d2e0000050700070004ffffff0400010171747171e9b33004c30187059100d1"))  # found by the fuzzer
 write("fuzz_app", "wild_gains", b"\x01\x80\x00" + bytes([12, 4, 8, 9, 3, 8, 15, 8, 0x40, 0xC0, 0x80, 0x60]) + run(40))
+
+# ---- fuzz_slcan: [c0][c1][c2][c3] then the host's byte stream (SLCAN text).
+# c0 bits 0-2 adapter chunking, 3-5 link chunking {1, 2, 3, 7, 16, 41, whole, random 1..64}, bit 6 no status
+#    callback, bit 7 NULL-argument checks; c1 bits 0-2 RX queue limit {1, 2, 3, 5, 8, 64, 1024, 1024}, bits 3-4
+#    output consumed {never, all, random part, random part 1 chunk in 4}, bits 5-6 board frames per chunk
+#    {0, 1, 0..3, 0..15}, bit 7 board pops RX frames; c2 PRNG seed; c3 status flags of the bare adapter.
+def slcan(name, c0, c1, c2, c3, text):
+    write("fuzz_slcan", name, bytes([c0, c1, c2, c3]) + text)
+
+
+# python-can's slcanBus(bitrate=1000000) start (C, S8, "", O), frames of each kind, queries, shutdown.
+slcan("python_can_session", 0x36, 0xAE, 0x01, 0x81,
+      b"C\rS8\r\rO\rt1230811223344556677\rT1234567880011223344556677\rr1230\rR123456780\rV\rv\rN\rF\rC\r")
+# Time stamps on (Z1), bit-rate register, filters, listen-only; board frames with stamps; CRLF line ends.
+slcan("timestamps_listen_only", 0x0F, 0xD6, 0x02, 0x00,
+      b"Z1\r\ns031C\r\nM00000000\rmFFFFFFFF\rL\rt0212AABB\rF\rC\rZ0\rO\rt0212aabb\rC\r")
+# Frame lines the host may decode (adapter -> host, with a stamp) and edge ids / DLCs.
+slcan("frame_lines_stamped", 0xC7, 0x07, 0x03, 0x00,
+      b"t12380011223344556677EA5F\rt7FF0\rT1FFFFFFF0\rt00010000\rT000000211CC0123\rr7FF8\rR1FFFFFFF81234\r")
+# Malformed frames and commands: id out of range, DLC 9, bad hex, short, overlong, FD frames, unknown letters.
+slcan("malformed", 0x00, 0x07, 0x04, 0x00,
+      b"O\rt8000\rT200000000\rt1239\rt12G100\rt12\rt1231F\rt12311\r" + b"t" * 45 + b"\rd0010\rY2\rQ\rOx\r\a\rS\rSA\rs12\rZ2\r")
+# RX queue of one frame, the board never pops: RX_FIFO_FULL in F, then cleared.
+slcan("rx_queue_full", 0x31, 0x00, 0x05, 0x00, b"O\rt0010\rt0020\rt0030\rF\rF\rt0040\rC\rF\r")
+# Board traffic (0..15 frames per chunk) never read by the host: output overflow, DATA_OVERRUN in F.
+slcan("output_overflow", 0x00, 0x60, 0x06, 0x00, b"Z1\rO\r" + b"V\r" * 200 + b"F\rF\rC\r")

@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Run libFuzzer harnesses and print the executions of each.
 #   tests/fuzz/run_fuzz.sh <fuzz dir> <libFuzzer options...> -- <harness binaries...>
-# Binary <dir>/bin/<harness>_<variant> reads the committed seeds from
-# tests/fuzz/corpus/<harness>/ and writes new corpus entries to
-# <fuzz dir>/corpus/<harness>_<variant>/, crash files to
-# <fuzz dir>/artifacts/<harness>_<variant>/ and its log to <fuzz dir>/logs/.
+# Binary <dir>/bin/<harness>_<variant> (variant float or fixed; a harness that
+# does not depend on the variant, e.g. fuzz_slcan, is just <dir>/bin/<harness>)
+# reads the committed seeds from tests/fuzz/corpus/<harness>/ and writes new
+# corpus entries to <fuzz dir>/corpus/<binary>/, crash files to
+# <fuzz dir>/artifacts/<binary>/ and its log to <fuzz dir>/logs/.
 # FUZZ_JOBS=n runs n harnesses at a time (default 1). Exit status 1 if any
 # harness crashed, leaked, timed out or violated an invariant.
 set -u
@@ -13,11 +14,11 @@ opts=()
 while [ $# -gt 0 ] && [ "$1" != "--" ]; do opts+=("$1"); shift; done
 shift || true
 jobs=${FUZZ_JOBS:-1}
-declare -A max_len=([fuzz_proto]=64 [fuzz_app]=256)
+declare -A max_len=([fuzz_proto]=64 [fuzz_app]=256 [fuzz_slcan]=512)
 
 run_one() { # bin -> writes <dir>/logs/<name>.{log,rc,secs}
   local bin=$1 name harness corpus art log t0 t1
-  name=$(basename "$bin"); harness=${name%_*}
+  name=$(basename "$bin"); harness=${name%_float}; harness=${harness%_fixed}
   corpus="$dir/corpus/$name"; art="$dir/artifacts/$name/"; log="$dir/logs/$name.log"
   mkdir -p "$corpus" "$art" "$dir/logs"
   t0=$(date +%s.%N)
