@@ -103,8 +103,6 @@ SPINOUT_DETECTED: int = 0x4000000
 BRAKE_RESISTOR_DISARMED: int = 0x8000000
 THERMISTOR_DISCONNECTED: int = 0x10000000
 CALIBRATION_ERROR: int = 0x40000000
-#: Deprecated 0.5 name, kept only for callers not yet moved to DRV_FAULT (0.6 has no MOTOR_FAILED).
-MOTOR_FAILED: int = DRV_FAULT
 
 #: Ids of the controller board's own frames.
 BOARD_STATUS_ID: int = 0x201

@@ -344,6 +344,17 @@ static void drain(nsm_app *app)
                 if (nsm_abs(step) > REPLAY_MIN_STEP_RAD
                     && nsm_abs(nsm_sub(e.vel_rad_s, d->enc.vel_rad_s)) < nsm_abs(d->enc.vel_rad_s) / 2
                     && (step > 0 ? dq < -half : dq > half)) {
+                    /* Two different samples in a row behind the one in use: the stream
+                     * contradicts that sample (a corrupted one the plausibility check let
+                     * through), not a late frame. A repeat of the same older frame stays
+                     * stale. */
+                    if (d->ooo_run > 0u && memcmp(f.data, d->ooo_raw, sizeof d->ooo_raw) != 0) {
+                        d->enc_bad = 1u;
+                        app->cnt.rx_implausible++;
+                        continue;
+                    }
+                    memcpy(d->ooo_raw, f.data, sizeof d->ooo_raw);
+                    d->ooo_run = 1u;
                     d->enc_replays++;
                     app->cnt.rx_out_of_order++;
                     continue;
@@ -367,6 +378,7 @@ static void drain(nsm_app *app)
             d->enc_seen = 1u;
             d->enc_fresh = 1u;
             d->enc_replays = 0u;
+            d->ooo_run = 0u;
         } else {
             app->cnt.rx_ignored++;
         }

@@ -93,6 +93,8 @@ typedef struct {
     uint8_t enc_raw[8];       /**< payload of the latest accepted encoder frame */
     uint32_t enc_replays;     /**< stale samples (bit-identical repeats or out of order, while moving)
                                    since the latest fresh sample */
+    uint8_t ooo_raw[8];       /**< payload of the latest sample rejected as out of order */
+    uint8_t ooo_run;          /**< samples rejected as out of order since the latest accepted one */
 } nsm_app_drive;
 
 /** Counters (free-running, wrapping). */

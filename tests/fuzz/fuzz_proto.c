@@ -241,7 +241,7 @@ static void check_roundtrip(int which, const nsm_can_frame *f, const dec_result 
         break;
     case D_MODE:
         rc = nsm_proto_encode_controller_mode(r->axis, r->u1, r->u2, &g);
-        if (r->u1 <= 3u && r->u2 <= 7u) {
+        if (r->u1 <= NSM_PROTO_CONTROL_MODE_MAX && r->u2 <= NSM_PROTO_INPUT_MODE_MAX) {
             FUZZ_CHECK(rc == NSM_OK);
             check_frame_shape(&g, f->id, NSM_PROTO_DLC_SET_CONTROLLER_MODE);
             FUZZ_CHECK(same_payload(&g, f));
@@ -341,7 +341,7 @@ static void check_encoders(fuzz_in *in)
         FUZZ_CHECK(r.rc == NSM_OK && r.axis == axis && r.u1 == raw);
     }
     rc = nsm_proto_encode_controller_mode(axis, raw & 0xFu, raw2 & 0xFu, &g);
-    FUZZ_CHECK(rc == (!axis_ok ? NSM_ERR_ARG : ((raw & 0xFu) > 3u || (raw2 & 0xFu) > 7u) ? NSM_ERR_VALUE : NSM_OK));
+    FUZZ_CHECK(rc == (!axis_ok ? NSM_ERR_ARG : ((raw & 0xFu) > NSM_PROTO_CONTROL_MODE_MAX || (raw2 & 0xFu) > NSM_PROTO_INPUT_MODE_MAX) ? NSM_ERR_VALUE : NSM_OK));
     if (rc == NSM_OK) {
         run_decoder(D_MODE, &g, &r);
         FUZZ_CHECK(r.rc == NSM_OK && r.axis == axis && r.u1 == (raw & 0xFu) && r.u2 == (raw2 & 0xFu));

@@ -198,12 +198,12 @@ def test_side_channel_actions_happen_on_their_ticks() -> None:
         if i == 1:
             assert drives[1].axis_state == P.IDLE and drives[1].axis_error == 0
         if i == 2:
-            assert drives[2].axis_state == P.IDLE and drives[2].axis_error == P.MOTOR_FAILED
+            assert drives[2].axis_state == P.IDLE and drives[2].axis_error == P.DRV_FAULT
         if i == 3:
             drives[2]._on_clear_errors(b"\0", 0.0)  # a Clear_Errors inside the window: re-latched
         inj.before_tick(i)
     inj.finish()
-    assert drives[2].axis_error == P.MOTOR_FAILED
+    assert drives[2].axis_error == P.DRV_FAULT
     assert lib.calls == [
         (0, "health", (0, 0, False, False)),
         (2, "estop", ()),

@@ -701,6 +701,25 @@ static void test_app_only_older_samples_arriving_is_stale(void)
     assert_zero_torque_both();
 }
 
+static void test_app_true_samples_behind_a_corrupted_one_are_a_bad_measurement(void)
+{
+    to_tracking();
+    run_moving(5, 0.5);
+    /* one sample 1.5 mrad ahead of the truth: within max_jump_rad (2 mrad), so it is used ... */
+    drv[0].q_rad += 1.5e-3;
+    run_moving(1, 0.5);
+    drv[0].q_rad -= 1.5e-3;
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
+    /* ... and the true samples after it fall behind it: the first is taken as a late frame, the
+     * second (a different one) shows that the sample in use was wrong */
+    run_moving(1, 0.5);
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
+    run_moving(1, 0.5);
+    assert_fault(NSM_FAULT_BAD_MEASUREMENT);
+    TEST_ASSERT_EQUAL_UINT8(1, nsm_app_get_fault_axis(&app));
+    assert_zero_torque_both();
+}
+
 static void test_app_an_implausible_speed_is_a_bad_measurement(void)
 {
     cfg.max_dqd_rad_s = tu_r(100.0); /* only the speed check (the drive's position does not follow) */
@@ -830,7 +849,7 @@ static void test_app_nan_stream_never_counts_as_present(void)
 static void test_app_drive_error_faults(void)
 {
     to_tracking();
-    drv[1].error = 0x40; /* MOTOR_FAILED, reported in its next heartbeat */
+    drv[1].error = NSM_AXIS_ERROR_DRV_FAULT; /* reported in its next heartbeat */
     run_until(NSM_APP_FAULT, 11);
     TEST_ASSERT_EQUAL_UINT(5, (tick_no - 1u) % 10u); /* the tick drive 2's heartbeat arrived */
     assert_fault(NSM_FAULT_DRIVE_ERROR);
@@ -1149,6 +1168,7 @@ int main(void)
     RUN_TEST(test_app_a_late_duplicate_after_the_fresh_sample_is_not_used);
     RUN_TEST(test_app_a_delayed_sample_before_the_fresh_one_is_used_in_order);
     RUN_TEST(test_app_only_older_samples_arriving_is_stale);
+    RUN_TEST(test_app_true_samples_behind_a_corrupted_one_are_a_bad_measurement);
     RUN_TEST(test_app_an_implausible_speed_is_a_bad_measurement);
     RUN_TEST(test_app_an_implausible_speed_change_is_a_bad_measurement);
     RUN_TEST(test_app_error_passive_is_tolerated_briefly_then_latches);
