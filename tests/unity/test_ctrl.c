@@ -176,7 +176,7 @@ static void test_ctrl_nsmc_step_matches_double_reference_on_state_grid(void)
     const int per_kind[GRID_KINDS] = {1400, 1200, 800};
     const double lim[2] = {50.0, 20.0}; /* the drives' torque limits */
     uint64_t rng = 0x9E3779B97F4A7C15u;
-    double worst[3][GRID_KINDS] = {{0}}, worst_beyond[3][GRID_KINDS] = {{0}};
+    double worst[3][GRID_KINDS] = {{0}}, worst_beyond[3][GRID_KINDS] = {{0}}, worst_nm[3][GRID_KINDS] = {{0}};
     int n = 0, n_beyond = 0, n_elbow_neg = 0;
     for (int kk = 0; kk < 3; kk++) {
         nsm_ctrl_config cfg;
@@ -202,6 +202,7 @@ static void test_ctrl_nsmc_step_matches_double_reference_on_state_grid(void)
                     double tf = tu_d(o.tau_Nm.v[i]), tr = ro.tau[i];
                     double e = fabs(fmax(-lim[i], fmin(lim[i], tf)) - fmax(-lim[i], fmin(lim[i], tr)));
                     worst[kk][kind] = fmax(worst[kk][kind], e / lim[i]);
+                    worst_nm[kk][kind] = fmax(worst_nm[kk][kind], e);
                     if (fabs(tr) > lim[i]) {
                         n_beyond++;
                         worst_beyond[kk][kind] = fmax(worst_beyond[kk][kind], fabs(tf - tr) / fabs(tr));
@@ -221,13 +222,13 @@ static void test_ctrl_nsmc_step_matches_double_reference_on_state_grid(void)
     }
     TEST_ASSERT_TRUE(n >= 10000);
     printf("  nsmc step vs double reference: %d states (%d x 3 k: tracking, reaching, near the guard; %d with q2 < 0), "
-           "%d joint torques beyond the limit. max |dtau| in %% of the torque limit (beyond the limit: %% of |tau|):\n",
+           "%d joint torques beyond the limit. max |dtau| in %% of the torque limit, N*m (beyond the limit: %% of |tau|):\n",
            n, per_kind[0] + per_kind[1] + per_kind[2], n_elbow_neg, n_beyond);
     for (int kk = 0; kk < 3; kk++) {
         printf("    Jh x%.1f:", ks[kk]);
         for (int kind = 0; kind < GRID_KINDS; kind++) {
-            printf(" %s %.3g%% (%.3g%%)%s", grid_kind_name[kind], 100.0 * worst[kk][kind], 100.0 * worst_beyond[kk][kind],
-                   kind + 1 < GRID_KINDS ? "," : "\n");
+            printf(" %s %.3g%% %.3g N*m (%.3g%%)%s", grid_kind_name[kind], 100.0 * worst[kk][kind], worst_nm[kk][kind],
+                   100.0 * worst_beyond[kk][kind], kind + 1 < GRID_KINDS ? "," : "\n");
         }
     }
     TU_ASSERT_ABOVE(n_elbow_neg, n / 3); /* both elbow branches */
