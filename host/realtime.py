@@ -514,7 +514,8 @@ def format_report(rep: RealtimeReport) -> str:
         f"{rep.scenario.name} real time over {rep.transport} ({rep.variant}), {rep.duration_s:g} s:",
         f"  states {', '.join(m.get('states_seen', []))}; fault before stop {m.get('fault_before_stop')}",
         (
-            f"  true error RMS t>=1s {f(m.get('rms_window_mm'))} mm, max {f(m.get('max_window_mm'))} mm "
+            f"  true error RMS t>={rep.scenario.values['run']['window_s']:g}s {f(m.get('rms_window_mm'))} mm, "
+            f"max {f(m.get('max_window_mm'))} mm "
             f"(controller's own: {f(m.get('fw_rms_window_mm'))} mm); TV/s {f(m.get('tv_per_s_Nm_s'), 0)} N m/s"
         ),
         (

@@ -123,7 +123,7 @@ def _fault_line(m: dict[str, Any]) -> str | None:
     a = m.get("after_recovery")
     if a is not None:
         line += (
-            f"\n  after the recovery: RMS t>=1s {_fmt(a['rms_window_mm'])} mm, "
+            f"\n  after the recovery: RMS t>={m.get('window_s', 1.0):g}s {_fmt(a['rms_window_mm'])} mm, "
             f"whole segment {_fmt(a['rms_track_mm'])} mm over {_fmt(a['tracking_s'], 2)} s"
         )
     return line
@@ -148,7 +148,7 @@ def _one_line(name: str, rep: Any) -> str:
     return (
         f"{name}: {m['final_state']}"
         f"{'' if m['final_fault'] == 'NONE' else ' ' + m['final_fault']}, "
-        f"RMS t>=1s {_fmt(m['rms_window_mm'])} mm, max {_fmt(m['max_window_mm'])} mm, "
+        f"RMS t>={m.get('window_s', 1.0):g}s {_fmt(m['rms_window_mm'])} mm, max {_fmt(m['max_window_mm'])} mm, "
         f"t<1mm {_fmt(m['settle_1mm_s'])} s, peak {_fmt(m['peak_torque_Nm'], 1)} N m, "
         f"TV/s {_fmt(m['tv_per_s_Nm_s'], 1)} (perfect {_fmt(m['tv_perfect_per_s_Nm_s'], 2)}) N m/s, "
         f"{rep.result.speed_ratio:.1f}x real time"
