@@ -25,9 +25,13 @@ UNITY_TESTS := $(wildcard tests/unity/test_*.c)
 
 WARN := -std=c11 -Wall -Wextra -Werror -pedantic -Wdouble-promotion -Wconversion -Wshadow
 OPT  ?= -O2 -g
-HOST_CFLAGS := $(WARN) $(OPT) -I$(CORE_DIR) -Itests/support -Itests/vectors -I$(UNITY_DIR)/src \
+# Unity's double assertions (TEST_ASSERT_DOUBLE_*) need UNITY_INCLUDE_DOUBLE in Unity and in the tests: the
+# copy in Debian's cjson sets it in its examples/unity_config.h (defined empty, so the same empty definition
+# here is no redefinition), an upstream checkout (UNITY_DIR=...) does not.
+UNITY_DEFS := -DUNITY_INCLUDE_DOUBLE=
+HOST_CFLAGS := $(WARN) $(OPT) $(UNITY_DEFS) -I$(CORE_DIR) -Itests/support -Itests/vectors -I$(UNITY_DIR)/src \
                $(EXTRA_CFLAGS)
-UNITY_CFLAGS := -std=c11 -O2 -g $(filter -fsanitize%,$(EXTRA_CFLAGS))
+UNITY_CFLAGS := -std=c11 -O2 -g $(UNITY_DEFS) $(filter -fsanitize%,$(EXTRA_CFLAGS))
 VARIANTS := float fixed
 variant_flags = $(if $(filter fixed,$(1)),-DNSM_FIXED=1,)
 
