@@ -62,6 +62,7 @@ FAULTS: dict[int, str] = {
     15: "ASSERT",
     16: "CONFIG_INVALID",
     17: "HEARTBEAT_TIMEOUT",
+    18: "OVERSPEED",
 }
 
 

@@ -320,13 +320,6 @@ static void drain(nsm_app *app)
                 app->cnt.rx_replayed++;
                 continue;
             }
-            /* Speed: beyond what the arm can reach, the sample is wrong (a flipped
-             * exponent or sign bit the DBC range lets through). */
-            if (nsm_abs(e.vel_rad_s) > app->cfg.qd_max_rad_s) {
-                d->enc_bad = 1u;
-                app->cnt.rx_implausible++;
-                continue;
-            }
             /* Up to the age at which the missing samples latch FEEDBACK_TIMEOUT (an
              * older sample accepted then would hide the timeout). */
             if (d->enc_seen && d->enc_age_ticks <= app->cfg.feedback_timeout_ticks + 1u) {
@@ -371,6 +364,13 @@ static void drain(nsm_app *app)
                     app->cnt.rx_implausible++;
                     continue;
                 }
+            }
+            /* Speed limit: a plausible sample of a joint faster than the arm may go
+             * (a runaway; or, after a gap, a wrong velocity the checks above could not
+             * compare): OVERSPEED. */
+            if (nsm_abs(e.vel_rad_s) > app->cfg.qd_max_rad_s) {
+                d->enc_overspeed = 1u;
+                continue;
             }
             d->enc = e;
             memcpy(d->enc_raw, f.data, sizeof d->enc_raw);
@@ -485,6 +485,7 @@ static int supervise_drives(nsm_app *app, int controlled)
         else if (controlled && d->hb.axis_state != NSM_AXIS_STATE_CLOSED_LOOP_CONTROL)
             fault_axis(app, NSM_FAULT_DRIVE_LEFT_CLOSED_LOOP, i);
         else if (d->enc_bad) fault_axis(app, NSM_FAULT_BAD_MEASUREMENT, i);
+        else if (d->enc_overspeed) fault_axis(app, NSM_FAULT_OVERSPEED, i);
         else if (controlled && d->enc_age_ticks > app->cfg.feedback_timeout_ticks)
             fault_axis(app, d->enc_replays > 0u ? NSM_FAULT_FEEDBACK_STALE : NSM_FAULT_FEEDBACK_TIMEOUT, i);
         else if (controlled && d->enc_age_ticks == 0u && !joint_ok(app, i))
@@ -696,6 +697,7 @@ void nsm_app_tick(nsm_app *app)
         app->drive[i].hb_age_ticks = sat_inc(app->drive[i].hb_age_ticks);
         app->drive[i].enc_age_ticks = sat_inc(app->drive[i].enc_age_ticks);
         app->drive[i].enc_bad = 0u;
+        app->drive[i].enc_overspeed = 0u;
     }
     app->ticks_since_step = sat_inc(app->ticks_since_step);
     app->state_ticks = sat_inc(app->state_ticks);

@@ -63,7 +63,7 @@ typedef struct {
     uint32_t error_passive_ticks;    /**< CAN error-passive for longer than this faults (default 100) */
     nsm_real max_jump_rad;           /**< plausibility: |dq - qd dt| between consecutive samples above this is a
                                           BAD_MEASUREMENT (default 0.002 rad; the path needs < 1e-5) */
-    nsm_real qd_max_rad_s;           /**< plausibility: a joint speed above this is a BAD_MEASUREMENT
+    nsm_real qd_max_rad_s;           /**< speed limit: a joint speed above this is an OVERSPEED fault
                                           (default 10 rad/s; the path needs < 1, the approach < 2) */
     nsm_real max_dqd_rad_s;          /**< plausibility: |qd - qd_prev| between consecutive samples above this
                                           is a BAD_MEASUREMENT (default 1 rad/s per tick = 1000 rad/s^2; the
@@ -90,6 +90,7 @@ typedef struct {
     uint8_t enc_seen;         /**< a valid sample arrived since init */
     uint8_t enc_fresh;        /**< the sample has not been used by a controller step yet */
     uint8_t enc_bad;          /**< a NaN/Inf/out-of-range or implausible sample arrived this tick */
+    uint8_t enc_overspeed;    /**< a sample faster than qd_max_rad_s arrived this tick */
     uint8_t enc_raw[8];       /**< payload of the latest accepted encoder frame */
     uint32_t enc_replays;     /**< stale samples (bit-identical repeats or out of order, while moving)
                                    since the latest fresh sample */

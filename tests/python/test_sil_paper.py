@@ -73,7 +73,7 @@ BASELINES = {
     "paper-75-A-adaptive": ("TRACKING", "NONE", 40.0, 100.0),  # 67.1 / 68.9
     "paper-75-A-pd": ("TRACKING", "NONE", 50.0, 110.0),  # 76.5 / 78.0
     "paper-75-A-jtpd": ("TRACKING", "NONE", 5.0, 20.0),  # 10.5 / 8.7
-    "paper-90-B-adaptive": ("FAULT", "BAD_MEASUREMENT", None, None),  # runs away: speed implausible
+    "paper-90-B-adaptive": ("FAULT", "OVERSPEED", None, None),  # runs away (joint speed > qd_max)
     "paper-90-B-pd": ("TRACKING", "NONE", 30.0, 70.0),  # 46.2 / 46.1
     "paper-90-B-jtpd": ("TRACKING", "NONE", 20.0, 50.0),  # 36.3 / 32.4
 }

@@ -720,20 +720,19 @@ static void test_app_true_samples_behind_a_corrupted_one_are_a_bad_measurement(v
     assert_zero_torque_both();
 }
 
-static void test_app_an_implausible_speed_is_a_bad_measurement(void)
+static void test_app_a_joint_faster_than_the_speed_limit_is_an_overspeed(void)
 {
-    cfg.max_dqd_rad_s = tu_r(100.0); /* only the speed check (the drive's position does not follow) */
+    cfg.max_dqd_rad_s = tu_r(100.0); /* only the speed limit (the drive's position does not follow) */
     cfg.max_jump_rad = tu_r(1.0);
     reinit();
     to_tracking();
     drv[1].qd_rad_s = 9.5;
     sim_tick();
-    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app)); /* fast, but possible */
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app)); /* fast, but allowed */
     drv[1].qd_rad_s = 10.5;
     sim_tick();
-    assert_fault(NSM_FAULT_BAD_MEASUREMENT);
+    assert_fault(NSM_FAULT_OVERSPEED);
     TEST_ASSERT_EQUAL_UINT8(2, nsm_app_get_fault_axis(&app));
-    TEST_ASSERT_EQUAL_UINT(1u, nsm_app_get_counters(&app)->rx_implausible);
     assert_zero_torque_both();
 }
 
@@ -1169,7 +1168,7 @@ int main(void)
     RUN_TEST(test_app_a_delayed_sample_before_the_fresh_one_is_used_in_order);
     RUN_TEST(test_app_only_older_samples_arriving_is_stale);
     RUN_TEST(test_app_true_samples_behind_a_corrupted_one_are_a_bad_measurement);
-    RUN_TEST(test_app_an_implausible_speed_is_a_bad_measurement);
+    RUN_TEST(test_app_a_joint_faster_than_the_speed_limit_is_an_overspeed);
     RUN_TEST(test_app_an_implausible_speed_change_is_a_bad_measurement);
     RUN_TEST(test_app_error_passive_is_tolerated_briefly_then_latches);
     RUN_TEST(test_app_heartbeat_timeout_faults);

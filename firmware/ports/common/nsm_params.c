@@ -94,7 +94,7 @@ static const key keys[] = {
     REAL("r_max", "m", "workspace: largest |X| of the end effector", r_max_m, 0, 2, 1, 0),
     REAL("max_jump", "rad", "plausibility: largest |dq - qd dt| between consecutive samples (BAD_MEASUREMENT)",
          max_jump_rad, 0, 1, 1, 0),
-    REAL("qd_max", "rad/s", "plausibility: largest joint speed (BAD_MEASUREMENT)", qd_max_rad_s, 0, 1000, 1, 0),
+    REAL("qd_max", "rad/s", "speed limit: largest joint speed (OVERSPEED fault)", qd_max_rad_s, 0, 1000, 1, 0),
     REAL("max_dqd", "rad/s", "plausibility: largest speed change between consecutive samples (BAD_MEASUREMENT)",
          max_dqd_rad_s, 0, 1000, 1, 0),
 };
