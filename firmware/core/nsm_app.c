@@ -67,7 +67,7 @@ void nsm_app_default_config(nsm_app_config *cfg)
     cfg->approach_us = 2000000u;
     cfg->hold_us = 500000u;
     cfg->laps = 0u;
-    cfg->reset_weights_at_tracking = 1;
+    cfg->reset_weights_at_tracking = 0;
     cfg->tick_us = 1000u;
     cfg->heartbeat_timeout_ticks = 50u;
     cfg->feedback_timeout_ticks = 3u;

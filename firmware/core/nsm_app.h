@@ -52,8 +52,9 @@ typedef struct {
     uint32_t approach_us;            /**< approach move duration, us (> 0; default 2 s) */
     uint32_t hold_us;                /**< hold before tracking, us (default 0.5 s; 0 = none) */
     uint32_t laps;                   /**< path periods to track before STOPPED; 0 = forever (default) */
-    int reset_weights_at_tracking;   /**< 1: nsm_ctrl_reset at tracking start (W(0) = 0, default);
-                                          0: nsm_ctrl_restart (keep the weights learned so far) */
+    int reset_weights_at_tracking;   /**< 0: nsm_ctrl_restart at tracking start, keep the weights learned in
+                                          the approach (default; W(0) = 0 at the approach start, where every
+                                          run and every recovery begins); 1: nsm_ctrl_reset there (W = 0) */
     uint32_t tick_us;                /**< tick period = controller dt, us (default 1000) */
     uint32_t heartbeat_timeout_ticks; /**< heartbeat older than this faults while enabled (default 50) */
     uint32_t feedback_timeout_ticks; /**< encoder sample older than this faults while active (default 3) */

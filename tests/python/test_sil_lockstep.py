@@ -47,6 +47,18 @@ def test_tuned_nsmc_under_90pct_uncertainty_tracks_within_half_a_millimetre(dire
     assert m["rms_window_mm"] <= 0.5, f"RMS over t >= 1 s of tracking: {m['rms_window_mm']:.3f} mm"
 
 
+@pytest.mark.parametrize("start", ["[0.02,-0.03]", "[0.15,0.0]", "[-0.05,-0.05]"])
+def test_tuned_nsmc_tracks_from_other_rest_poses_under_90pct(start: str) -> None:
+    """The arm at rest away from the approach target (the approach brings it there): the weights
+    learned in the approach are kept at the tracking start (reset_weights = 0, the default). With
+    W reset to 0 there (reset_weights = 1) the first two poses ended in a limit cycle of 47.6 and
+    36.5 mm RMS at the torque limits (est_scale 0.1, 6 s)."""
+    r = run("tuned-90-minus", "float", (f"arm.start_m={start}",))
+    m = r.metrics()
+    assert m["reached_tracking"] and r.final_fault == "NONE", (r.final_state, r.final_fault)
+    assert m["rms_window_mm"] <= 0.5, f"RMS over t >= 1 s of tracking: {m['rms_window_mm']:.3f} mm"
+
+
 @pytest.mark.parametrize("direction", ["minus", "plus"])
 def test_tuned_nsmc_is_ten_times_better_than_pd_under_90pct(direction: str) -> None:
     nsmc = run(f"tuned-90-{direction}").metrics()
