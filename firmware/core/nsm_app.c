@@ -393,21 +393,29 @@ static void start_segment(nsm_app *app, uint64_t end_ticks)
     app->seg_end_ticks = end_ticks;
 }
 
+/* The approach starts where the arm is and as fast as it moves (after a fault the drives were
+ * IDLE and the arm coasts): the move's start velocity is J(q) qd with the nominal geometry, so
+ * the reference does not ask a moving arm to stop at once. */
 static void enter_approach(nsm_app *app)
 {
     nsm_wvec2 q;
     nsm_wvec2 xw;
-    nsm_vec2 x0;
+    nsm_vec2 x0, qd, v0;
     nsm_trig t;
+    nsm_mat2 j;
     q.v[0] = app->drive[0].enc.pos_rad;
     q.v[1] = app->drive[1].enc.pos_rad;
+    qd.v[0] = app->drive[0].enc.vel_rad_s;
+    qd.v[1] = app->drive[1].enc.vel_rad_s;
     nsm_kin_trig(&q, &t);
     nsm_kin_fk(&app->cfg.ctrl.geom_nominal, &t, &xw);
+    nsm_kin_jacobian(&app->cfg.ctrl.geom_nominal, &t, &j);
+    nsm_mat2_mul_vec(&j, &qd, &v0);
     x0.v[0] = nsm_acc_to_real(xw.v[0]);
     x0.v[1] = nsm_acc_to_real(xw.v[1]);
     app->target_m.v[0] = nsm_add(app->path_start_m.v[0], app->cfg.start_offset_m.v[0]);
     app->target_m.v[1] = nsm_add(app->path_start_m.v[1], app->cfg.start_offset_m.v[1]);
-    nsm_traj_move(&app->seg, &x0, &app->target_m, app->cfg.approach_us);
+    nsm_traj_move_from(&app->seg, &x0, &v0, &app->target_m, app->cfg.approach_us);
     nsm_ctrl_reset(&app->ctrl);
     app->ticks_since_step = 0u; /* the next tick's step is one tick after this */
     start_segment(app, app->approach_ticks);

@@ -14,14 +14,40 @@ void nsm_traj_paper_circle(nsm_traj *tr)
     tr->duration_us = 2500000u;
 }
 
+/* 1 / (us * 1e-6) in 1/s; durations from 1 ms to 32 s (fixed-point range) */
+static nsm_real inv_seconds(uint32_t us)
+{
+    uint32_t ms = us / 1000u;
+    if (ms < 1u) ms = 1u;
+    if (ms > 32000u) ms = 32000u;
+    return nsm_div(NSM_R(1000), nsm_from_int((int32_t)ms));
+}
+
 void nsm_traj_move(nsm_traj *tr, const nsm_vec2 *p0_m, const nsm_vec2 *p1_m, uint32_t duration_us)
 {
     tr->kind = NSM_TRAJ_MOVE;
     tr->p0_m = *p0_m;
     tr->p1_m = *p1_m;
+    tr->v0t_m.v[0] = tr->v0t_m.v[1] = 0;
     tr->radius_m = 0;
     tr->phase0_rad = 0;
     tr->duration_us = duration_us > 0u ? duration_us : 1u;
+}
+
+void nsm_traj_move_from(nsm_traj *tr, const nsm_vec2 *p0_m, const nsm_vec2 *v0_m_s, const nsm_vec2 *p1_m,
+                        uint32_t duration_us)
+{
+    nsm_real t_s;
+    nsm_traj_move(tr, p0_m, p1_m, duration_us);
+    /* the duration in s as the quintic's 1 / inv_seconds() sees it (whole ms, 1 ms .. 32 s) */
+    t_s = nsm_div(NSM_ONE, inv_seconds(tr->duration_us));
+    for (int i = 0; i < 2; i++) {
+        nsm_real v = v0_m_s->v[i];
+        if (!nsm_is_finite(v)) v = 0;
+        if (v > NSM_R(NSM_TRAJ_V0_MAX_M_S)) v = NSM_R(NSM_TRAJ_V0_MAX_M_S);
+        if (v < NSM_R(-NSM_TRAJ_V0_MAX_M_S)) v = NSM_R(-NSM_TRAJ_V0_MAX_M_S);
+        tr->v0t_m.v[i] = nsm_mul(v, t_s);
+    }
 }
 
 void nsm_traj_hold(nsm_traj *tr, const nsm_vec2 *p_m)
@@ -45,14 +71,6 @@ static nsm_real ratio(uint64_t num, uint32_t den)
 #endif
 }
 
-/* 1 / (us * 1e-6) in 1/s; durations from 1 ms to 32 s (fixed-point range) */
-static nsm_real inv_seconds(uint32_t us)
-{
-    uint32_t ms = us / 1000u;
-    if (ms < 1u) ms = 1u;
-    if (ms > 32000u) ms = 32000u;
-    return nsm_div(NSM_R(1000), nsm_from_int((int32_t)ms));
-}
 
 /* num / den in [0, 1) in the accumulator format (the circle's phase resolution) */
 static nsm_acc ratio_wide(uint64_t num, uint32_t den)
@@ -78,20 +96,27 @@ static void eval_move(const nsm_traj *tr, uint64_t t_us, nsm_traj_sample *out)
         eval_hold(&tr->p1_m, out);
         return;
     }
-    /* quintic s(u) = 10u^3 - 15u^4 + 6u^5 with s, s', s'' zero-matched at both ends */
+    /* quintic s(u) = 10u^3 - 15u^4 + 6u^5 with s, s', s'' zero-matched at both ends, plus the start
+     * velocity's term v0 T g(u), g = u - 6u^3 + 8u^4 - 3u^5: g(0) = g(1) = 0, g'(0) = 1, g'(1) = 0,
+     * g''(0) = g''(1) = 0 */
     nsm_real u = ratio(t_us, tr->duration_us);
     nsm_real u2 = nsm_mul(u, u), u3 = nsm_mul(u2, u);
     nsm_real s = nsm_mul(u3, nsm_add(NSM_R(10), nsm_mul(u, nsm_add(NSM_R(-15), nsm_mul(NSM_R(6), u)))));
     nsm_real ds = nsm_mul(u2, nsm_add(NSM_R(30), nsm_mul(u, nsm_add(NSM_R(-60), nsm_mul(NSM_R(30), u)))));
     nsm_real dds = nsm_mul(u, nsm_add(NSM_R(60), nsm_mul(u, nsm_add(NSM_R(-180), nsm_mul(NSM_R(120), u)))));
+    nsm_real g = nsm_mul(u, nsm_add(NSM_ONE, nsm_mul(u2, nsm_add(NSM_R(-6), nsm_mul(u, nsm_add(NSM_R(8), nsm_mul(NSM_R(-3), u)))))));
+    nsm_real dg = nsm_add(NSM_ONE, nsm_mul(u2, nsm_add(NSM_R(-18), nsm_mul(u, nsm_add(NSM_R(32), nsm_mul(NSM_R(-15), u))))));
+    nsm_real ddg = nsm_mul(u, nsm_add(NSM_R(-36), nsm_mul(u, nsm_add(NSM_R(96), nsm_mul(NSM_R(-60), u)))));
     /* d/dt = (1/T) d/du */
     nsm_real inv_t = inv_seconds(tr->duration_us); /* 1/s */
     nsm_real inv_t2 = nsm_mul(inv_t, inv_t);
     for (int i = 0; i < 2; i++) {
         nsm_real d = nsm_sub(tr->p1_m.v[i], tr->p0_m.v[i]);
-        out->x_m.v[i] = nsm_acc_add(nsm_acc_from_real(tr->p0_m.v[i]), nsm_mul_wide(d, s));
-        out->xd_m_s.v[i] = nsm_mul(nsm_mul(d, ds), inv_t);
-        out->xdd_m_s2.v[i] = nsm_mul(nsm_mul(d, dds), inv_t2);
+        nsm_real vt = tr->v0t_m.v[i];
+        out->x_m.v[i] = nsm_acc_add(nsm_acc_add(nsm_acc_from_real(tr->p0_m.v[i]), nsm_mul_wide(d, s)),
+                                    nsm_mul_wide(vt, g));
+        out->xd_m_s.v[i] = nsm_mul(nsm_add(nsm_mul(d, ds), nsm_mul(vt, dg)), inv_t);
+        out->xdd_m_s2.v[i] = nsm_mul(nsm_add(nsm_mul(d, dds), nsm_mul(vt, ddg)), inv_t2);
     }
 }
 

@@ -132,7 +132,9 @@ def test_example_writes_the_outputs_of_any_run_plus_the_fault_outcome(example: L
     # the metrics of a good run over the first tracking segment (to the fault), then the one after
     assert m["tracking_segments"] == 2
     assert m["rms_window_mm"] < 1.0 and m["final_state"] == "TRACKING"
-    assert m["after_recovery"]["tracking_start_s"] > 3.7 and m["after_recovery"]["rms_window_mm"] is not None
+    assert m["after_recovery"]["tracking_start_s"] > 3.7
+    # it tracks again (measured 0.44 mm; 73 mm before the approach started at the coasting arm's velocity)
+    assert m["after_recovery"]["rms_window_mm"] is not None and m["after_recovery"]["rms_window_mm"] <= 0.5
     names = {c["name"]: c["ok"] for c in doc["checks"]}
     assert names == {
         "reached_tracking": True,
@@ -142,6 +144,7 @@ def test_example_writes_the_outputs_of_any_run_plus_the_fault_outcome(example: L
         "fault_code": True,
         "zero_torque_ms": True,
         "recovered": True,
+        "recovery_rms_window_mm": True,
     }
 
 

@@ -645,6 +645,32 @@ static void run_moving(unsigned n, double qd)
 
 static double drive1_pos_used(void) { return nsm_acc_to_double(nsm_app_get_drive(&app, 1u)->enc.pos_rad); }
 
+static void test_app_the_approach_starts_at_the_arms_velocity(void)
+{
+    /* the arm coasts (e.g. after a fault, with the drives IDLE) while the board enables */
+    const double qd1 = 0.3, qd2 = -0.2;
+    drv[0].qd_rad_s = qd1;
+    drv[1].qd_rad_s = qd2;
+    unsigned k;
+    for (k = 0; k < 100u && nsm_app_get_state(&app) != NSM_APP_APPROACH; k++) {
+        drv[0].q_rad += qd1 * 1e-3;
+        drv[1].q_rad += qd2 * 1e-3;
+        sim_tick();
+    }
+    TEST_ASSERT_EQUAL_INT(NSM_APP_APPROACH, nsm_app_get_state(&app));
+    double q1 = drv[0].q_rad, q12 = drv[0].q_rad + drv[1].q_rad; /* the sample the approach started from */
+    drv[0].q_rad += qd1 * 1e-3;
+    drv[1].q_rad += qd2 * 1e-3;
+    sim_tick(); /* the first controller step of the approach (one tick into it) */
+    const nsm_traj_sample *ref = nsm_app_last_reference(&app);
+    double l1 = tu_d(cfg.ctrl.geom_nominal.l1_m), l2 = tu_d(cfg.ctrl.geom_nominal.l2_m);
+    double vx = (-l1 * sin(q1) - l2 * sin(q12)) * qd1 - l2 * sin(q12) * qd2;
+    double vy = (l1 * cos(q1) + l2 * cos(q12)) * qd1 + l2 * cos(q12) * qd2;
+    /* 1 ms into a 20 ms move: g'(0.05) = 0.96 of the start velocity, plus the move's own s'(0.05) */
+    TEST_ASSERT_DOUBLE_WITHIN(0.06 * fabs(vx) + 0.01, vx, tu_d(ref->xd_m_s.v[0]));
+    TEST_ASSERT_DOUBLE_WITHIN(0.06 * fabs(vy) + 0.01, vy, tu_d(ref->xd_m_s.v[1]));
+}
+
 static void test_app_a_late_duplicate_after_the_fresh_sample_is_not_used(void)
 {
     to_tracking();
@@ -1164,6 +1190,7 @@ int main(void)
     RUN_TEST(test_app_never_exceeds_the_tx_budget_and_always_sends_both_torques_when_controlled);
     RUN_TEST(test_app_a_repeated_sample_of_a_moving_drive_is_stale);
     RUN_TEST(test_app_an_implausible_position_jump_is_a_bad_measurement);
+    RUN_TEST(test_app_the_approach_starts_at_the_arms_velocity);
     RUN_TEST(test_app_a_late_duplicate_after_the_fresh_sample_is_not_used);
     RUN_TEST(test_app_a_delayed_sample_before_the_fresh_one_is_used_in_order);
     RUN_TEST(test_app_only_older_samples_arriving_is_stale);

@@ -186,6 +186,59 @@ static void test_traj_move_velocity_and_acceleration_are_derivatives(void)
     TU_ASSERT_BELOW(worst_fd_a, TU_TOL(2e-3, 1.6e-2));
 }
 
+/* A move from a moving start (nsm_traj_move_from): against the quintic with the start velocity's
+ * term in double, x = p0 + d s(u) + v0 T g(u), g = u - 6u^3 + 8u^4 - 3u^5 (an independent
+ * expansion: g(0) = g(1) = 0, g'(0) = 1, g'(1) = g''(0) = g''(1) = 0); the velocity at the start
+ * is v0, at the end 0; a start velocity beyond NSM_TRAJ_V0_MAX_M_S is clamped, a NaN taken as 0. */
+static void test_traj_move_from_a_moving_start(void)
+{
+    const double p0[2] = {0.52, -0.08}, p1[2] = {0.6, 0.0}, v0[2] = {0.25, -0.4}, T = 0.5;
+    nsm_vec2 a0 = {{tu_r(p0[0]), tu_r(p0[1])}}, a1 = {{tu_r(p1[0]), tu_r(p1[1])}};
+    nsm_vec2 vv = {{tu_r(v0[0]), tu_r(v0[1])}};
+    nsm_traj tr;
+    nsm_traj_move_from(&tr, &a0, &vv, &a1, 500000u);
+    double worst_x = 0, worst_v = 0, worst_a = 0;
+    for (int k = 0; k <= 100; k++) {
+        double t = k * T / 100, u = t / T, x[2], v[2], a[2], s[3];
+        double g = u - 6 * pow(u, 3) + 8 * pow(u, 4) - 3 * pow(u, 5);
+        double dg = 1 - 18 * u * u + 32 * pow(u, 3) - 15 * pow(u, 4);
+        double ddg = -36 * u + 96 * u * u - 60 * pow(u, 3);
+        sample(&tr, t, x, v, a);
+        quintic(u, s);
+        for (int i = 0; i < 2; i++) {
+            double d = tu_d(a1.v[i]) - tu_d(a0.v[i]);
+            worst_x = fmax(worst_x, fabs(x[i] - (tu_d(a0.v[i]) + d * s[0] + v0[i] * T * g)));
+            worst_v = fmax(worst_v, fabs(v[i] - (d * s[1] / T + v0[i] * dg)));
+            worst_a = fmax(worst_a, fabs(a[i] - (d * s[2] / (T * T) + v0[i] * ddg / T)));
+        }
+    }
+    printf("  move from a moving start vs the quintic: x %.3g m, v %.3g m/s, a %.3g m/s^2\n", worst_x, worst_v,
+           worst_a);
+    TU_ASSERT_BELOW(worst_x, TU_TOL(1e-6, 6e-5));
+    TU_ASSERT_BELOW(worst_v, TU_TOL(2e-6, 3e-4));
+    TU_ASSERT_BELOW(worst_a, TU_TOL(1e-5, 2e-3));
+    double x[2], v[2], a[2];
+    sample(&tr, 0.0, x, v, a);
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-6, 1e-4), v0[0], v[0]);
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-6, 1e-4), v0[1], v[1]);
+    sample(&tr, T, x, v, a);
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-6, 1e-4), p1[0], x[0]);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, v[1]);
+    /* clamped and NaN start velocities */
+    nsm_vec2 fast = {{tu_r(3.0), tu_r(-3.0)}};
+    nsm_traj_move_from(&tr, &a0, &fast, &a1, 500000u);
+    sample(&tr, 0.0, x, v, a);
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-6, 1e-4), NSM_TRAJ_V0_MAX_M_S, v[0]);
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-6, 1e-4), -NSM_TRAJ_V0_MAX_M_S, v[1]);
+#if !TU_FIXED
+    nsm_vec2 bad = {{NAN, 0.1f}};
+    nsm_traj_move_from(&tr, &a0, &bad, &a1, 500000u);
+    sample(&tr, 0.0, x, v, a);
+    TEST_ASSERT_EQUAL_DOUBLE(0.0, v[0]);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-6, 0.1, v[1]);
+#endif
+}
+
 static void test_traj_hold_is_constant(void)
 {
     nsm_traj tr;
@@ -209,6 +262,7 @@ int main(void)
     RUN_TEST(test_traj_circle_has_no_drift_after_many_laps);
     RUN_TEST(test_traj_move_meets_endpoints_with_zero_velocity_and_acceleration);
     RUN_TEST(test_traj_move_velocity_and_acceleration_are_derivatives);
+    RUN_TEST(test_traj_move_from_a_moving_start);
     RUN_TEST(test_traj_hold_is_constant);
     return UNITY_END();
 }
