@@ -128,6 +128,8 @@ int nsm_app_init(nsm_app *app, const nsm_app_config *cfg)
     memset(app, 0, sizeof *app);
     app->cfg = *cfg;
     app->tick_s = nsm_acc_to_real(nsm_acc_from_us(cfg->tick_us));
+    app->late_steps_max =
+        nsm_from_int((int32_t)(cfg->feedback_timeout_ticks < 99u ? cfg->feedback_timeout_ticks + 1u : 100u));
     ok = config_valid(cfg) && nsm_ctrl_init(&app->ctrl, &cfg->ctrl) == NSM_OK;
     for (i = 0; i < 2u; i++) {
         app->drive[i].hb_age_ticks = AGE_MAX;
@@ -307,6 +309,7 @@ static void drain(nsm_app *app)
                 continue;
             }
             nsm_app_drive *d = &app->drive[ax - 1u];
+            nsm_real q_late;
             /* The protocol has no sequence counter. A bit-identical repeat of the
              * previous sample while the joint moves cannot be a new measurement
              * (a replay or a duplicate): it does not count as fresh, so the hold,
@@ -334,18 +337,25 @@ static void drain(nsm_app *app)
                  * the velocity is about steady (the two samples' velocities within half
                  * of it): under a hard acceleration the drive's velocity estimate lags
                  * the motion, and a new sample can fall behind the lagging prediction. */
+                nsm_real behind = step > 0 ? nsm_neg(dq) : dq; /* rad, > 0: behind along the motion */
                 if (nsm_abs(step) > REPLAY_MIN_STEP_RAD
                     && nsm_abs(nsm_sub(e.vel_rad_s, d->enc.vel_rad_s)) < nsm_abs(d->enc.vel_rad_s) / 2
-                    && (step > 0 ? dq < -half : dq > half)) {
-                    /* Two different samples in a row behind the one in use: the stream
-                     * contradicts that sample (a corrupted one the plausibility check let
-                     * through), not a late frame. A repeat of the same older frame stays
+                    && behind > half) {
+                    /* Further behind than the oldest sample the timeout lets be late, or the
+                     * second different sample in a row behind the one in use (the stream
+                     * contradicts that sample: a corrupted one the plausibility check let
+                     * through): not a late frame. A repeat of the same older frame stays
                      * stale. */
-                    if (d->ooo_run > 0u && memcmp(f.data, d->ooo_raw, sizeof d->ooo_raw) != 0) {
+                    if (behind > nsm_add(nsm_mul(app->late_steps_max, nsm_abs(step)), app->cfg.max_jump_rad)
+                        || (d->ooo_run > 0u && memcmp(f.data, d->ooo_raw, sizeof d->ooo_raw) != 0)) {
                         d->enc_bad = 1u;
                         app->cnt.rx_implausible++;
                         continue;
                     }
+                    /* A late sample is not used, but it still shows where the joint was. */
+                    q_late = nsm_acc_to_real(e.pos_rad);
+                    if (q_late < app->cfg.q_min_rad[ax - 1u] || q_late > app->cfg.q_max_rad[ax - 1u])
+                        d->enc_beyond_limit = 1u;
                     memcpy(d->ooo_raw, f.data, sizeof d->ooo_raw);
                     d->ooo_run = 1u;
                     d->enc_replays++;
@@ -494,6 +504,7 @@ static int supervise_drives(nsm_app *app, int controlled)
             fault_axis(app, NSM_FAULT_DRIVE_LEFT_CLOSED_LOOP, i);
         else if (d->enc_bad) fault_axis(app, NSM_FAULT_BAD_MEASUREMENT, i);
         else if (d->enc_overspeed) fault_axis(app, NSM_FAULT_OVERSPEED, i);
+        else if (controlled && d->enc_beyond_limit) fault_axis(app, NSM_FAULT_JOINT_LIMIT, i);
         else if (controlled && d->enc_age_ticks > app->cfg.feedback_timeout_ticks)
             fault_axis(app, d->enc_replays > 0u ? NSM_FAULT_FEEDBACK_STALE : NSM_FAULT_FEEDBACK_TIMEOUT, i);
         else if (controlled && d->enc_age_ticks == 0u && !joint_ok(app, i))
@@ -706,6 +717,7 @@ void nsm_app_tick(nsm_app *app)
         app->drive[i].enc_age_ticks = sat_inc(app->drive[i].enc_age_ticks);
         app->drive[i].enc_bad = 0u;
         app->drive[i].enc_overspeed = 0u;
+        app->drive[i].enc_beyond_limit = 0u;
     }
     app->ticks_since_step = sat_inc(app->ticks_since_step);
     app->state_ticks = sat_inc(app->state_ticks);

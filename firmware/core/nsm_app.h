@@ -92,6 +92,7 @@ typedef struct {
     uint8_t enc_fresh;        /**< the sample has not been used by a controller step yet */
     uint8_t enc_bad;          /**< a NaN/Inf/out-of-range or implausible sample arrived this tick */
     uint8_t enc_overspeed;    /**< a sample faster than qd_max_rad_s arrived this tick */
+    uint8_t enc_beyond_limit; /**< a late (unused) sample outside the joint limits arrived this tick */
     uint8_t enc_raw[8];       /**< payload of the latest accepted encoder frame */
     uint32_t enc_replays;     /**< stale samples (bit-identical repeats or out of order, while moving)
                                    since the latest fresh sample */
@@ -149,6 +150,7 @@ typedef struct {
     uint32_t tx_left;          /**< frames this tick may still hand to the HAL */
     uint32_t error_passive_age; /**< consecutive ticks in CAN error-passive */
     nsm_real tick_s;           /**< tick period, s */
+    nsm_real late_steps_max;   /**< feedback_timeout_ticks + 1 (at most 100): how many steps a late sample lags */
     uint32_t status_phase, telemetry_phase;
     /* Requests from other contexts: each has one writer (see nsm_app.c). */
     volatile uint32_t estop_requests, estop_seen;

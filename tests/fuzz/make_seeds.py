@@ -5,6 +5,7 @@ The seeds are committed; this script documents what each one is and rewrites
 them (run from the repository root: python3 tests/fuzz/make_seeds.py). Input
 formats: tests/fuzz/fuzz_proto.c and tests/fuzz/fuzz_app.c, docs/quality.md.
 """
+import base64
 import os
 import struct
 
@@ -81,6 +82,12 @@ write("fuzz_app", "huge_gains_nan_torque", bytes.fromhex(
     "41d11300874605ffff3374404109090909090909090909090909090909090909090909090909090909090909090969090909090909090909090909090909090909"
     "0909090909090909090909090909090909090909090909098909090949090909d1d10d2e0000050700070004ffffff0400010171747171e9b33004c30187059100d1"))  # found by the fuzzer
 write("fuzz_app", "wild_gains", b"\x01\x80\x00" + bytes([12, 4, 8, 9, 3, 8, 15, 8, 0x40, 0xC0, 0x80, 0x60]) + run(40))
+# Found by `make fuzz-long` (this session's firmware): a sample far behind the one in use and beyond
+# the joint limit was dropped as a late frame while the previous torque was held; now a sample further
+# behind than a late one can be is BAD_MEASUREMENT, and a late one beyond the limit is JOINT_LIMIT.
+write("fuzz_app", "regress_late_sample_beyond_joint_limit", base64.b64decode(
+    "QdETAIdGBf//MXSRAIAAr6+vr6+vr6+vr6+vr6+vr6+vrwtQUFCvr6+vr6+vr6+vr6+vr6+vr6+vr6+vr6+vr6+vr6+vr6+vr6+"
+    "vr6+vr6+vr6+vr6+vr6+vr6+vr6+vr6+vr6+vr6+vr6+vr6+vr6+vr68AoWfE+IcY0Q=="))
 
 # ---- fuzz_slcan: [c0][c1][c2][c3] then the host's byte stream (SLCAN text).
 # c0 bits 0-2 adapter chunking, 3-5 link chunking {1, 2, 3, 7, 16, 41, whole, random 1..64}, bit 6 no status

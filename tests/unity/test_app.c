@@ -746,6 +746,40 @@ static void test_app_true_samples_behind_a_corrupted_one_are_a_bad_measurement(v
     assert_zero_torque_both();
 }
 
+static void test_app_a_sample_far_behind_is_a_bad_measurement_not_a_late_one(void)
+{
+    to_tracking();
+    run_moving(5, 0.5);
+    nsm_can_frame f;
+    double q = drv[0].q_rad;
+    drv[0].q_rad = q - 0.01; /* 20 steps behind: older than any sample the timeout lets be late */
+    f = encoder_frame(0);
+    drv[0].q_rad = q;
+    push_extra(&f);
+    run_moving(1, 0.5);
+    assert_fault(NSM_FAULT_BAD_MEASUREMENT);
+    TEST_ASSERT_EQUAL_UINT8(1, nsm_app_get_fault_axis(&app));
+}
+
+static void test_app_a_late_sample_beyond_the_joint_limit_is_a_joint_limit(void)
+{
+    cfg.q_max_rad[0] = tu_r(Q1 + 0.0005); /* joint 1 starts 0.5 mrad inside its upper limit ... */
+    reinit();
+    to_tracking();
+    run_moving(5, -0.5); /* ... and turns away from it */
+    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
+    double q = drv[0].q_rad;
+    drv[0].q_rad = tu_d(cfg.q_max_rad[0]) + 0.0001; /* a delayed sample from beyond the limit arrives late */
+    nsm_can_frame f = encoder_frame(0);
+    drv[0].q_rad = q;
+    push_extra(&f);
+    run_moving(1, -0.5);
+    /* it is behind the sample in use (not used), but it shows the joint was beyond its limit */
+    assert_fault(NSM_FAULT_JOINT_LIMIT);
+    TEST_ASSERT_EQUAL_UINT8(1, nsm_app_get_fault_axis(&app));
+    assert_zero_torque_both();
+}
+
 static void test_app_a_joint_faster_than_the_speed_limit_is_an_overspeed(void)
 {
     cfg.max_dqd_rad_s = tu_r(100.0); /* only the speed limit (the drive's position does not follow) */
@@ -1195,6 +1229,8 @@ int main(void)
     RUN_TEST(test_app_a_delayed_sample_before_the_fresh_one_is_used_in_order);
     RUN_TEST(test_app_only_older_samples_arriving_is_stale);
     RUN_TEST(test_app_true_samples_behind_a_corrupted_one_are_a_bad_measurement);
+    RUN_TEST(test_app_a_sample_far_behind_is_a_bad_measurement_not_a_late_one);
+    RUN_TEST(test_app_a_late_sample_beyond_the_joint_limit_is_a_joint_limit);
     RUN_TEST(test_app_a_joint_faster_than_the_speed_limit_is_an_overspeed);
     RUN_TEST(test_app_an_implausible_speed_change_is_a_bad_measurement);
     RUN_TEST(test_app_error_passive_is_tolerated_briefly_then_latches);
