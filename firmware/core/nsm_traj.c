@@ -98,25 +98,37 @@ static void eval_move(const nsm_traj *tr, uint64_t t_us, nsm_traj_sample *out)
     }
     /* quintic s(u) = 10u^3 - 15u^4 + 6u^5 with s, s', s'' zero-matched at both ends, plus the start
      * velocity's term v0 T g(u), g = u - 6u^3 + 8u^4 - 3u^5: g(0) = g(1) = 0, g'(0) = 1, g'(1) = 0,
-     * g''(0) = g''(1) = 0 */
+     * g''(0) = g''(1) = 0 (skipped for a move from rest) */
     nsm_real u = ratio(t_us, tr->duration_us);
     nsm_real u2 = nsm_mul(u, u), u3 = nsm_mul(u2, u);
     nsm_real s = nsm_mul(u3, nsm_add(NSM_R(10), nsm_mul(u, nsm_add(NSM_R(-15), nsm_mul(NSM_R(6), u)))));
     nsm_real ds = nsm_mul(u2, nsm_add(NSM_R(30), nsm_mul(u, nsm_add(NSM_R(-60), nsm_mul(NSM_R(30), u)))));
     nsm_real dds = nsm_mul(u, nsm_add(NSM_R(60), nsm_mul(u, nsm_add(NSM_R(-180), nsm_mul(NSM_R(120), u)))));
-    nsm_real g = nsm_mul(u, nsm_add(NSM_ONE, nsm_mul(u2, nsm_add(NSM_R(-6), nsm_mul(u, nsm_add(NSM_R(8), nsm_mul(NSM_R(-3), u)))))));
-    nsm_real dg = nsm_add(NSM_ONE, nsm_mul(u2, nsm_add(NSM_R(-18), nsm_mul(u, nsm_add(NSM_R(32), nsm_mul(NSM_R(-15), u))))));
-    nsm_real ddg = nsm_mul(u, nsm_add(NSM_R(-36), nsm_mul(u, nsm_add(NSM_R(96), nsm_mul(NSM_R(-60), u)))));
+    /* g, g', g'' from s: g = u - u^3 + u^4 / 2 - s / 2 (two products instead of nine) */
+    nsm_real g = 0, dg = 0, ddg = 0;
+    int moving = tr->v0t_m.v[0] != 0 || tr->v0t_m.v[1] != 0;
+    if (moving) {
+        nsm_real u4 = nsm_mul(u3, u);
+        g = nsm_sub(nsm_add(nsm_sub(u, u3), u4 / 2), s / 2);
+        dg = nsm_sub(nsm_add(nsm_sub(NSM_ONE, nsm_add(u2, nsm_add(u2, u2))), nsm_add(u3, u3)), ds / 2);
+        ddg = nsm_sub(nsm_mul(NSM_R(6), nsm_sub(u2, u)), dds / 2);
+    }
     /* d/dt = (1/T) d/du */
     nsm_real inv_t = inv_seconds(tr->duration_us); /* 1/s */
     nsm_real inv_t2 = nsm_mul(inv_t, inv_t);
     for (int i = 0; i < 2; i++) {
         nsm_real d = nsm_sub(tr->p1_m.v[i], tr->p0_m.v[i]);
         nsm_real vt = tr->v0t_m.v[i];
-        out->x_m.v[i] = nsm_acc_add(nsm_acc_add(nsm_acc_from_real(tr->p0_m.v[i]), nsm_mul_wide(d, s)),
-                                    nsm_mul_wide(vt, g));
-        out->xd_m_s.v[i] = nsm_mul(nsm_add(nsm_mul(d, ds), nsm_mul(vt, dg)), inv_t);
-        out->xdd_m_s2.v[i] = nsm_mul(nsm_add(nsm_mul(d, dds), nsm_mul(vt, ddg)), inv_t2);
+        nsm_acc x = nsm_acc_add(nsm_acc_from_real(tr->p0_m.v[i]), nsm_mul_wide(d, s));
+        nsm_real dx = nsm_mul(d, ds), ddx = nsm_mul(d, dds);
+        if (moving) {
+            x = nsm_acc_add(x, nsm_mul_wide(vt, g));
+            dx = nsm_add(dx, nsm_mul(vt, dg));
+            ddx = nsm_add(ddx, nsm_mul(vt, ddg));
+        }
+        out->x_m.v[i] = x;
+        out->xd_m_s.v[i] = nsm_mul(dx, inv_t);
+        out->xdd_m_s2.v[i] = nsm_mul(ddx, inv_t2);
     }
 }
 
