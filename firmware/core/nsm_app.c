@@ -265,6 +265,87 @@ static void fault_axis(nsm_app *app, nsm_fault code, unsigned idx)
 
 /* ---- receiving ---- */
 
+/* Checks of a decoded encoder sample of drive d (axis ax) against the one in use: 1 if it is new
+ * and plausible (to be used), 0 if not (counted; enc_bad / enc_overspeed / enc_beyond_limit set
+ * where a fault must follow). */
+static int sample_is_new_and_plausible(nsm_app *app, nsm_app_drive *d, uint8_t ax, const nsm_can_frame *f,
+                                       const nsm_proto_encoder *e)
+{
+    /* The protocol has no sequence counter. A bit-identical repeat of the
+     * previous sample while the joint moves cannot be a new measurement
+     * (a replay or a duplicate): it does not count as fresh, so the hold,
+     * zero-torque and timeout rules apply to it. "Moves" means more than
+     * 50 urad per tick by its own velocity (0.05 rad/s; the circle needs
+     * 0.3-0.8): below that a coarse sender (a Q15.16 angle is 15 urad)
+     * may legitimately repeat a frame. */
+    if (d->enc_seen && nsm_abs(nsm_mul(e->vel_rad_s, app->tick_s)) > REPLAY_MIN_STEP_RAD
+        && memcmp(f->data, d->enc_raw, sizeof d->enc_raw) == 0) {
+        d->enc_replays++;
+        app->cnt.rx_replayed++;
+        return 0;
+    }
+    /* Up to the age at which the missing samples latch FEEDBACK_TIMEOUT (an
+     * older sample accepted then would hide the timeout). */
+    if (d->enc_seen && d->enc_age_ticks <= app->cfg.feedback_timeout_ticks + 1u) {
+        nsm_real dq = nsm_acc_to_real(nsm_acc_sub(e->pos_rad, d->enc.pos_rad));
+        nsm_real step = nsm_mul(d->enc.vel_rad_s, app->tick_s); /* expected advance per tick, rad */
+        nsm_real half = nsm_abs(step) / 2;
+        /* Order: a drive sends one sample per tick, so a newer sample is about
+         * one step (or, after lost frames, a few steps) ahead of the one in use
+         * along the motion, and an older one (a late duplicate, a delayed frame
+         * overtaken by the next) at least a step behind. Behind by more than
+         * half a step: older than the one in use, not used (stale). Only while
+         * the velocity is about steady (the two samples' velocities within half
+         * of it): under a hard acceleration the drive's velocity estimate lags
+         * the motion, and a new sample can fall behind the lagging prediction. */
+        nsm_real behind = step > 0 ? nsm_neg(dq) : dq; /* rad, > 0: behind along the motion */
+        if (nsm_abs(step) > REPLAY_MIN_STEP_RAD
+            && nsm_abs(nsm_sub(e->vel_rad_s, d->enc.vel_rad_s)) < nsm_abs(d->enc.vel_rad_s) / 2
+            && behind > half) {
+            /* Further behind than the oldest sample the timeout lets be late, or the
+             * second different sample in a row behind the one in use (the stream
+             * contradicts that sample: a corrupted one the plausibility check let
+             * through): not a late frame. A repeat of the same older frame stays
+             * stale. */
+            if (behind > nsm_add(nsm_mul(app->late_steps_max, nsm_abs(step)), app->cfg.max_jump_rad)
+                || (d->ooo_run > 0u && memcmp(f->data, d->ooo_raw, sizeof d->ooo_raw) != 0)) {
+                d->enc_bad = 1u;
+                app->cnt.rx_implausible++;
+                return 0;
+            }
+            /* A late sample is not used, but it still shows where the joint was. */
+            nsm_real q_late = nsm_acc_to_real(e->pos_rad);
+            if (q_late < app->cfg.q_min_rad[ax - 1u] || q_late > app->cfg.q_max_rad[ax - 1u])
+                d->enc_beyond_limit = 1u;
+            memcpy(d->ooo_raw, f->data, sizeof d->ooo_raw);
+            d->ooo_run = 1u;
+            d->enc_replays++;
+            app->cnt.rx_out_of_order++;
+            return 0;
+        }
+        /* Plausibility, only between samples at most one tick apart (frames
+         * carry no timestamp; after a gap the time between them is unknown):
+         * the jump against what the previous velocity allows (a flipped bit, a
+         * mixed-up drive), and the change of velocity against what the torque
+         * limits allow. */
+        if (d->enc_age_ticks <= 1u
+            && (nsm_abs(nsm_sub(dq, step)) > app->cfg.max_jump_rad
+                || nsm_abs(nsm_sub(e->vel_rad_s, d->enc.vel_rad_s)) > app->cfg.max_dqd_rad_s)) {
+            d->enc_bad = 1u;
+            app->cnt.rx_implausible++;
+            return 0;
+        }
+    }
+    /* Speed limit: a plausible sample of a joint faster than the arm may go
+     * (a runaway; or, after a gap, a wrong velocity the checks above could not
+     * compare): OVERSPEED. */
+    if (nsm_abs(e->vel_rad_s) > app->cfg.qd_max_rad_s) {
+        d->enc_overspeed = 1u;
+        return 0;
+    }
+    return 1;
+}
+
 static void drain(nsm_app *app)
 {
     unsigned n;
@@ -309,79 +390,7 @@ static void drain(nsm_app *app)
                 continue;
             }
             nsm_app_drive *d = &app->drive[ax - 1u];
-            nsm_real q_late;
-            /* The protocol has no sequence counter. A bit-identical repeat of the
-             * previous sample while the joint moves cannot be a new measurement
-             * (a replay or a duplicate): it does not count as fresh, so the hold,
-             * zero-torque and timeout rules apply to it. "Moves" means more than
-             * 50 urad per tick by its own velocity (0.05 rad/s; the circle needs
-             * 0.3-0.8): below that a coarse sender (a Q15.16 angle is 15 urad)
-             * may legitimately repeat a frame. */
-            if (d->enc_seen && nsm_abs(nsm_mul(e.vel_rad_s, app->tick_s)) > REPLAY_MIN_STEP_RAD
-                && memcmp(f.data, d->enc_raw, sizeof d->enc_raw) == 0) {
-                d->enc_replays++;
-                app->cnt.rx_replayed++;
-                continue;
-            }
-            /* Up to the age at which the missing samples latch FEEDBACK_TIMEOUT (an
-             * older sample accepted then would hide the timeout). */
-            if (d->enc_seen && d->enc_age_ticks <= app->cfg.feedback_timeout_ticks + 1u) {
-                nsm_real dq = nsm_acc_to_real(nsm_acc_sub(e.pos_rad, d->enc.pos_rad));
-                nsm_real step = nsm_mul(d->enc.vel_rad_s, app->tick_s); /* expected advance per tick, rad */
-                nsm_real half = nsm_abs(step) / 2;
-                /* Order: a drive sends one sample per tick, so a newer sample is about
-                 * one step (or, after lost frames, a few steps) ahead of the one in use
-                 * along the motion, and an older one (a late duplicate, a delayed frame
-                 * overtaken by the next) at least a step behind. Behind by more than
-                 * half a step: older than the one in use, not used (stale). Only while
-                 * the velocity is about steady (the two samples' velocities within half
-                 * of it): under a hard acceleration the drive's velocity estimate lags
-                 * the motion, and a new sample can fall behind the lagging prediction. */
-                nsm_real behind = step > 0 ? nsm_neg(dq) : dq; /* rad, > 0: behind along the motion */
-                if (nsm_abs(step) > REPLAY_MIN_STEP_RAD
-                    && nsm_abs(nsm_sub(e.vel_rad_s, d->enc.vel_rad_s)) < nsm_abs(d->enc.vel_rad_s) / 2
-                    && behind > half) {
-                    /* Further behind than the oldest sample the timeout lets be late, or the
-                     * second different sample in a row behind the one in use (the stream
-                     * contradicts that sample: a corrupted one the plausibility check let
-                     * through): not a late frame. A repeat of the same older frame stays
-                     * stale. */
-                    if (behind > nsm_add(nsm_mul(app->late_steps_max, nsm_abs(step)), app->cfg.max_jump_rad)
-                        || (d->ooo_run > 0u && memcmp(f.data, d->ooo_raw, sizeof d->ooo_raw) != 0)) {
-                        d->enc_bad = 1u;
-                        app->cnt.rx_implausible++;
-                        continue;
-                    }
-                    /* A late sample is not used, but it still shows where the joint was. */
-                    q_late = nsm_acc_to_real(e.pos_rad);
-                    if (q_late < app->cfg.q_min_rad[ax - 1u] || q_late > app->cfg.q_max_rad[ax - 1u])
-                        d->enc_beyond_limit = 1u;
-                    memcpy(d->ooo_raw, f.data, sizeof d->ooo_raw);
-                    d->ooo_run = 1u;
-                    d->enc_replays++;
-                    app->cnt.rx_out_of_order++;
-                    continue;
-                }
-                /* Plausibility, only between samples at most one tick apart (frames
-                 * carry no timestamp; after a gap the time between them is unknown):
-                 * the jump against what the previous velocity allows (a flipped bit, a
-                 * mixed-up drive), and the change of velocity against what the torque
-                 * limits allow. */
-                if (d->enc_age_ticks <= 1u
-                    && (nsm_abs(nsm_sub(dq, step)) > app->cfg.max_jump_rad
-                        || nsm_abs(nsm_sub(e.vel_rad_s, d->enc.vel_rad_s)) > app->cfg.max_dqd_rad_s)) {
-                    d->enc_bad = 1u;
-                    app->cnt.rx_implausible++;
-                    continue;
-                }
-            }
-            /* Speed limit: a plausible sample of a joint faster than the arm may go
-             * (a runaway; or, after a gap, a wrong velocity the checks above could not
-             * compare): OVERSPEED. */
-            if (nsm_abs(e.vel_rad_s) > app->cfg.qd_max_rad_s) {
-                d->enc_overspeed = 1u;
-                continue;
-            }
+            if (!sample_is_new_and_plausible(app, d, ax, &f, &e)) continue;
             d->enc = e;
             memcpy(d->enc_raw, f.data, sizeof d->enc_raw);
             d->enc_age_ticks = 0u;
