@@ -224,6 +224,8 @@ FIRMWARE_KEYS: dict[str, tuple[float, float]] = {
     "r_max": (0.0, 2.0),
     "max_jump": (0.0, 1.0),
     "qd_max": (0.0, 1000.0),
+    "track_err_max": (0.0, 10.0),
+    "track_err_ticks": (0, 1e6),
     "max_dqd": (0.0, 1000.0),
 }
 #: Firmware keys that the scenario sets from other sections (not allowed in [firmware]).

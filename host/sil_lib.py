@@ -63,6 +63,7 @@ FAULTS: dict[int, str] = {
     16: "CONFIG_INVALID",
     17: "HEARTBEAT_TIMEOUT",
     18: "OVERSPEED",
+    19: "TRACKING_ERROR",
 }
 
 

@@ -80,6 +80,8 @@ void nsm_app_default_config(nsm_app_config *cfg)
     cfg->max_jump_rad = NSM_R(0.002);
     cfg->qd_max_rad_s = NSM_R(10.0);
     cfg->max_dqd_rad_s = NSM_R(1.0);
+    cfg->track_err_max_m = NSM_R(0.15);
+    cfg->track_err_ticks = 200u;
     cfg->q_min_rad[0] = NSM_R(-3.1);
     cfg->q_max_rad[0] = NSM_R(3.1);
     cfg->q_min_rad[1] = NSM_R(-3.0);
@@ -100,6 +102,7 @@ static int config_valid(const nsm_app_config *c)
     if (c->error_passive_ticks == 0u || !nsm_is_finite(c->max_jump_rad) || !(c->max_jump_rad > 0)) return 0;
     if (!nsm_is_finite(c->qd_max_rad_s) || !(c->qd_max_rad_s > 0)) return 0;
     if (!nsm_is_finite(c->max_dqd_rad_s) || !(c->max_dqd_rad_s > 0)) return 0;
+    if (!nsm_is_finite(c->track_err_max_m) || c->track_err_max_m < 0 || c->track_err_max_m > NSM_R(10.0)) return 0;
     if (c->path.kind != NSM_TRAJ_HOLD && c->path.kind != NSM_TRAJ_MOVE && c->path.kind != NSM_TRAJ_CIRCLE) return 0;
     if (c->laps > 0u && c->path.duration_us == 0u) return 0;
     if (c->reset_weights_at_tracking != 0 && c->reset_weights_at_tracking != 1) return 0;
@@ -140,6 +143,7 @@ int nsm_app_init(nsm_app *app, const nsm_app_config *cfg)
         nsm_traj_start(&cfg->path, &app->path_start_m);
         nsm_ctrl_prepare_dt(&app->ctrl, cfg->tick_us);
     }
+    app->track_err2_max = nsm_mul(cfg->track_err_max_m, cfg->track_err_max_m);
     app->r2_min = nsm_mul(cfg->r_min_m, cfg->r_min_m);
     app->r2_max = nsm_mul(cfg->r_max_m, cfg->r_max_m);
     /* Status on tick 0, 10, ...; telemetry on the odd ticks, so the two never share a tick. */
@@ -438,6 +442,7 @@ static void enter_approach(nsm_app *app)
     nsm_ctrl_reset(&app->ctrl);
     app->ticks_since_step = 0u; /* the next tick's step is one tick after this */
     start_segment(app, app->approach_ticks);
+    app->track_err_age = 0u;
     set_state(app, NSM_APP_APPROACH);
 }
 
@@ -533,6 +538,17 @@ static int output_ok(const nsm_app *app, const nsm_vec2 *tau)
     return 1;
 }
 
+/* Supervisor of a diverging loop (a limit cycle at the torque limits stays inside the workspace):
+ * 1 once |X - X_d| has been above track_err_max_m for more than track_err_ticks steps in a row. */
+static int tracking_error_too_long(nsm_app *app, const nsm_vec2 *dx_m)
+{
+    nsm_real e2;
+    if (app->cfg.track_err_max_m == 0) return 0;
+    e2 = nsm_add(nsm_mul(dx_m->v[0], dx_m->v[0]), nsm_mul(dx_m->v[1], dx_m->v[1]));
+    app->track_err_age = e2 > app->track_err2_max ? sat_inc(app->track_err_age) : 0u;
+    return app->track_err_age > app->cfg.track_err_ticks;
+}
+
 /* One tick of APPROACH / HOLD / TRACKING / STOPPED. */
 static void controlled_tick(nsm_app *app)
 {
@@ -582,6 +598,10 @@ static void controlled_tick(nsm_app *app)
         r2 = nsm_add(nsm_mul(out->x_m.v[0], out->x_m.v[0]), nsm_mul(out->x_m.v[1], out->x_m.v[1]));
         if (!(r2 >= app->r2_min && r2 <= app->r2_max)) {
             enter_fault(app, NSM_FAULT_WORKSPACE_LIMIT);
+            return;
+        }
+        if (tracking_error_too_long(app, &out->dx_m)) {
+            enter_fault(app, NSM_FAULT_TRACKING_ERROR);
             return;
         }
         (void)send(app, &f[0]);

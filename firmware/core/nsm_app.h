@@ -66,6 +66,10 @@ typedef struct {
                                           BAD_MEASUREMENT (default 0.002 rad; the path needs < 1e-5) */
     nsm_real qd_max_rad_s;           /**< speed limit: a joint speed above this is an OVERSPEED fault
                                           (default 10 rad/s; the path needs < 1, the approach < 2) */
+    nsm_real track_err_max_m;        /**< supervisor: |X - X_d| above this for more than track_err_ticks
+                                          ticks in a row latches TRACKING_ERROR (default 0.15 m; 0 = off;
+                                          the tracking starts start_offset_m, 5 cm, off the path) */
+    uint32_t track_err_ticks;        /**< (default 200 = 0.2 s) */
     nsm_real max_dqd_rad_s;          /**< plausibility: |qd - qd_prev| between consecutive samples above this
                                           is a BAD_MEASUREMENT (default 1 rad/s per tick = 1000 rad/s^2; the
                                           torque limits can give the Table 1 arm at most ~600 rad/s^2) */
@@ -149,6 +153,8 @@ typedef struct {
     uint32_t pending;          /**< queued command frames (bit set, internal order) */
     uint32_t tx_left;          /**< frames this tick may still hand to the HAL */
     uint32_t error_passive_age; /**< consecutive ticks in CAN error-passive */
+    uint32_t track_err_age;    /**< consecutive steps with |X - X_d| above track_err_max_m */
+    nsm_real track_err2_max;   /**< track_err_max_m squared, m^2 */
     nsm_real tick_s;           /**< tick period, s */
     nsm_real late_steps_max;   /**< feedback_timeout_ticks + 1 (at most 100): how many steps a late sample lags */
     uint32_t status_phase, telemetry_phase;

@@ -40,7 +40,8 @@ typedef enum {
     NSM_FAULT_ASSERT = 15,                /**< internal assertion failed */
     NSM_FAULT_CONFIG_INVALID = 16,        /**< configuration rejected at start */
     NSM_FAULT_HEARTBEAT_TIMEOUT = 17,     /**< a drive's heartbeat missing for too long while enabled */
-    NSM_FAULT_OVERSPEED = 18              /**< a joint faster than the configured speed limit (a runaway) */
+    NSM_FAULT_OVERSPEED = 18,             /**< a joint faster than the configured speed limit (a runaway) */
+    NSM_FAULT_TRACKING_ERROR = 19         /**< the end effector too far from the reference for too long */
 } nsm_fault;
 
 #endif /* NSM_ERR_H */

@@ -62,6 +62,7 @@ static void test_config(nsm_app_config *c)
     nsm_app_default_config(c);
     c->approach_us = 20000u; /* 20 ticks */
     c->hold_us = 10000u;     /* 10 ticks */
+    c->track_err_max_m = 0;  /* the emulated drives do not follow the torque (no arm) */
 }
 
 void setUp(void)
@@ -780,6 +781,24 @@ static void test_app_a_late_sample_beyond_the_joint_limit_is_a_joint_limit(void)
     assert_zero_torque_both();
 }
 
+static void test_app_a_tracking_error_that_stays_large_is_a_tracking_error(void)
+{
+    /* the emulated drives do not move: the reference runs away from the arm */
+    cfg.track_err_max_m = tu_r(0.05);
+    cfg.track_err_ticks = 20u;
+    reinit();
+    double e = 0;
+    unsigned n;
+    for (n = 0; n < 5000u && nsm_app_get_state(&app) != NSM_APP_FAULT; n++) {
+        const nsm_ctrl_out *o = nsm_app_last_output(&app);
+        e = hypot(tu_d(o->dx_m.v[0]), tu_d(o->dx_m.v[1]));
+        sim_tick();
+    }
+    assert_fault(NSM_FAULT_TRACKING_ERROR);
+    TU_ASSERT_ABOVE(e, 0.05 * 0.98); /* the last step before the fault was above the limit */
+    assert_zero_torque_both();
+}
+
 static void test_app_a_joint_faster_than_the_speed_limit_is_an_overspeed(void)
 {
     cfg.max_dqd_rad_s = tu_r(100.0); /* only the speed limit (the drive's position does not follow) */
@@ -1231,6 +1250,7 @@ int main(void)
     RUN_TEST(test_app_true_samples_behind_a_corrupted_one_are_a_bad_measurement);
     RUN_TEST(test_app_a_sample_far_behind_is_a_bad_measurement_not_a_late_one);
     RUN_TEST(test_app_a_late_sample_beyond_the_joint_limit_is_a_joint_limit);
+    RUN_TEST(test_app_a_tracking_error_that_stays_large_is_a_tracking_error);
     RUN_TEST(test_app_a_joint_faster_than_the_speed_limit_is_an_overspeed);
     RUN_TEST(test_app_an_implausible_speed_change_is_a_bad_measurement);
     RUN_TEST(test_app_error_passive_is_tolerated_briefly_then_latches);

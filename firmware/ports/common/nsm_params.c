@@ -95,6 +95,10 @@ static const key keys[] = {
     REAL("max_jump", "rad", "plausibility: largest |dq - qd dt| between consecutive samples (BAD_MEASUREMENT)",
          max_jump_rad, 0, 1, 1, 0),
     REAL("qd_max", "rad/s", "speed limit: largest joint speed (OVERSPEED fault)", qd_max_rad_s, 0, 1000, 1, 0),
+    REAL("track_err_max", "m", "supervisor: largest |X - X_d| (TRACKING_ERROR after track_err_ticks; 0 = off)",
+         track_err_max_m, 0, 10, 0, 0),
+    U32("track_err_ticks", "ticks", "supervisor: steps in a row above track_err_max before TRACKING_ERROR",
+        track_err_ticks, 1.0, 0, 1e6, 0, 1),
     REAL("max_dqd", "rad/s", "plausibility: largest speed change between consecutive samples (BAD_MEASUREMENT)",
          max_dqd_rad_s, 0, 1000, 1, 0),
 };

@@ -54,7 +54,8 @@ static const char *fault_name(int f)
                                         "NONFINITE_OUTPUT", "DRIVE_ERROR", "DRIVE_LEFT_CLOSED_LOOP",
                                         "ENABLE_TIMEOUT", "JOINT_LIMIT", "WORKSPACE_LIMIT", "SINGULARITY",
                                         "TICK_OVERRUN", "CAN_BUS_OFF", "CAN_ERROR_PASSIVE", "ESTOP", "ASSERT",
-                                        "CONFIG_INVALID", "HEARTBEAT_TIMEOUT", "OVERSPEED"};
+                                        "CONFIG_INVALID", "HEARTBEAT_TIMEOUT", "OVERSPEED",
+                                        "TRACKING_ERROR"};
     return (f >= 0 && f < (int)(sizeof names / sizeof names[0])) ? names[f] : "?";
 }
 
