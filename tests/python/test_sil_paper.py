@@ -45,7 +45,7 @@ def test_the_paper_set_is_the_two_experiments_with_every_law() -> None:
 
 
 def test_paper_75_A_tracks_far_outside_a_millimetre() -> None:
-    """Gain set A's K_i = 0.01 is far below |1 - k| r w^2 = 0.19 m/s^2 at k = 0.25 (docs/design.md):
+    """Gain set A's K_i = 0.01 is far below |1 - k| r w^2 = 0.47 m/s^2 at k = 0.25 (docs/design.md):
     the sliding mode cannot hold. Measured: 64.8 mm (3 s), 67.7 mm (6 s), RMS t >= 1 s."""
     r = run("paper-75-A")
     m = r.metrics()
