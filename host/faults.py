@@ -1075,18 +1075,7 @@ def run_scenario(
     files: list[Path] = [trace_path] if trace_path is not None else []
     oc = asdict(o)
     doc = {
-        "scenario": scn.as_dict(),
-        "variant": res.variant,
-        "library": res.library,
-        "firmware_params": dict(res.firmware_params),
-        "start_q_rad": list(L.start_pose(scn)),
-        "duration_s": res.duration_s,
-        "wall_s": round(res.wall_s, 3),
-        "speed_ratio": round(res.speed_ratio, 2),
-        "metrics": m,
-        "checks": checks,
-        "passed": all(c["ok"] for c in checks),
-        "drive_counters": res.drive_counters,
+        **L.run_document(scn, res, m, checks),
         "fault_outcome": oc,
         "fault_frames": inj.affected(),
         "fault_events": [{"tick": i, "spec": k, "what": w} for i, k, w in inj.events],

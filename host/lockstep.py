@@ -515,6 +515,24 @@ class RunReport:
         return all(c["ok"] for c in self.checks)
 
 
+def run_document(scn: Scenario, res: LockstepResult, m: dict[str, Any], checks: list[dict[str, Any]]) -> dict[str, Any]:
+    """The common part of a run's ``metrics.json``: scenario, build, timing, metrics, checks, verdict."""
+    return {
+        "scenario": scn.as_dict(),
+        "variant": res.variant,
+        "library": res.library,
+        "firmware_params": dict(res.firmware_params),
+        "start_q_rad": list(start_pose(scn)),
+        "duration_s": res.duration_s,
+        "wall_s": round(res.wall_s, 3),
+        "speed_ratio": round(res.speed_ratio, 2),
+        "metrics": m,
+        "checks": checks,
+        "passed": all(c["ok"] for c in checks),
+        "drive_counters": res.drive_counters,
+    }
+
+
 def run_scenario(
     scn: Scenario,
     variant: str = "float",
@@ -538,20 +556,7 @@ def run_scenario(
     files: list[Path] = []
     if trace_path is not None:
         files.append(trace_path)
-    doc = {
-        "scenario": scn.as_dict(),
-        "variant": res.variant,
-        "library": res.library,
-        "firmware_params": dict(res.firmware_params),
-        "start_q_rad": list(start_pose(scn)),
-        "duration_s": res.duration_s,
-        "wall_s": round(res.wall_s, 3),
-        "speed_ratio": round(res.speed_ratio, 2),
-        "metrics": m,
-        "checks": checks,
-        "passed": all(c["ok"] for c in checks),
-        "drive_counters": res.drive_counters,
-    }
+    doc = run_document(scn, res, m, checks)
     mpath = out_dir / "metrics.json"
     mpath.write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
     files.append(mpath)
