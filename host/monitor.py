@@ -399,6 +399,9 @@ def build_parser() -> argparse.ArgumentParser:
         "and drive states; records the candump .log format (docs/tools.md).",
     )
     add_bus_arguments(ap, channel_required=False)
+    ap.add_argument("--config", metavar="TOML",
+                    help="bus settings file: the [bus] section of the HIL scripts' --config (interface, channel, "
+                    "bitrate, any other can.Bus option, e.g. tty_baudrate); the command line wins (hil/README.md)")
     ap.add_argument("--record", metavar="FILE", help="record every frame to FILE (.log = candump -L) from the start")
     ap.add_argument("--duration", type=float, help="stop after this many seconds (default: until Ctrl-C)")
     ap.add_argument("--no-gui", action="store_true", help="text mode: one status line per second")
@@ -408,10 +411,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
-    interface = a.interface or "slcan"
-    if a.channel is None and interface != "virtual":
-        print("nsm-monitor: error: give --channel (e.g. --interface slcan --channel /dev/ttyACM0, "
-              "--interface socketcan --channel can0)", file=sys.stderr)
+    # the HIL scripts' settings file and its checks (hil/common.py), [bus] only
+    from hil import common as hil_common
+
+    try:
+        interface, channel, bitrate, extra = hil_common.bus_settings(
+            a, hil_common.load_config(a.config, sections=("bus",)))
+    except hil_common.HilError as e:
+        print(f"nsm-monitor: error: {e}", file=sys.stderr)
         return 2
     gui = not a.no_gui
     if gui:
@@ -424,7 +431,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                   file=sys.stderr)
             gui = False
     try:
-        bus = open_bus(interface, a.channel, a.bitrate or 1_000_000)
+        bus = open_bus(interface, channel, bitrate, **extra)
     except BusOpenError as e:
         print(f"nsm-monitor: error: {e}", file=sys.stderr)
         return 2
@@ -441,7 +448,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if a.record:
             print(f"nsm-monitor: recording to {rec.start()}", file=sys.stderr, flush=True)
-        print(f"nsm-monitor: {interface} {a.channel} ({'GUI: r starts/stops recording' if gui else 'text mode'}); "
+        print(f"nsm-monitor: {interface} {channel} ({'GUI: r starts/stops recording' if gui else 'text mode'}); "
               "Ctrl-C stops", file=sys.stderr, flush=True)
         if gui:
             run_gui(state, rec, a.duration)

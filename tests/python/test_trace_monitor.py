@@ -131,3 +131,24 @@ def test_missing_channel_is_a_clear_error(capsys: pytest.CaptureFixture[str]) ->
     assert "cannot use python-can interface 'no-such-interface'" in capsys.readouterr().err
     assert MON.main(["--no-gui"]) == 2
     assert "give --channel" in capsys.readouterr().err
+
+
+def test_config_file_gives_the_bus_settings_and_is_checked(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """--config: the [bus] section of the HIL scripts' settings file (extra keys go to can.Bus, checked
+    against the interface's options); the command line wins; an unknown key or section is exit 2."""
+    ch = _channel()
+    cfg = tmp_path / "bus.toml"
+    cfg.write_text(f'[bus]\ninterface = "virtual"\nchannel = "{ch}"\nreceive_own_messages = true\n')
+    assert MON.main(["--config", str(cfg), "--no-gui", "--duration", "1.1"]) == 0
+    assert f"virtual {ch}" in capsys.readouterr().err
+    other = _channel()
+    assert MON.main(["--config", str(cfg), "--channel", other, "--no-gui", "--duration", "1.1"]) == 0
+    assert f"virtual {other}" in capsys.readouterr().err
+    cfg.write_text('[bus]\ninterface = "virtual"\nchanel = "x"\n')
+    assert MON.main(["--config", str(cfg), "--no-gui"]) == 2
+    assert "unknown key 'chanel'" in capsys.readouterr().err
+    cfg.write_text('[limits]\nr_min_m = 0.2\n')
+    assert MON.main(["--config", str(cfg), "--no-gui", "--channel", ch, "--interface", "virtual"]) == 2
+    assert "unknown section [limits]" in capsys.readouterr().err
+    assert MON.main(["--config", str(tmp_path / "missing.toml"), "--no-gui"]) == 2
+    assert "no such file" in capsys.readouterr().err
