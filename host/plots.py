@@ -30,6 +30,13 @@ def _title(res: LockstepResult) -> str:
     return f"{res.scenario.name} ({res.variant})"
 
 
+def with_breaks(idx: np.ndarray, *cols: np.ndarray) -> list[np.ndarray]:
+    """``cols`` (already taken at the rows ``idx``) with a NaN row where ``idx`` jumps: the gap between
+    two tracking segments (a fault and its recovery) is drawn as a break, not as a line across it."""
+    cut = np.nonzero(np.diff(idx) > 1)[0] + 1
+    return [np.insert(np.asarray(c, dtype=float), cut, np.nan, axis=0) for c in cols]
+
+
 def plot_run(res: LockstepResult, out_dir: Path) -> list[Path]:
     """Write the four PNGs into ``out_dir``; returns their paths."""
     from host.lockstep import arm_params, elbow_sign
@@ -43,8 +50,8 @@ def plot_run(res: LockstepResult, out_dir: Path) -> list[Path]:
     # errors
     fig, axs = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
     if idx.size:
-        tr = res.t_s[idx] - t0
-        e = (x[idx] - res.xd_m[idx]) * 1e3
+        fw_dx = res.fw_dx_m[idx]
+        tr, e, fw_dx = with_breaks(idx, res.t_s[idx] - t0, (x[idx] - res.xd_m[idx]) * 1e3, fw_dx)
         axs[0].plot(tr, e[:, 0], label="e_x")
         axs[0].plot(tr, e[:, 1], label="e_y")
         axs[0].set_ylabel("error [mm]")
@@ -52,7 +59,7 @@ def plot_run(res: LockstepResult, out_dir: Path) -> list[Path]:
         axs[0].grid(True, alpha=0.3)
         en = np.hypot(e[:, 0], e[:, 1])
         axs[1].semilogy(tr, np.maximum(en, 1e-6), label="|X - X_d| (true)")
-        fw = np.hypot(res.fw_dx_m[idx, 0], res.fw_dx_m[idx, 1]) * 1e3
+        fw = np.hypot(fw_dx[:, 0], fw_dx[:, 1]) * 1e3
         axs[1].semilogy(tr, np.maximum(fw, 1e-6), alpha=0.6, label="controller's |Delta X|")
         axs[1].axhline(1.0, color="k", lw=0.8, ls="--")
         w = res.scenario.values["run"]["window_s"]
@@ -83,7 +90,8 @@ def plot_run(res: LockstepResult, out_dir: Path) -> list[Path]:
     pre = slice(0, idx[0]) if idx.size else slice(None)
     ax.plot(x[pre, 0], x[pre, 1], color="tab:gray", lw=1, label="approach / hold")
     if idx.size:
-        ax.plot(x[idx, 0], x[idx, 1], color="tab:blue", lw=1, label="tracking")
+        (xt,) = with_breaks(idx, x[idx])
+        ax.plot(xt[:, 0], xt[:, 1], color="tab:blue", lw=1, label="tracking")
     ax.plot(x[0, 0], x[0, 1], "o", color="tab:green", label="start")
     ax.set_aspect("equal")
     ax.set_xlabel("x [m]")

@@ -135,3 +135,16 @@ def test_realtime_fit_recovers_the_tracking_start() -> None:
     x_true = xd + err
     assert fit_tracking_start(t, x_true, err, t_first=1.24) == pytest.approx(t0, abs=1e-6)
     assert fit_tracking_start(t, x_true, np.zeros_like(err), t_first=1.24) == pytest.approx(t0, abs=2e-3)
+
+
+def test_plots_break_the_line_between_tracking_segments() -> None:
+    """host.plots.with_breaks: a NaN row where the tracked ticks jump (the gap of a fault and its
+    recovery is a break in the plots, not a line drawn across it); none inside a segment."""
+    from host.plots import with_breaks
+
+    idx = np.array([3, 4, 5, 9, 10])
+    t, xy = with_breaks(idx, idx * 1e-3, np.stack([idx, -idx], axis=1).astype(float))
+    assert np.isnan(t[3]) and np.isnan(xy[3]).all()
+    assert np.array_equal(t[~np.isnan(t)], idx * 1e-3) and xy.shape == (6, 2)
+    (same,) = with_breaks(np.arange(4), np.arange(4.0))
+    assert not np.isnan(same).any()
