@@ -22,49 +22,19 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from host import trace as _trace
+
 REPO_ROOT: Path = Path(__file__).resolve().parent.parent
 VARIANTS: tuple[str, ...] = ("float", "fixed")
 
 #: Firmware preset and law names (firmware/ports/common/nsm_params.c; DBC Ctrl_Law).
 PRESETS: dict[str, int] = {"paper-a": 0, "paper-b": 1, "tuned": 2, "robust": 3}
 LAWS: dict[str, int] = {"nsmc": 0, "adaptive": 1, "pd": 2, "jt_pd": 3}
-#: Ctrl_State values of Board_Status (nsm_app.h; DBC VAL_ 513 Ctrl_State).
-STATES: dict[int, str] = {
-    0: "BOOT",
-    1: "WAIT_DRIVES",
-    2: "ENABLING",
-    3: "APPROACH",
-    4: "TRACKING",
-    5: "HOLD",
-    6: "FAULT",
-    7: "STOPPED",
-}
-STATE_TRACKING = 4
-STATE_FAULT = 6
-STATE_STOPPED = 7
-#: Fault_Code values (DBC VAL_ 513 Fault_Code).
-FAULTS: dict[int, str] = {
-    0: "NONE",
-    1: "FEEDBACK_TIMEOUT",
-    2: "FEEDBACK_STALE",
-    3: "BAD_MEASUREMENT",
-    4: "NONFINITE_OUTPUT",
-    5: "DRIVE_ERROR",
-    6: "DRIVE_LEFT_CLOSED_LOOP",
-    7: "ENABLE_TIMEOUT",
-    8: "JOINT_LIMIT",
-    9: "WORKSPACE_LIMIT",
-    10: "SINGULARITY",
-    11: "TICK_OVERRUN",
-    12: "CAN_BUS_OFF",
-    13: "CAN_ERROR_PASSIVE",
-    14: "ESTOP",
-    15: "ASSERT",
-    16: "CONFIG_INVALID",
-    17: "HEARTBEAT_TIMEOUT",
-    18: "OVERSPEED",
-    19: "TRACKING_ERROR",
-}
+#: Ctrl_State and Fault_Code names: the DBC's value tables (firmware/protocol/nsmc_arm.dbc), as
+#: host.trace loads them; the C enums (nsm_app.h, nsm_err.h) are checked against them by the tests.
+STATES: dict[int, str] = _trace.STATE_NAMES
+FAULTS: dict[int, str] = _trace.FAULT_NAMES
+STATE_TRACKING, STATE_FAULT, STATE_STOPPED = _trace.STATE_TRACKING, _trace.STATE_FAULT, _trace.STATE_STOPPED
 
 
 class SilLibraryError(RuntimeError):
