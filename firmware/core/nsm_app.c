@@ -858,3 +858,15 @@ const char *nsm_app_state_name(nsm_app_state s)
     default: return "?";
     }
 }
+
+const char *nsm_app_fault_name(nsm_fault f)
+{
+    /* index = code (nsm_err.h; the DBC's Fault_Code value table, checked by tests) */
+    static const char *const names[] = {"NONE", "FEEDBACK_TIMEOUT", "FEEDBACK_STALE", "BAD_MEASUREMENT",
+                                        "NONFINITE_OUTPUT", "DRIVE_ERROR", "DRIVE_LEFT_CLOSED_LOOP",
+                                        "ENABLE_TIMEOUT", "JOINT_LIMIT", "WORKSPACE_LIMIT", "SINGULARITY",
+                                        "TICK_OVERRUN", "CAN_BUS_OFF", "CAN_ERROR_PASSIVE", "ESTOP", "ASSERT",
+                                        "CONFIG_INVALID", "HEARTBEAT_TIMEOUT", "OVERSPEED", "TRACKING_ERROR"};
+    unsigned i = (unsigned)f;
+    return i < sizeof names / sizeof names[0] ? names[i] : "?";
+}

@@ -197,5 +197,7 @@ const nsm_app_counters *nsm_app_get_counters(const nsm_app *app);
 const nsm_app_drive *nsm_app_get_drive(const nsm_app *app, uint8_t axis);
 /** Name of a state ("BOOT", ..., as in the DBC), or "?" for an unknown value. */
 const char *nsm_app_state_name(nsm_app_state s);
+/** Name of a fault code ("NONE", ..., as in the DBC's Fault_Code table), or "?" for an unknown value. */
+const char *nsm_app_fault_name(nsm_fault f);
 
 #endif /* NSM_APP_H */

@@ -117,6 +117,16 @@ def test_d_fault_codes_match_dbc(db: cantools.database.can.Database) -> None:
     assert _c_enum(CORE / "nsm_err.h", "NSM_FAULT_") == _dbc_choices(db, "Board_Status", "Fault_Code")
 
 
+def test_d_fault_names_of_the_firmware_match_dbc(db: cantools.database.can.Database) -> None:
+    """nsm_app_fault_name's table (index = code), which the ports print, is the DBC's Fault_Code table."""
+    text = (CORE / "nsm_app.c").read_text()
+    body = re.search(r"nsm_app_fault_name\(nsm_fault f\)\s*\{.*?names\[\]\s*=\s*\{(.*?)\};", text, re.DOTALL)
+    assert body is not None, "nsm_app_fault_name's name table not found"
+    names = re.findall(r'"([A-Z0-9_]+)"', body.group(1))
+    dbc = _dbc_choices(db, "Board_Status", "Fault_Code")
+    assert {n: i for i, n in enumerate(names)} == dbc
+
+
 def test_d_ctrl_states_match_dbc(db: cantools.database.can.Database) -> None:
     states = _c_enum(CORE / "nsm_app.h", "NSM_APP_")
     dbc = _dbc_choices(db, "Board_Status", "Ctrl_State")

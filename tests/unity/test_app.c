@@ -313,6 +313,8 @@ static unsigned to_tracking(void) { return run_until(NSM_APP_TRACKING, 200); }
 static void assert_fault(nsm_fault code)
 {
     TEST_ASSERT_EQUAL_STRING("FAULT", nsm_app_state_name(nsm_app_get_state(&app)));
+    TEST_ASSERT_NOT_EQUAL(0, strcmp("?", nsm_app_fault_name(nsm_app_get_fault(&app)))); /* a named code */
+    TEST_ASSERT_EQUAL_STRING("?", nsm_app_fault_name((nsm_fault)99));
     TEST_ASSERT_EQUAL_INT(code, nsm_app_get_fault(&app));
 }
 

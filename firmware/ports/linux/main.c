@@ -48,17 +48,6 @@ static volatile sig_atomic_t g_signal;
 
 static void on_signal(int signo) { g_signal = signo; }
 
-static const char *fault_name(int f)
-{
-    static const char *const names[] = {"NONE", "FEEDBACK_TIMEOUT", "FEEDBACK_STALE", "BAD_MEASUREMENT",
-                                        "NONFINITE_OUTPUT", "DRIVE_ERROR", "DRIVE_LEFT_CLOSED_LOOP",
-                                        "ENABLE_TIMEOUT", "JOINT_LIMIT", "WORKSPACE_LIMIT", "SINGULARITY",
-                                        "TICK_OVERRUN", "CAN_BUS_OFF", "CAN_ERROR_PASSIVE", "ESTOP", "ASSERT",
-                                        "CONFIG_INVALID", "HEARTBEAT_TIMEOUT", "OVERSPEED",
-                                        "TRACKING_ERROR"};
-    return (f >= 0 && f < (int)(sizeof names / sizeof names[0])) ? names[f] : "?";
-}
-
 static void usage(FILE *out)
 {
     fprintf(out,
@@ -255,7 +244,7 @@ static void write_json(const char *path, const options *o, const run_stats *r)
             "  \"app\": {\"state\": \"%s\", \"fault\": \"%s\", \"overruns\": %u, \"ticks\": %u, \"rx_frames\": %u, "
             "\"rx_unknown\": %u, \"rx_malformed\": %u, \"tx_frames\": %u, \"tx_failed\": %u, \"tx_deferred\": %u, "
             "\"ctrl_steps\": %u},\n",
-            nsm_app_state_name(nsm_app_get_state(&g_app)), fault_name((int)nsm_app_get_fault(&g_app)),
+            nsm_app_state_name(nsm_app_get_state(&g_app)), nsm_app_fault_name(nsm_app_get_fault(&g_app)),
             (unsigned)c->overruns, (unsigned)c->ticks, (unsigned)c->rx_frames, (unsigned)c->rx_unknown,
             (unsigned)c->rx_malformed, (unsigned)c->tx_frames, (unsigned)c->tx_failed, (unsigned)c->tx_deferred,
             (unsigned)c->ctrl_steps);
@@ -273,7 +262,7 @@ static void status_line(double t_s, const run_stats *r)
     const nsm_app_counters *c = nsm_app_get_counters(&g_app);
     fprintf(stderr,
             "nsm_linux: t=%.0fs state=%s fault=%s overruns=%u tick_max=%uus lat_max=%.0fus rx=%u tx=%u host=%u/%u\n",
-            t_s, nsm_app_state_name(nsm_app_get_state(&g_app)), fault_name((int)nsm_app_get_fault(&g_app)),
+            t_s, nsm_app_state_name(nsm_app_get_state(&g_app)), nsm_app_fault_name(nsm_app_get_fault(&g_app)),
             (unsigned)c->overruns, (unsigned)c->tick_time_max_us, (double)g_lat.max_ns / 1000.0,
             (unsigned)c->rx_frames, (unsigned)c->tx_frames, (unsigned)g_tr.stats.tx_frames,
             (unsigned)g_tr.stats.tx_dropped);
@@ -406,7 +395,7 @@ int main(int argc, char **argv)
                 r.reason, r.run_s, (unsigned long long)r.ticks, (unsigned long long)r.missed, jitter_mean_us(&g_lat),
                 jitter_quantile_us(&g_lat, 0.99), jitter_quantile_us(&g_lat, 0.999), (double)g_lat.max_ns / 1000.0,
                 (unsigned long long)g_lat.count, (unsigned)c->tick_time_max_us, (double)r.work_max_ns / 1000.0,
-                nsm_app_state_name(nsm_app_get_state(&g_app)), fault_name((int)nsm_app_get_fault(&g_app)));
+                nsm_app_state_name(nsm_app_get_state(&g_app)), nsm_app_fault_name(nsm_app_get_fault(&g_app)));
     }
     if (o.stats_json != NULL) write_json(o.stats_json, &o, &r);
     g_tr.close(&g_tr);
