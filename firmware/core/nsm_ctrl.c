@@ -229,106 +229,148 @@ static void regressor(const nsm_trig *t, const nsm_meas *m, const nsm_vec2 *v, c
     y[1][4] = t->c12;
 }
 
-int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint32_t dt_us, nsm_ctrl_out *o)
-{
-    const nsm_ctrl_config *cfg = &c->cfg;
+/* What every law of one step shares: the trigonometry of q, the inverse of the estimated Jacobian
+ * and alpha Delta X in the accumulator format. */
+typedef struct {
     nsm_trig tr;
-    nsm_mat2 j, jh_inv;
-    nsm_vec2 xd;
-    nsm_wvec2 xw, dxw, adxw, xrw; /* X, Delta X, alpha Delta X, Xr_dot in the accumulator format */
-    nsm_acc dt;
+    nsm_mat2 jh_inv;
+    nsm_wvec2 adxw; /* alpha Delta X, m/s */
+} step_ctx;
 
-    if (dt_us != c->dt_us) nsm_ctrl_prepare_dt(c, dt_us);
-    dt = c->dt_s;
-    zero_out(o);
-    /* Cartesian state from the nominal kinematics: X = f(q), Xdot = J(q) qdot */
-    nsm_kin_trig(&m->q_rad, &tr);
-    nsm_kin_fk(&cfg->geom_nominal, &tr, &xw);
-    nsm_kin_jacobian(&cfg->geom_nominal, &tr, &j);
+/* Cartesian state from the nominal kinematics: X = f(q), Xdot = J(q) qdot, Delta X, Delta Xdot, S_x. */
+static void cartesian_state(const nsm_ctrl_config *cfg, const nsm_meas *m, const nsm_traj_sample *r, step_ctx *s,
+                            nsm_ctrl_out *o)
+{
+    nsm_mat2 j;
+    nsm_vec2 xd;
+    nsm_wvec2 xw, dxw; /* X, Delta X in the accumulator format */
+    nsm_kin_trig(&m->q_rad, &s->tr);
+    nsm_kin_fk(&cfg->geom_nominal, &s->tr, &xw);
+    nsm_kin_jacobian(&cfg->geom_nominal, &s->tr, &j);
     nsm_mat2_mul_vec(&j, &m->qd_rad_s, &xd);
     for (int i = 0; i < 2; i++) {
         dxw.v[i] = nsm_acc_sub(xw.v[i], r->x_m.v[i]);
-        adxw.v[i] = nsm_acc_scale(dxw.v[i], cfg->alpha[i]);
+        s->adxw.v[i] = nsm_acc_scale(dxw.v[i], cfg->alpha[i]);
         o->x_m.v[i] = nsm_acc_to_real(xw.v[i]);
         o->dx_m.v[i] = nsm_acc_to_real(dxw.v[i]);
         o->dxd_m_s.v[i] = nsm_sub(xd.v[i], r->xd_m_s.v[i]);
-        o->sx_m_s.v[i] = nsm_add(o->dxd_m_s.v[i], nsm_acc_to_real(adxw.v[i]));
+        o->sx_m_s.v[i] = nsm_add(o->dxd_m_s.v[i], nsm_acc_to_real(s->adxw.v[i]));
     }
+}
 
-    /* The inverse of the estimated Jacobian (eq. 18), with the singularity guard */
-    if (nsm_kin_jacobian_inv(c->inv_l_est, &tr, cfg->sin_q2_min, &jh_inv) != NSM_OK) {
-        o->flags = NSM_CTRL_SINGULAR;
-        return NSM_ERR_SINGULAR;
+/* Theorem 1 reference (PD, ADAPTIVE): Xr1_dot = Xd_dot - alpha dX (eq. 10), its derivative xr_ddot,
+ * qr_dot = Jh^-1 Xr1_dot and S_q = qdot - qr_dot. */
+static void joint_reference_t1(const nsm_ctrl_config *cfg, const nsm_meas *m, const nsm_traj_sample *r,
+                               const step_ctx *s, nsm_ctrl_out *o, nsm_vec2 *xr_ddot)
+{
+    nsm_wvec2 xrw; /* Xr1_dot in the accumulator format */
+    for (int i = 0; i < 2; i++) {
+        xrw.v[i] = nsm_acc_sub(nsm_acc_from_real(r->xd_m_s.v[i]), s->adxw.v[i]);
+        o->xr_dot_m_s.v[i] = nsm_acc_to_real(xrw.v[i]);
+        xr_ddot->v[i] = nsm_sub(r->xdd_m_s2.v[i], nsm_mul(cfg->alpha[i], o->dxd_m_s.v[i]));
     }
+    mat_mul_wide(&s->jh_inv, &xrw, &o->qr_dot_rad_s);
+    for (int i = 0; i < 2; i++) o->sq_rad_s.v[i] = nsm_sub(m->qd_rad_s.v[i], o->qr_dot_rad_s.v[i]);
+}
 
-    if (cfg->law == NSM_LAW_JT_PD) {
-        jt_pd(cfg, &tr, o);
-        return NSM_OK;
+/* NSM_LAW_PD: tau = -K_d S_q (Theorem 1 without the model term). */
+static void law_pd(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, const step_ctx *s, nsm_ctrl_out *o)
+{
+    const nsm_ctrl_config *cfg = &c->cfg;
+    nsm_vec2 xr_ddot;
+    joint_reference_t1(cfg, m, r, s, o, &xr_ddot);
+    for (int i = 0; i < 2; i++) o->tau_Nm.v[i] = nsm_neg(nsm_mul(cfg->kd[i], o->sq_rad_s.v[i]));
+    o->flags = saturate(cfg, &o->tau_Nm);
+}
+
+/* NSM_LAW_ADAPTIVE (Theorem 1): tau = Y theta - K_d S_q, theta' = -Gamma Y^T S_q unless saturated. */
+static void law_adaptive(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, const step_ctx *s,
+                         nsm_ctrl_out *o)
+{
+    const nsm_ctrl_config *cfg = &c->cfg;
+    nsm_vec2 xr_ddot;
+    nsm_real y[2][NSM_REGRESSOR_PARAMS];
+    joint_reference_t1(cfg, m, r, s, o, &xr_ddot);
+    qdd_cont(cfg, &s->tr, m, &s->jh_inv, &xr_ddot, &o->qr_dot_rad_s, &o->qdd_cont_rad_s2);
+    regressor(&s->tr, m, &o->qr_dot_rad_s, &o->qdd_cont_rad_s2, y);
+    for (int i = 0; i < 2; i++) {
+        nsm_real sum = 0;
+        for (int k = 0; k < NSM_REGRESSOR_PARAMS; k++) sum = nsm_mac(y[i][k], nsm_acc_to_real(c->theta[k]), sum);
+        o->nn_Nm.v[i] = sum;
+        o->tau_Nm.v[i] = nsm_sub(sum, nsm_mul(cfg->kd[i], o->sq_rad_s.v[i]));
     }
-
-    if (cfg->law == NSM_LAW_PD || cfg->law == NSM_LAW_ADAPTIVE) {
-        /* Xr1_dot = Xd_dot - alpha dX (eq. 10) */
-        nsm_vec2 xr_ddot;
-        for (int i = 0; i < 2; i++) {
-            xrw.v[i] = nsm_acc_sub(nsm_acc_from_real(r->xd_m_s.v[i]), adxw.v[i]);
-            o->xr_dot_m_s.v[i] = nsm_acc_to_real(xrw.v[i]);
-            xr_ddot.v[i] = nsm_sub(r->xdd_m_s2.v[i], nsm_mul(cfg->alpha[i], o->dxd_m_s.v[i]));
-        }
-        mat_mul_wide(&jh_inv, &xrw, &o->qr_dot_rad_s);
-        for (int i = 0; i < 2; i++) o->sq_rad_s.v[i] = nsm_sub(m->qd_rad_s.v[i], o->qr_dot_rad_s.v[i]);
-        if (cfg->law == NSM_LAW_ADAPTIVE) {
-            nsm_real y[2][NSM_REGRESSOR_PARAMS];
-            qdd_cont(cfg, &tr, m, &jh_inv, &xr_ddot, &o->qr_dot_rad_s, &o->qdd_cont_rad_s2);
-            regressor(&tr, m, &o->qr_dot_rad_s, &o->qdd_cont_rad_s2, y);
-            for (int i = 0; i < 2; i++) {
-                nsm_real s = 0;
-                for (int k = 0; k < NSM_REGRESSOR_PARAMS; k++) s = nsm_mac(y[i][k], nsm_acc_to_real(c->theta[k]), s);
-                o->nn_Nm.v[i] = s;
-                o->tau_Nm.v[i] = nsm_sub(s, nsm_mul(cfg->kd[i], o->sq_rad_s.v[i]));
-            }
-            o->flags = saturate(cfg, &o->tau_Nm);
-            if ((o->flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2)) == 0u) {
-                /* theta' = -Gamma Y^T S_q */
-                for (int k = 0; k < NSM_REGRESSOR_PARAMS; k++) {
-                    nsm_real g = nsm_add(nsm_mul(y[0][k], o->sq_rad_s.v[0]), nsm_mul(y[1][k], o->sq_rad_s.v[1]));
-                    nsm_acc inc = nsm_acc_mul(nsm_neg(nsm_mul(cfg->gamma_theta, g)), dt);
-                    c->theta[k] = acc_clamp(nsm_acc_add(c->theta[k], inc), cfg->theta_max);
-                }
-            }
-        } else {
-            for (int i = 0; i < 2; i++) o->tau_Nm.v[i] = nsm_neg(nsm_mul(cfg->kd[i], o->sq_rad_s.v[i]));
-            o->flags = saturate(cfg, &o->tau_Nm);
-        }
-        return NSM_OK;
+    o->flags = saturate(cfg, &o->tau_Nm);
+    if ((o->flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2)) != 0u) return;
+    for (int k = 0; k < NSM_REGRESSOR_PARAMS; k++) {
+        nsm_real g = nsm_add(nsm_mul(y[0][k], o->sq_rad_s.v[0]), nsm_mul(y[1][k], o->sq_rad_s.v[1]));
+        nsm_acc inc = nsm_acc_mul(nsm_neg(nsm_mul(cfg->gamma_theta, g)), c->dt_s);
+        c->theta[k] = acc_clamp(nsm_acc_add(c->theta[k], inc), cfg->theta_max);
     }
+}
 
-    /* ---- Theorem 2 (NSM_LAW_NSMC) ---- */
-    /* S_d = S_x(t0) exp(-kappa (t - t0)), S_x(t0) from the first sample: S_e(t0) = 0 */
+/* S_d = S_x(t0) exp(-kappa (t - t0)), S_x(t0) from the first sample: S_e(t0) = 0 */
+static void nsmc_sd(nsm_ctrl *c, const nsm_ctrl_out *o)
+{
     if (!c->started) {
         for (int i = 0; i < 2; i++) c->sd[i] = nsm_acc_from_real(o->sx_m_s.v[i]);
         c->started = 1;
     } else {
         for (int i = 0; i < 2; i++) c->sd[i] = nsm_acc_scale(c->sd[i], c->sd_decay);
     }
-    nsm_vec2 sd, th, xdd_cont;
+}
+
+/* Theorem 2 reference: S_e, th = tanh(lambda S_e), Xr_dot (eq. 12) and its smooth derivative xdd_cont. */
+static void nsmc_reference(const nsm_ctrl *c, const nsm_traj_sample *r, const step_ctx *s, nsm_ctrl_out *o,
+                           nsm_wvec2 *xrw, nsm_vec2 *th, nsm_vec2 *xdd_cont)
+{
+    const nsm_ctrl_config *cfg = &c->cfg;
     for (int i = 0; i < 2; i++) {
-        sd.v[i] = nsm_acc_to_real(c->sd[i]);
-        o->se_m_s.v[i] = nsm_sub(o->sx_m_s.v[i], sd.v[i]);
-        th.v[i] = nsm_tanh(nsm_mul(cfg->lambda, o->se_m_s.v[i]));
+        nsm_real sd = nsm_acc_to_real(c->sd[i]);
+        o->se_m_s.v[i] = nsm_sub(o->sx_m_s.v[i], sd);
+        th->v[i] = nsm_tanh(nsm_mul(cfg->lambda, o->se_m_s.v[i]));
         /* eq. 12: Xr_dot = Xd_dot - alpha dX + S_d - K_i sigma */
         nsm_acc ki_sigma = nsm_acc_scale(c->sigma[i], cfg->ki[i]);
-        xrw.v[i] = nsm_acc_sub(nsm_acc_add(nsm_acc_sub(nsm_acc_from_real(r->xd_m_s.v[i]), adxw.v[i]), c->sd[i]), ki_sigma);
-        o->xr_dot_m_s.v[i] = nsm_acc_to_real(xrw.v[i]);
+        xrw->v[i] =
+            nsm_acc_sub(nsm_acc_add(nsm_acc_sub(nsm_acc_from_real(r->xd_m_s.v[i]), s->adxw.v[i]), c->sd[i]), ki_sigma);
+        o->xr_dot_m_s.v[i] = nsm_acc_to_real(xrw->v[i]);
         /* smooth part of d/dt Xr_dot: Xdd_d - alpha dXd - kappa S_d - K_i tanh(lambda S_e) */
-        xdd_cont.v[i] = nsm_sub(nsm_sub(nsm_sub(r->xdd_m_s2.v[i], nsm_mul(cfg->alpha[i], o->dxd_m_s.v[i])),
-                                        nsm_mul(cfg->kappa, sd.v[i])),
-                                nsm_mul(cfg->ki[i], th.v[i]));
+        xdd_cont->v[i] = nsm_sub(nsm_sub(nsm_sub(r->xdd_m_s2.v[i], nsm_mul(cfg->alpha[i], o->dxd_m_s.v[i])),
+                                         nsm_mul(cfg->kappa, sd)),
+                                 nsm_mul(cfg->ki[i], th->v[i]));
     }
-    /* eqs. 18-19: qr_dot = Jh^-1 Xr_dot, S_q = qdot - qr_dot */
-    mat_mul_wide(&jh_inv, &xrw, &o->qr_dot_rad_s);
-    /* eqs. 14-15, 20 */
-    qdd_cont(cfg, &tr, m, &jh_inv, &xdd_cont, &o->qr_dot_rad_s, &o->qdd_cont_rad_s2);
+}
+
+/* eq. 26 for joint i: W' = -Gamma X S_q, projected onto |w| <= w_max; optionally normalised by
+ * 1 + mu |x|^2 (alpha-LMS), which bounds the loop gain of the learning whatever the size of the inputs */
+static void nsmc_learn(nsm_ctrl *c, unsigned i, const nsm_real x[NSM_ADALINE_INPUTS], nsm_real sq_rad_s)
+{
+    const nsm_ctrl_config *cfg = &c->cfg;
+    nsm_real g = nsm_neg(nsm_mul(cfg->gamma, sq_rad_s));
+    if (cfg->gamma_norm > 0) {
+        nsm_acc n2 = 0;
+        for (int k = 0; k < NSM_ADALINE_INPUTS; k++) n2 = nsm_acc_add(n2, nsm_mul_wide(x[k], x[k]));
+        nsm_real den = nsm_add(NSM_ONE, nsm_acc_to_real(nsm_acc_scale(n2, cfg->gamma_norm)));
+        g = nsm_div(g, den);
+    }
+    for (int k = 0; k < NSM_ADALINE_INPUTS; k++) {
+        nsm_acc inc = nsm_acc_mul(nsm_mul(g, x[k]), c->dt_s);
+        c->w[i][k] = acc_clamp(nsm_acc_add(c->w[i][k], inc), cfg->w_max);
+    }
+}
+
+/* NSM_LAW_NSMC (Theorem 2): eqs. 12-26. */
+static void law_nsmc(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, const step_ctx *s, nsm_ctrl_out *o)
+{
+    const nsm_ctrl_config *cfg = &c->cfg;
+    nsm_wvec2 xrw; /* Xr_dot in the accumulator format */
+    nsm_vec2 th, xdd_cont;
     nsm_real x[2][NSM_ADALINE_INPUTS];
+    nsmc_sd(c, o);
+    nsmc_reference(c, r, s, o, &xrw, &th, &xdd_cont);
+    /* eqs. 18-19: qr_dot = Jh^-1 Xr_dot, S_q = qdot - qr_dot */
+    mat_mul_wide(&s->jh_inv, &xrw, &o->qr_dot_rad_s);
+    /* eqs. 14-15, 20 */
+    qdd_cont(cfg, &s->tr, m, &s->jh_inv, &xdd_cont, &o->qr_dot_rad_s, &o->qdd_cont_rad_s2);
     for (int i = 0; i < 2; i++) {
         o->sq_rad_s.v[i] = nsm_sub(m->qd_rad_s.v[i], o->qr_dot_rad_s.v[i]);
         /* eq. 23: ADALINE inputs of joint i */
@@ -343,29 +385,34 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
         o->tau_Nm.v[i] = nsm_sub(y, nsm_mul(cfg->kd[i], o->sq_rad_s.v[i]));
     }
     o->flags = saturate(cfg, &o->tau_Nm);
-
     /* Integrators. While a torque saturates, learning and sigma are frozen
      * (conditional integration): a long saturation cannot wind them up. */
-    if ((o->flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2)) == 0u) {
-        for (int i = 0; i < 2; i++) {
-            /* eq. 26: W' = -Gamma X S_q, projected onto |w| <= w_max; optionally
-             * normalised by 1 + mu |x|^2 (alpha-LMS), which bounds the loop gain
-             * of the learning whatever the size of the inputs */
-            nsm_real g = nsm_neg(nsm_mul(cfg->gamma, o->sq_rad_s.v[i]));
-            if (cfg->gamma_norm > 0) {
-                nsm_acc n2 = 0;
-                for (int k = 0; k < NSM_ADALINE_INPUTS; k++) n2 = nsm_acc_add(n2, nsm_mul_wide(x[i][k], x[i][k]));
-                nsm_real den = nsm_add(NSM_ONE, nsm_acc_to_real(nsm_acc_scale(n2, cfg->gamma_norm)));
-                g = nsm_div(g, den);
-            }
-            for (int k = 0; k < NSM_ADALINE_INPUTS; k++) {
-                nsm_acc inc = nsm_acc_mul(nsm_mul(g, x[i][k]), dt);
-                c->w[i][k] = acc_clamp(nsm_acc_add(c->w[i][k], inc), cfg->w_max);
-            }
-            /* eq. 12: sigma' = sgn(S_e) (or its smooth version) */
-            nsm_real rate = cfg->sigma_smooth ? th.v[i] : nsm_sgn(o->se_m_s.v[i]);
-            c->sigma[i] = acc_clamp(nsm_acc_add(c->sigma[i], nsm_acc_mul(rate, dt)), cfg->sigma_max_s);
-        }
+    if ((o->flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2)) != 0u) return;
+    for (int i = 0; i < 2; i++) {
+        nsmc_learn(c, (unsigned)i, x[i], o->sq_rad_s.v[i]);
+        /* eq. 12: sigma' = sgn(S_e) (or its smooth version) */
+        nsm_real rate = cfg->sigma_smooth ? th.v[i] : nsm_sgn(o->se_m_s.v[i]);
+        c->sigma[i] = acc_clamp(nsm_acc_add(c->sigma[i], nsm_acc_mul(rate, c->dt_s)), cfg->sigma_max_s);
+    }
+}
+
+int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint32_t dt_us, nsm_ctrl_out *o)
+{
+    step_ctx s;
+    if (dt_us != c->dt_us) nsm_ctrl_prepare_dt(c, dt_us);
+    zero_out(o);
+    cartesian_state(&c->cfg, m, r, &s, o);
+    /* The inverse of the estimated Jacobian (eq. 18), with the singularity guard */
+    if (nsm_kin_jacobian_inv(c->inv_l_est, &s.tr, c->cfg.sin_q2_min, &s.jh_inv) != NSM_OK) {
+        o->flags = NSM_CTRL_SINGULAR;
+        return NSM_ERR_SINGULAR;
+    }
+    switch (c->cfg.law) {
+    case NSM_LAW_JT_PD: jt_pd(&c->cfg, &s.tr, o); break;
+    case NSM_LAW_PD: law_pd(c, m, r, &s, o); break;
+    case NSM_LAW_ADAPTIVE: law_adaptive(c, m, r, &s, o); break;
+    case NSM_LAW_NSMC:
+    default: law_nsmc(c, m, r, &s, o); break;
     }
     return NSM_OK;
 }
