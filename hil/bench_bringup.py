@@ -51,7 +51,12 @@ emulated ones and the simulated arm in this process (booting with a latched
 Estop, as real drives after the last stop): to try the script, and for CI,
 without hardware. ``--log-frames FILE`` writes every frame the script received
 (``R``) and sent (``T``, its own commands and the emulated drives' frames) as
-candump ``.log``.
+candump ``.log``. ``--virtual-clock`` (with ``--emulate-drives``, against a
+stand-in board started with ``--clock virtual``, see hil/standin.py) runs the
+board and the emulated plant in lockstep: one board tick per 1 ms plant step,
+and every time in the script (``--duration``, ``--check-s``, the stream
+timeouts, the frame log's time stamps) is simulated time. A loaded machine
+then slows the run down but cannot change what happens in it.
 
 Exit status: 0 checks passed / run completed; 1 an interlock (or an internal
 error) stopped the drives; 2 usage or device error (the drives stopped first
@@ -79,6 +84,7 @@ if __package__ in (None, ""):
 import can
 
 from hil import common as C
+from hil.standin import ClockedBus
 from host import metrics as M
 from host import trace as T
 from sim import model
@@ -178,12 +184,14 @@ class Supervisor:
         self.approach_t0 = math.nan
         #: how long the board stayed in APPROACH (its approach_s), s
         self.approach_took_s: float | None = None
+        #: the time base of every timeout, s (the simulated time under --virtual-clock)
+        self.clock: Callable[[], float] = time.monotonic
 
     def arm(self) -> None:
         """Start supervising: from now on every interlock trips."""
         self.modes = [None, None]
         self.armed = True
-        self.armed_at = time.monotonic()
+        self.armed_at = self.clock()
 
     def reset_counts(self) -> None:
         s = self.seen
@@ -196,7 +204,7 @@ class Supervisor:
             self.trip_reason = reason
 
     def on_frame(self, msg: can.Message, sent: bool) -> None:
-        now = time.monotonic()
+        now = self.clock()
         s = self.seen
         if msg.is_error_frame:
             s.error_frames += 1
@@ -281,7 +289,7 @@ class Supervisor:
     def check_timeouts(self) -> None:
         if not self.armed:
             return
-        now = time.monotonic()
+        now = self.clock()
         s, lim = self.seen, self.limits
         for a in range(2):
             if now - s.hb_t[a] > lim.heartbeat_timeout_s:
@@ -300,10 +308,18 @@ class Supervisor:
 
 
 class Bench:
-    """The bus, the supervisor, the optional emulated plant and the 1 ms loop."""
+    """The bus, the supervisor, the optional emulated plant and the 1 ms loop.
 
-    def __init__(self, tap: C.TapBus, sup: Supervisor, dry_run: bool, plant: Any = None) -> None:
+    With ``clocked`` (a :class:`~hil.standin.ClockedBus` under ``tap``, and a plant) the loop is lockstep:
+    each plant step is followed by one board tick, and :attr:`clock` is the plant's simulated time.
+    """
+
+    def __init__(self, tap: C.TapBus, sup: Supervisor, dry_run: bool, plant: Any = None,
+                 clocked: ClockedBus | None = None) -> None:
+        if clocked is not None and plant is None:
+            raise ValueError("a virtual clock needs the emulated plant")
         self.tap = tap
+        self.clocked = clocked
         self.sup = sup
         self.dry_run = dry_run
         self.plant = plant
@@ -317,6 +333,13 @@ class Bench:
         self._start = time.monotonic()
         if plant is not None:
             plant.drives.timestamp_offset_s = time.time() - plant.t_s
+        #: the loop's time base, s: wall clock, or simulated time under a virtual clock
+        self.clock: Callable[[], float] = time.monotonic if clocked is None else (lambda: plant.t_s)
+        sup.clock = self.clock
+
+    def sim_stamp(self) -> float:
+        """A frame time stamp in simulated time (the emulated drives' epoch plus the plant's time), s."""
+        return float(self.plant.drives.timestamp_offset_s + self.plant.t_s)
 
     def command(self, axis: int, name: str, **signals: float) -> str | None:
         """Send one of the script's command frames (printed; only printed with --dry-run).
@@ -339,7 +362,7 @@ class Bench:
 
     def run(self, seconds: float, until: Callable[[], bool] | None = None) -> None:
         """Run the loop for ``seconds`` (or until ``until()``): poll the bus / step the emulated plant."""
-        end = time.monotonic() + seconds
+        end = self.clock() + seconds
         dt = 1e-3
         while True:
             if self.pending_signal is not None:
@@ -347,10 +370,13 @@ class Bench:
                 # serial read would come out as CanOperationError and lose the reason.
                 name, self.pending_signal = self.pending_signal, None
                 raise Interrupted(name)
-            now = time.monotonic()
-            if now >= end or (until is not None and until()):
+            if self.clock() >= end or (until is not None and until()):
                 return
-            if self.plant is not None:
+            now = time.monotonic()
+            if self.clocked is not None:
+                self.plant.step_1ms()  # the drives take the board's frames of the last tick, send theirs
+                self.clocked.tick()  # the board ticks on them; its frames come back before the ack
+            elif self.plant is not None:
                 due = self._start + self._k * dt
                 if now < due:
                     time.sleep(due - now)
@@ -425,9 +451,9 @@ def run_checks(bench: Bench, seconds: float, limits: Limits, scn: Any = None, fo
     sup = bench.sup
     bench.run(min(0.1, seconds))  # frames queued before the window (adapter / pty buffers) would inflate the rates
     sup.reset_counts()
-    t0 = time.monotonic()
+    t0 = bench.clock()
     bench.run(seconds)
-    dur = max(time.monotonic() - t0, 1e-3)
+    dur = max(bench.clock() - t0, 1e-3)
     s = sup.seen
     rows: list[Row] = []
     load = s.bits / dur / M.BITRATE_BIT_S
@@ -557,6 +583,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--emulate-drives", action="store_true",
                     help="no hardware: emulated drives + simulated arm in this process (they boot with Estop "
                     "latched); for trying the script and for CI")
+    ap.add_argument("--virtual-clock", action="store_true",
+                    help="with --emulate-drives, against a stand-in board started with --clock virtual "
+                    "(hil/standin.py): board and plant in lockstep, all times simulated (for tests on a loaded "
+                    "machine)")
     ap.add_argument("--log-frames", metavar="FILE", help="write every frame received (R) and sent (T) as candump .log")
     return ap
 
@@ -655,6 +685,10 @@ def main(argv: list[str] | None = None) -> int:
     from host import lockstep as L
     from host import scenario as S
 
+    if a.virtual_clock and not a.emulate_drives:
+        print(f"{PROG}: error: --virtual-clock needs --emulate-drives (the script must own the plant's clock)",
+              file=sys.stderr)
+        return C.EXIT_USAGE
     try:
         cfg = C.load_config(a.config)
         limits = limits_from(a, cfg)
@@ -666,7 +700,11 @@ def main(argv: list[str] | None = None) -> int:
     flog = C.FrameLog(a.log_frames)
     sup = Supervisor(limits)
     sup.on_state = lambda st, fault: C.log(f"board {st} (fault {fault})")
-    tap = C.TapBus(bus, [sup.on_frame, flog.add], loopback=a.emulate_drives)
+    clocked = ClockedBus(bus) if a.virtual_clock else None
+    hooks: list[C.Hook] = [sup.on_frame, flog.add]
+    if clocked is not None:  # every frame the script sees or sends, in simulated time
+        hooks.insert(0, lambda msg, _sent: setattr(msg, "timestamp", bench.sim_stamp()))
+    tap = C.TapBus(clocked if clocked is not None else bus, hooks, loopback=a.emulate_drives)
     plant = None
     if a.emulate_drives:
         from sim.plant import Plant
@@ -675,14 +713,17 @@ def main(argv: list[str] | None = None) -> int:
         plant = Plant(tap, params, q0_rad=L.start_pose(scn, params), drive_configs=L.drive_configs(scn))  # type: ignore[arg-type]
         for d in plant.drives.drives:
             d.axis_error = P.ESTOP_REQUESTED  # as real drives after the last stop
-    bench = Bench(tap, sup, a.dry_run, plant)
+    bench = Bench(tap, sup, a.dry_run, plant, clocked)
+    if clocked is not None:
+        clocked.stamp = bench.sim_stamp
 
     install_stop_signals(bench)
     rc = C.EXIT_OK
     error: Exception | None = None
     C.log(f"bench bring-up on {desc}{' (emulated drives)' if plant is not None else ''}"
+          f"{' [virtual clock: board and plant in lockstep]' if clocked is not None else ''}"
           f"{' [dry run: nothing is sent]' if a.dry_run else ''}")
-    rt = C.realtime_process(40 if plant is not None else 0)
+    rt = C.realtime_process(40 if plant is not None and clocked is None else 0)
     rt.__enter__()
     try:
         try:

@@ -12,6 +12,16 @@ A pty has two ends: the executable and ONE python-can bus. A third listener
 cannot attach; the scripts log what they send and receive themselves
 (``--log-frames``).
 
+Virtual time (``StandIn(clock="virtual")``, ``nsm_linux --clock virtual``):
+the board ticks once per clock frame from the host instead of on its 1 kHz
+timer, and answers each with an ack after that tick's frames
+(firmware/ports/common/sim_clock.h). :class:`ClockedBus` is the host's end:
+``tick()`` sends the clock frame and collects the board's frames up to the
+ack, so a script with emulated drives (``bench_bringup --emulate-drives
+--virtual-clock``) runs the board and the plant in lockstep, 1 ms of plant
+per board tick, whatever the load on the machine. That is how CI proves the
+scripts' interlocks exactly; the real-time tests only measure.
+
 :class:`StandIn` starts the executable, reads the announced pty and, on
 :meth:`StandIn.stop`, stops it with SIGINT (it estops and exits) and reads
 its ``--stats-json`` (``missed_ticks``, ``app.fault``...).
@@ -20,7 +30,9 @@ its ``--stats-json`` (``missed_ticks``, ``app.fault``...).
 from __future__ import annotations
 
 import argparse
+import collections
 import json
+import re
 import select
 import subprocess
 import sys
@@ -33,7 +45,71 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 if str(REPO_ROOT) not in sys.path:  # also runs as `python hil/standin.py`
     sys.path.insert(0, str(REPO_ROOT))
 
+import can
+
 from host.realtime import stop_process
+
+SIM_CLOCK_HEADER = REPO_ROOT / "firmware" / "ports" / "common" / "sim_clock.h"
+#: extended id of the host's clock frame (one board tick) and of the board's ack (sim_clock.h; a test
+#: checks these against the header)
+SIM_CLOCK_ID = 0x1F5C10C0
+SIM_CLOCK_ACK_ID = 0x1F5C10C1
+
+
+def clock_ids_from_header(path: Path = SIM_CLOCK_HEADER) -> dict[str, int]:
+    """``{"NSM_SIM_CLOCK_ID": ..., "NSM_SIM_CLOCK_ACK_ID": ...}`` as the C header defines them."""
+    text = path.read_text(encoding="utf-8")
+    return {m[1]: int(m[2], 16) for m in re.finditer(r"#define (NSM_SIM_CLOCK_\w*ID) 0x([0-9A-Fa-f]+)u", text)}
+
+
+class ClockedBus:
+    """The host's end of a stand-in board on the virtual clock: a python-can-like bus whose
+    :meth:`tick` advances the board by one tick.
+
+    ``tick()`` sends the clock frame after whatever was sent since the last tick, then reads the
+    board's frames up to its ack (checked against the tick count) and keeps them; :meth:`recv` hands
+    them out without blocking (``None`` when all are taken: the next ones come with the next tick).
+    Frames are stamped ``stamp()`` (the caller's simulated clock) when received. A board that does not
+    ack within ``timeout_s`` of wall time raises :class:`StandInError`.
+    """
+
+    def __init__(self, bus: can.BusABC, stamp: Any = None, timeout_s: float = 10.0) -> None:
+        self.bus = bus
+        self.stamp = stamp if stamp is not None else time.time
+        self.timeout_s = timeout_s
+        self.ticks = 0
+        self._rx: collections.deque[can.Message] = collections.deque()
+
+    def tick(self) -> None:
+        self.bus.send(can.Message(arbitration_id=SIM_CLOCK_ID, is_extended_id=True, data=b""))
+        want = self.ticks + 1
+        end = time.monotonic() + self.timeout_s
+        while True:
+            left = end - time.monotonic()
+            if left <= 0:
+                raise StandInError(f"the stand-in board did not answer clock frame {want} within {self.timeout_s:g} s "
+                                   "(is it running with --clock virtual?)")
+            m = self.bus.recv(min(left, 0.5))
+            if m is None:
+                continue
+            if m.is_extended_id and m.arbitration_id == SIM_CLOCK_ACK_ID:
+                got = int.from_bytes(bytes(m.data[:4]), "little")
+                if got != want:
+                    raise StandInError(f"the stand-in board acked tick {got}, expected {want}: ticks were lost")
+                self.ticks = want
+                return
+            m.timestamp = self.stamp()
+            self._rx.append(m)
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        del timeout  # never blocks: frames arrive with tick()
+        return self._rx.popleft() if self._rx else None
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self.bus.send(msg, timeout)
+
+    def shutdown(self) -> None:
+        self.bus.shutdown()
 
 
 class StandInError(RuntimeError):
@@ -58,7 +134,10 @@ class StandIn:
     """``nsm_linux --can slcan-pty`` as a context manager: ``with StandIn(params) as s: s.channel``."""
 
     def __init__(self, params: dict[str, float] | None = None, variant: str = "float", exe: str | Path | None = None,
-                 duration_s: float = 0.0, extra_args: list[str] | None = None) -> None:
+                 duration_s: float = 0.0, extra_args: list[str] | None = None, clock: str = "timer") -> None:
+        if clock not in ("timer", "virtual"):
+            raise ValueError(f"clock {clock!r}: timer or virtual")
+        self.clock = clock
         self.exe = Path(exe) if exe else executable(variant)
         self.params = dict(params or {})
         self.duration_s = duration_s
@@ -75,7 +154,7 @@ class StandIn:
         if not self.exe.exists():
             raise StandInError(f"{self.exe} not found: build it with `make ports-host`")
         cmd = [str(self.exe), "--can", "slcan-pty", "--quiet", "--stats-json", str(self.stats_path),
-               "--duration", f"{self.duration_s:g}", *self.extra_args]
+               "--duration", f"{self.duration_s:g}", "--clock", self.clock, *self.extra_args]
         for k, v in self.params.items():
             fv = float(v)
             cmd += ["--param", f"{k}={int(fv) if fv.is_integer() else fv!r}"]
@@ -128,13 +207,16 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--param", action="append", default=[], metavar="KEY=VALUE", help="firmware parameter")
     ap.add_argument("--variant", choices=("float", "fixed"), default="float")
     ap.add_argument("--duration", type=float, default=0.0, help="seconds (0 = until Ctrl-C)")
+    ap.add_argument("--clock", choices=("timer", "virtual"), default="timer",
+                    help="timer: the 1 kHz real-time tick; virtual: one tick per clock frame (a script with "
+                    "--emulate-drives --virtual-clock drives it)")
     a = ap.parse_args(argv)
     params = {}
     for kv in a.param:
         k, _, v = kv.partition("=")
         params[k] = float(v) if v else 0.0
     try:
-        s = StandIn(params, a.variant, duration_s=a.duration).start()
+        s = StandIn(params, a.variant, duration_s=a.duration, clock=a.clock).start()
     except StandInError as e:
         print(f"standin: error: {e}", file=sys.stderr)
         return 2

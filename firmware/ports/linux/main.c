@@ -21,6 +21,7 @@
 #include "linux_hal.h"
 #include "nsm_app.h"
 #include "rt.h"
+#include "slcan_link.h"
 #include "transport.h"
 
 #define EXIT_USAGE 2
@@ -29,6 +30,10 @@
  * with margin for frames the transport refused. */
 #define SHUTDOWN_TICKS 10u
 #define DRAIN_MS 200u
+/* Virtual clock: the wait between two looks for the next clock frame, and how long a shut-down tick
+ * waits for one before it runs anyway (the harness that stopped us may send no more). */
+#define VIRTUAL_WAIT_US 50u
+#define VIRTUAL_STOP_WAIT_US 20000u
 
 typedef struct {
     const char *can;
@@ -38,12 +43,14 @@ typedef struct {
     int prio;
     int mlock;
     unsigned long overruns_tolerated; /* missed ticks not reported to the app (a stand-in on a loaded host) */
+    int virtual_clock; /* --clock virtual: one tick per clock frame from the host (sim_clock.h) */
 } options;
 
 static nsm_app g_app;
 static nsm_params g_params;
 static jitter g_lat;
 static transport g_tr;
+static frame_queue g_stage; /* --clock virtual: transport -> (up to the next clock frame) -> board RX */
 static volatile sig_atomic_t g_signal;
 
 static void on_signal(int signo) { g_signal = signo; }
@@ -71,13 +78,18 @@ static void usage(FILE *out)
             "  --overruns-tolerated N   count the first N missed ticks but do not report them to the\n"
             "                           firmware (default 0: every missed tick latches TICK_OVERRUN; for a\n"
             "                           stand-in board on a loaded machine, never for a real arm)\n"
+            "  --clock timer|virtual    timer (default): the 1 kHz real-time tick; virtual: one tick per\n"
+            "                           clock frame from the host (extended id 0x%08X, SLCAN transports\n"
+            "                           only), each answered after the tick's frames by an ack (0x%08X,\n"
+            "                           the tick count): lockstep tests of a stand-in board on a loaded\n"
+            "                           machine; --duration is then virtual time. Never on a real bus\n"
             "  --quiet                  no status line every second on stderr\n"
             "  --help-params            list every parameter key with its default, unit and range\n"
             "  --help                   this text\n"
             "Stop: SIGINT/SIGTERM (or --duration) request an estop through the app; the zero-torque, IDLE\n"
             "and Estop frames go out during %u more ticks, then the process exits with status 0.\n"
             "Exit status: 0 ok, 1 runtime error (transport, timer), 2 bad arguments or parameters.\n",
-            SHUTDOWN_TICKS);
+            (unsigned)NSM_SIM_CLOCK_ID, (unsigned)NSM_SIM_CLOCK_ACK_ID, SHUTDOWN_TICKS);
 }
 
 static void help_params(void)
@@ -152,6 +164,10 @@ static int parse_args(int argc, char **argv, options *o)
             unsigned long n = strtoul(v, &end, 10);
             if (*v == '\0' || *end != '\0' || v[0] == '-') return bad("--overruns-tolerated '%s': give a count >= 0", v);
             o->overruns_tolerated = n;
+        } else if ((v = opt_value(argc, argv, &i, "--clock")) != NULL) {
+            if (strcmp(v, "timer") == 0) o->virtual_clock = 0;
+            else if (strcmp(v, "virtual") == 0) o->virtual_clock = 1;
+            else return bad("--clock '%s': give timer or virtual", v);
         } else if ((v = opt_value(argc, argv, &i, "--prio")) != NULL) {
             long p = strtol(v, &end, 10);
             if (*v == '\0' || *end != '\0' || p < 0 || p > 99) return bad("--prio '%s': give 0..99", v);
@@ -162,6 +178,8 @@ static int parse_args(int argc, char **argv, options *o)
     }
     if (o->can == NULL) return bad("missing --can TRANSPORT (socketcan:IFACE, slcan-pty, slcan-tcp:127.0.0.1:PORT)%s",
                                    "");
+    if (o->virtual_clock && strncmp(o->can, "slcan-", 6) != 0)
+        return bad("--clock virtual needs an SLCAN transport (slcan-pty, slcan-tcp:...), not '%s'", o->can);
     return -1;
 }
 
@@ -207,7 +225,9 @@ typedef struct {
     uint64_t poll_max_ns;   /* transport receive + SLCAN parsing */
     uint64_t flush_max_ns;  /* transport send */
     uint64_t late_work;     /* wake-ups whose work ended after the next period began */
-    double run_s;
+    double run_s;           /* timer: wall time; virtual clock: virtual time (ticks x tick_us) */
+    double wall_s;          /* wall time of the run */
+    uint64_t virtual_rx_dropped; /* virtual clock: frames before a clock frame that the RX queue could not take */
     const char *reason;
     rt_setup_result rt;
 } run_stats;
@@ -225,6 +245,8 @@ static void write_json(const char *path, const options *o, const run_stats *r)
     fprintf(f, "  \"transport\": \"%s\",\n  \"can\": \"%s\",\n", g_tr.kind, o->can);
     fprintf(f, "  \"tick_us\": %u,\n  \"run_s\": %.6f,\n  \"exit_reason\": \"%s\",\n", (unsigned)g_app.cfg.tick_us,
             r->run_s, r->reason);
+    fprintf(f, "  \"clock\": \"%s\",\n  \"wall_s\": %.6f,\n  \"virtual_rx_dropped\": %llu,\n",
+            o->virtual_clock ? "virtual" : "timer", r->wall_s, (unsigned long long)r->virtual_rx_dropped);
     fprintf(f, "  \"sched_fifo\": %s,\n  \"prio\": %d,\n  \"mlockall\": %s,\n", r->rt.fifo_ok ? "true" : "false",
             r->rt.prio, r->rt.mlock_ok ? "true" : "false");
     fprintf(f, "  \"ticks\": %llu,\n  \"wakeups\": %llu,\n  \"missed_ticks\": %llu,\n", (unsigned long long)r->ticks,
@@ -342,6 +364,97 @@ static int run(const options *o, run_stats *r)
     }
     rt_timer_stop();
     r->run_s = (double)(rt_now_ns() - start_ns) * 1e-9;
+    r->wall_s = r->run_s;
+    g_tr.drain(&g_tr, DRAIN_MS);
+    return 0;
+}
+
+/* Virtual clock: move staged frames into the board's RX queue up to the first clock marker (taken).
+ * Returns 1 if a tick is due. A frame the RX queue cannot take is dropped and counted, as a full
+ * receive FIFO drops it on the target. */
+static int take_until_clock(frame_queue *rx, run_stats *r)
+{
+    nsm_can_frame f;
+    for (uint32_t n = frame_queue_count(&g_stage); n > 0u; n--) {
+        (void)frame_queue_pop(&g_stage, &f);
+        if (f.id == NSM_SIM_CLOCK_MARK) return 1;
+        if (frame_queue_push(rx, &f) != 0) r->virtual_rx_dropped++;
+    }
+    return 0;
+}
+
+/* One tick of the virtual clock at virtual time now_us: the app, then its frames, then the ack. */
+static int virtual_tick(run_stats *r, uint64_t now_us)
+{
+    linux_hal *hal = linux_hal_get();
+    nsm_can_frame ack;
+    uint64_t t0 = rt_now_ns();
+    uint64_t t1;
+    g_tr.health(&g_tr, &hal->health);
+    nsm_app_tick(&g_app);
+    r->ticks++;
+    memset(&ack, 0, sizeof ack);
+    ack.id = NSM_SIM_CLOCK_ACK_MARK;
+    ack.dlc = 4u;
+    for (unsigned b = 0; b < 4u; b++) ack.data[b] = (uint8_t)((r->ticks >> (8u * b)) & 0xFFu);
+    (void)frame_queue_push(&hal->tx, &ack);
+    t1 = rt_now_ns();
+    if (t1 - t0 > r->work_max_ns) r->work_max_ns = t1 - t0;
+    if (g_tr.flush(&g_tr, &hal->tx, now_us) != 0) {
+        fprintf(stderr, "nsm_linux: %s\n", g_tr.err);
+        return -1;
+    }
+    return 0;
+}
+
+/* --clock virtual: tick once per clock frame from the host; no timer, no missed ticks. A stop
+ * (signal or --duration in virtual time) requests the estop like the timer loop; its shut-down
+ * ticks take clock frames while the host sends them and run on their own after VIRTUAL_STOP_WAIT_US. */
+static int run_virtual(const options *o, run_stats *r)
+{
+    linux_hal *hal = linux_hal_get();
+    uint64_t tick_us = g_app.cfg.tick_us;
+    uint64_t ticks_per_s = 1000000u / tick_us;
+    uint64_t now_us = 0u;
+    uint64_t start_ns = rt_now_ns();
+    unsigned stop_left = 0u;
+    unsigned waited_us = 0u;
+    int stopping = 0;
+    frame_queue_reset(&g_stage);
+    for (;;) {
+        if (g_tr.poll(&g_tr, &g_stage, now_us) != 0) {
+            fprintf(stderr, "nsm_linux: %s\n", g_tr.err);
+            return EXIT_RUNTIME;
+        }
+        if (!take_until_clock(&hal->rx, r)) {
+            if (!stopping && g_signal != 0) {
+                r->reason = g_signal == SIGINT ? "SIGINT" : "SIGTERM";
+                nsm_app_request_estop(&g_app);
+                stopping = 1;
+                stop_left = SHUTDOWN_TICKS;
+            }
+            if (!stopping || waited_us < VIRTUAL_STOP_WAIT_US) {
+                rt_sleep_us(VIRTUAL_WAIT_US);
+                waited_us += VIRTUAL_WAIT_US;
+                continue;
+            }
+        }
+        waited_us = 0u;
+        now_us += tick_us;
+        r->wakeups++;
+        if (virtual_tick(r, now_us) != 0) return EXIT_RUNTIME;
+        if (stopping) {
+            if (--stop_left == 0u) break;
+        } else if (g_signal != 0 || (o->duration_s > 0.0 && (double)now_us * 1e-6 >= o->duration_s)) {
+            r->reason = g_signal == SIGINT ? "SIGINT" : g_signal == SIGTERM ? "SIGTERM" : "duration";
+            nsm_app_request_estop(&g_app);
+            stopping = 1;
+            stop_left = SHUTDOWN_TICKS;
+        }
+        if (!o->quiet && ticks_per_s > 0u && r->ticks % ticks_per_s == 0u) status_line((double)now_us * 1e-6, r);
+    }
+    r->run_s = (double)now_us * 1e-6;
+    r->wall_s = (double)(rt_now_ns() - start_ns) * 1e-9;
     g_tr.drain(&g_tr, DRAIN_MS);
     return 0;
 }
@@ -370,6 +483,11 @@ int main(int argc, char **argv)
     }
     linux_hal_init();
     jitter_reset(&g_lat);
+    slcan_link_virtual_clock(o.virtual_clock);
+    if (o.virtual_clock) {
+        o.prio = 0; /* lockstep: no deadline to meet, so no SCHED_FIFO and no locked memory */
+        o.mlock = 0;
+    }
     rc = open_transport(o.can, &g_tr);
     if (rc != 0) return rc;
     if (g_tr.announce[0] != '\0') {
@@ -383,10 +501,13 @@ int main(int argc, char **argv)
             o.duration_s > 0.0 ? "timed run" : "until SIGINT/SIGTERM", r.rt.mlock_ok ? "yes" : "NO",
             r.rt.mlock_ok ? "" : " - ", r.rt.mlock_msg, r.rt.fifo_ok ? "yes" : "NO", r.rt.fifo_ok ? "" : " - ",
             r.rt.fifo_msg);
-    if (!r.rt.fifo_ok || !r.rt.mlock_ok)
+    if (o.virtual_clock)
+        fprintf(stderr, "nsm_linux: virtual clock: one tick per clock frame 0x%08X from the host\n",
+                (unsigned)NSM_SIM_CLOCK_ID);
+    else if (!r.rt.fifo_ok || !r.rt.mlock_ok)
         fprintf(stderr, "nsm_linux: warning: running without full real-time guarantees (expect jitter and "
                         "TICK_OVERRUN faults on a loaded machine)\n");
-    rc = run(&o, &r);
+    rc = o.virtual_clock ? run_virtual(&o, &r) : run(&o, &r);
     {
         const nsm_app_counters *c = nsm_app_get_counters(&g_app);
         fprintf(stderr,

@@ -43,5 +43,7 @@ int rt_install_signals(void (*handler)(int signo));
 
 /** Sleep ms milliseconds (used only outside the tick loop, at shut-down). */
 void rt_sleep_ms(unsigned ms);
+/** Sleep us microseconds (the virtual-clock loop's wait for the next clock frame). */
+void rt_sleep_us(unsigned us);
 
 #endif /* RT_H */

@@ -3,6 +3,10 @@
 
 #include <string.h>
 
+static int g_virtual_clock;
+
+void slcan_link_virtual_clock(int on) { g_virtual_clock = on != 0; }
+
 static void out_append(slcan_link *l, const char *b, size_t n)
 {
     if (l->out_len + n > sizeof l->out) {
@@ -19,21 +23,24 @@ static int on_frame(void *ctx, const slcan_frame *sf)
 {
     slcan_link *l = (slcan_link *)ctx;
     nsm_can_frame f;
-    if (sf->extended || sf->remote) {
+    memset(&f, 0, sizeof f);
+    if (l->virtual_clock && sf->extended && !sf->remote && sf->id == NSM_SIM_CLOCK_ID) {
+        f.id = NSM_SIM_CLOCK_MARK; /* the tick loop stops taking frames here and runs one tick */
+    } else if (sf->extended || sf->remote) {
         /* On the bus, but not for an 11-bit data-frame protocol: the board's filter drops it. */
         l->stats->rx_ignored++;
         return 0;
+    } else {
+        f.id = sf->id;
+        f.dlc = sf->dlc;
+        memcpy(f.data, sf->data, sizeof f.data);
     }
-    memset(&f, 0, sizeof f);
-    f.id = sf->id;
-    f.dlc = sf->dlc;
-    memcpy(f.data, sf->data, sizeof f.data);
     if (frame_queue_push(l->rx, &f) != 0) {
         l->stats->rx_dropped++;
         l->rx_overflow = 1;
         return -1;
     }
-    l->stats->rx_frames++;
+    if (f.id != NSM_SIM_CLOCK_MARK) l->stats->rx_frames++;
     return 0;
 }
 
@@ -53,6 +60,7 @@ void slcan_link_init(slcan_link *l, transport_stats *stats)
 {
     memset(l, 0, sizeof *l);
     l->stats = stats;
+    l->virtual_clock = g_virtual_clock;
     slcan_adapter_init(&l->ad);
 }
 
@@ -88,6 +96,10 @@ void slcan_link_board_frames(slcan_link *l, frame_queue *tx, uint64_t now_us)
         int n;
         memset(&sf, 0, sizeof sf);
         sf.id = f.id;
+        if (l->virtual_clock && f.id == NSM_SIM_CLOCK_ACK_MARK) {
+            sf.id = NSM_SIM_CLOCK_ACK_ID;
+            sf.extended = 1u;
+        }
         sf.dlc = f.dlc > 8u ? 8u : f.dlc;
         memcpy(sf.data, f.data, sizeof sf.data);
         n = slcan_adapter_encode_rx(&l->ad, &sf, (long)((now_us / 1000u) % 60000u), line, sizeof line);

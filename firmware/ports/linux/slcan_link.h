@@ -20,6 +20,7 @@
 #include <stdint.h>
 
 #include "../common/frame_queue.h"
+#include "../common/sim_clock.h"
 #include "../common/slcan.h"
 #include "transport.h"
 
@@ -36,8 +37,12 @@ typedef struct {
     size_t out_len;
     int rx_overflow;          /**< the RX queue refused a frame since the last F command */
     int out_overflow;         /**< output was dropped since the last F command */
+    int virtual_clock;        /**< clock frames (sim_clock.h) become RX markers; the ack marker goes out */
 } slcan_link;
 
+/** Before a transport opens: with on != 0 every link created afterwards takes the host's clock frames
+ *  (sim_clock.h, --clock virtual) as tick markers in the RX queue and encodes the ack marker. */
+void slcan_link_virtual_clock(int on);
 /** Start with a closed channel and an empty buffer; stats is the transport's counter block. */
 void slcan_link_init(slcan_link *l, transport_stats *stats);
 /** The host went away or a new one came: closed channel, empty buffers (counters kept). */
