@@ -14,6 +14,8 @@ from pathlib import Path
 
 import pytest
 
+from host import lockstep as L
+from host import plots as PL
 from host import realtime as RT
 from host import scenario as S
 
@@ -21,7 +23,7 @@ ATTEMPTS = 3
 PNGS = ("errors.png", "path.png", "torques.png", "sx.png")
 
 
-def run_with_retries(transport: str, out: Path) -> RT.RealtimeReport:
+def run_with_retries(transport: str, out: Path, capsys: pytest.CaptureFixture[str]) -> RT.RealtimeReport:
     scn = S.load("realtime-smoke")
     rep = None
     for i in range(ATTEMPTS):
@@ -33,21 +35,40 @@ def run_with_retries(transport: str, out: Path) -> RT.RealtimeReport:
             out_dir=out / f"attempt{i}",
             rms_limit_mm=10.0,
             allow_timing_faults=True,
+            plot=PL.plot_run,
         )
         if rep.passed:
             break
     assert rep is not None
     m = rep.metrics
-    if not rep.passed and m.get("fault_before_stop") == "TICK_OVERRUN" and (m.get("fw_missed_ticks") or 0) > 0:
-        # every attempt lost 1 kHz ticks to the machine (a stalled VM), before TRACKING: not a finding
-        # about the firmware; the HIL tests still drive nsm_linux over the same transport end to end
-        pytest.skip(f"the machine stalled the 1 kHz process in all {ATTEMPTS} attempts (last: "
-                    f"{m.get('fw_missed_ticks')} missed ticks, wake-up max {m.get('fw_jitter_max_us')} us)")
+    timing = (f"board: {m.get('fw_missed_ticks')} missed ticks, wake-up p99.9 {m.get('fw_jitter_p999_us')} us, "
+              f"max {m.get('fw_jitter_max_us')} us; plant: {m.get('plant_late_ticks')} late ticks, p99 lateness "
+              f"{m.get('plant_p99_lateness_us')} us, {m.get('plant_resyncs')} resyncs")
+    with capsys.disabled():  # the measured timing goes into the test output, pass or fail
+        print(f"\n[real time] SIL over {transport}: {timing}")
+    if not rep.passed and m.get("fault_before_stop") in RT.TIMING_FAULTS and machine_was_late(m):
+        # every attempt lost its deadlines to the machine (a stalled VM): a timing fault of the board
+        # (missed ticks, or feedback late because the plant process was late) is then the board doing its
+        # job, not a finding about the firmware. The interlock and protocol logic is proven in lockstep
+        # (test_hil_bench, the lockstep SIL); this test reports what the machine did.
+        pytest.skip(f"the machine missed the 1 kHz deadlines in all {ATTEMPTS} attempts ({m.get('fault_before_stop')}"
+                    f" before the end; {timing})")
     return rep
 
 
-def test_realtime_over_slcan_pty_reaches_tracking_with_bounded_error(nsm_linux: Path, tmp_path: Path) -> None:
-    rep = run_with_retries("slcan-pty", tmp_path)
+def machine_was_late(m: dict[str, object]) -> bool:
+    """The measured timing of a run shows lateness that explains a timing fault: missed board ticks, or the
+    plant (the drives' feedback) more than one board feedback period late at p99 or re-synchronised."""
+    def num(key: str) -> float:
+        v = m.get(key)
+        return float(v) if isinstance(v, int | float) else 0.0
+
+    return num("fw_missed_ticks") > 0 or num("plant_resyncs") > 0 or num("plant_p99_lateness_us") > 1000.0
+
+
+def test_realtime_over_slcan_pty_reaches_tracking_with_bounded_error(nsm_linux: Path, tmp_path: Path,
+                                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    rep = run_with_retries("slcan-pty", tmp_path, capsys)
     assert rep.passed, RT.format_report(rep)
     m = rep.metrics
     assert m["reached_tracking"]
@@ -69,8 +90,6 @@ def test_realtime_analysis_and_plots_from_a_lockstep_run(tmp_path: Path) -> None
     import can
     import numpy as np
 
-    from host import lockstep as L
-    from host import plots as PL
 
     scn = S.load("tuned-0", ["run.duration_s=2.5"])
     trace = tmp_path / "trace.log"
@@ -91,13 +110,13 @@ def test_realtime_analysis_and_plots_from_a_lockstep_run(tmp_path: Path) -> None
     assert [f.name for f in files] == list(PNGS) and all(f.stat().st_size > 0 for f in files)
 
 
-def test_realtime_over_vcan(nsm_linux: Path, tmp_path: Path) -> None:
+def test_realtime_over_vcan(nsm_linux: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     ok, why = RT.vcan_available()
     if not ok:
         if os.environ.get("NSM_REQUIRE_VCAN"):  # `make test-vcan` (the GitHub Actions vcan job)
             pytest.fail(f"vcan0 required but not available: {why}")
         pytest.skip(f"vcan0 not available: {why}")
-    rep = run_with_retries("vcan", tmp_path)
+    rep = run_with_retries("vcan", tmp_path, capsys)
     assert rep.passed, RT.format_report(rep)
 
 
