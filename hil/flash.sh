@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Program the STM32F405 controller board with an ELF built by
-# firmware/ports/stm32f405/port.mk, then reset it.
+# mk/stm32.mk, then reset it.
 #
 #   hil/flash.sh build/stm32-float/nsmc-stm32f405.elf
 #   hil/flash.sh --dry-run build/stm32-float/nsmc-stm32f405.elf   (print the command, run nothing)
@@ -20,7 +20,7 @@ usage() {
 usage: hil/flash.sh [--dry-run] [--help] IMAGE.elf
 
 Program the STM32F405 controller board with IMAGE.elf (built by
-`make -f firmware/ports/stm32f405/port.mk stm32`), verify, and reset it.
+`make -f mk/stm32.mk stm32`), verify, and reset it.
 
 options:
   -n, --dry-run   print the flash command and run nothing (also DRY_RUN=1);
@@ -58,7 +58,7 @@ if (($#)); then
   elf=$1
 fi
 [[ -n $elf ]] || { echo "usage: hil/flash.sh [--dry-run] IMAGE.elf (see --help)" >&2; exit 2; }
-[[ -f $elf ]] || { echo "flash.sh: $elf not found (build it: make -f firmware/ports/stm32f405/port.mk stm32)" >&2; exit 2; }
+[[ -f $elf ]] || { echo "flash.sh: $elf not found (build it: make -f mk/stm32.mk stm32)" >&2; exit 2; }
 tool=${FLASH_TOOL:-openocd}
 here=$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)
 

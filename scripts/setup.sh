@@ -5,7 +5,9 @@ set -euo pipefail
 venv=$1; unity=$2; shift 2
 missing=()
 for p in "$@"; do dpkg -s "$p" >/dev/null 2>&1 || missing+=("$p"); done
-if [ ${#missing[@]} -gt 0 ]; then
+if [ ${#missing[@]} -eq 0 ]; then
+  echo "setup: apt packages: all $# present"
+else
   echo "setup: installing apt packages: ${missing[*]}"
   sudo_cmd=""; [ "$(id -u)" -eq 0 ] || sudo_cmd="sudo"
   $sudo_cmd apt-get update -qq
@@ -25,7 +27,9 @@ if [ ! -x "$venv/bin/python" ]; then
   echo "setup: creating Python venv in $venv"
   python3 -m venv "$venv"
 fi
-if ! cmp -s requirements.txt "$venv/.requirements.txt"; then
+if cmp -s requirements.txt "$venv/.requirements.txt"; then
+  echo "setup: Python venv $venv: pinned packages (requirements.txt) present"
+else
   echo "setup: installing pinned Python packages (requirements.txt)"
   "$venv/bin/pip" install -q --disable-pip-version-check -r requirements.txt
   # the package itself (console scripts nsm-sil, nsm-plot, ...), built with the pinned setuptools;
@@ -36,5 +40,6 @@ if ! cmp -s requirements.txt "$venv/.requirements.txt"; then
   cp requirements.txt "$venv/.requirements.txt"
 fi
 if [ -n "${UNITY_DIR_OVERRIDE:-}" ]; then unity=$UNITY_DIR_OVERRIDE; fi
+if [ -f "$unity/src/unity.c" ]; then echo "setup: Unity in $unity"; fi
 bash scripts/fetch_unity.sh "$unity"
 echo "setup: done"

@@ -1,6 +1,6 @@
 """Instructions per control tick on the Cortex-M4 (unicorn), closed over the emulated drives and arm.
 
-Runs ``firmware/ports/stm32f405/bench_tick.py`` for 3 s of simulated time
+Runs ``tools/stm32/bench_tick.py`` for 3 s of simulated time
 (through ENABLING, APPROACH and HOLD into TRACKING) and bounds the worst tick.
 Skipped without arm-none-eabi-gcc or unicorn.
 """
@@ -19,7 +19,7 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[2]
 BUILD = Path(os.environ.get("BUILD", REPO / "build"))
-BENCH = REPO / "firmware" / "ports" / "stm32f405" / "bench_tick.py"
+BENCH = REPO / "tools" / "stm32" / "bench_tick.py"
 #: Worst tick allowed, instructions: the issue's targets at 1 cycle/instruction (float: 2 % of 1 ms at
 #: 168 MHz; fixed point on the Cortex-M3: 10 % at 72 MHz); the M4 fixed build has no target of its own.
 #: Instruction counts are deterministic: a regression past the target fails here, whatever the machine.
@@ -38,7 +38,7 @@ def test_tick_cost_reaches_tracking_within_budget(variant: str) -> None:
             "make",
             "--no-print-directory",
             "-f",
-            "firmware/ports/stm32f405/port.mk",
+            "mk/stm32.mk",
             f"stm32-bench-elf-{variant}",
             f"BUILD={BUILD}",
         ],

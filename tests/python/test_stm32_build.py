@@ -1,7 +1,7 @@
 """Properties of the STM32F405 images that need no emulator: memory budget,
 no floating point in the fixed-point image, a bounded interrupt stack.
 
-Builds with ``make -f firmware/ports/stm32f405/port.mk stm32`` (incremental);
+Builds with ``make -f mk/stm32.mk stm32`` (incremental);
 skipped without arm-none-eabi-gcc.
 """
 
@@ -30,7 +30,7 @@ pytestmark = pytest.mark.skipif(
 @pytest.fixture(scope="module")
 def images() -> dict[str, Path]:
     subprocess.run(
-        ["make", "--no-print-directory", "-f", str(PORT / "port.mk"), "stm32", f"BUILD={BUILD}"],
+        ["make", "--no-print-directory", "-f", str(REPO / "mk" / "stm32.mk"), "stm32", f"BUILD={BUILD}"],
         cwd=REPO,
         check=True,
         capture_output=True,
@@ -92,7 +92,7 @@ def test_interrupt_stack_is_bounded_and_fits(images: dict[str, Path], variant: s
     res = subprocess.run(
         [
             sys.executable,
-            str(PORT / "stack_depth.py"),
+            str(REPO / "tools" / "stm32" / "stack_depth.py"),
             "--elf",
             str(images[variant]),
             "--su-dir",

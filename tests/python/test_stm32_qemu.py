@@ -1,7 +1,7 @@
 """Boot the real STM32F405 image in QEMU (``-M netduinoplus2``) and read its serial log.
 
 The image is the one that goes on the board (``make -f
-firmware/ports/stm32f405/port.mk stm32``), not a test build. QEMU runs with
+mk/stm32.mk stm32``), not a test build. QEMU runs with
 ``-icount shift=0,sleep=off``: virtual time follows the instruction count and
 jumps over idle time, so a run is deterministic and takes about a second of
 wall time per few seconds of virtual time. The firmware's status line carries
@@ -52,7 +52,7 @@ def build_image(variant: str) -> Path:
             "make",
             "--no-print-directory",
             "-f",
-            "firmware/ports/stm32f405/port.mk",
+            "mk/stm32.mk",
             f"stm32-{variant}",
             f"BUILD={BUILD}",
         ],

@@ -1,5 +1,5 @@
 /*
- * Instruction-count benchmark image (firmware/ports/stm32f405/bench_tick.py).
+ * Instruction-count benchmark image (tools/stm32/bench_tick.py).
  * The real application (firmware/core) over a HAL of plain arrays: the
  * harness running this image in unicorn writes the drives' frames into
  * bench_rx[], sets bench_time_us, calls bench_tick() and reads bench_tx[].

@@ -1,6 +1,6 @@
 """Smoke check of nsm_linux over its SLCAN adapter emulation, with python-can's slcan interface.
 
-Usage: build/venv/bin/python firmware/ports/linux/slcan_smoke.py --exe build/linux-float/nsm_linux
+Usage: build/venv/bin/python tests/smoke/slcan_smoke.py --exe build/linux-float/nsm_linux
            [--seconds 2] [--tcp] [--stats-json FILE]
 
 Starts nsm_linux --can slcan-pty (or slcan-tcp:127.0.0.1:0 with --tcp), opens the announced

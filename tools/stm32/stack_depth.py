@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Worst-case stack depth of the STM32F405 image's interrupt paths.
 
-Inputs (both produced by port.mk):
+Inputs (both produced by mk/stm32.mk):
   * the GCC call-graph files (``-fcallgraph-info=su``, one ``.ci`` per object):
     every function of our code with its exact frame size from ``-fstack-usage``
     and its direct calls after optimisation (inlined calls are gone);

@@ -1,18 +1,19 @@
-# firmware/ports/stm32f405/port.mk -- build of the STM32F405 controller board.
+# mk/stm32.mk -- build of the STM32F405 controller board (sources: firmware/ports/stm32f405/).
 #
 # A GNU make fragment: the top-level Makefile includes it; it also works alone
-# from the repository root:  make -f firmware/ports/stm32f405/port.mk stm32
+# from the repository root:  make -f mk/stm32.mk stm32
+# Output: one "  CC  file.o" line per object (mk/quiet.mk); V=1 shows the commands.
 #
 # Targets (all prefixed stm32-; size/stack/flash are recipe-less aliases):
 #   stm32            ELF + .bin of every variant (float, fixed)
 #   stm32-float      build/stm32-float/nsmc-stm32f405.{elf,bin,map}
 #   stm32-fixed      build/stm32-fixed/...  (-DNSM_FIXED=1, -mfloat-abi=soft: no FPU at all)
 #   stm32-size       flash and RAM use of each variant (arm-none-eabi-size)
-#   stm32-stack      worst-case stack of the interrupt paths (.su files + call graph)
+#   stm32-stack      worst-case stack of the interrupt paths (.su files + call graph; tools/stm32/stack_depth.py)
 #   stm32-flash      program a board: FLASH_TOOL=openocd (default) | pyocd | st-flash
 #   stm32-qemu       run STM32_VARIANT in qemu-system-arm -M netduinoplus2 (Ctrl-A X quits)
 #   stm32-test       the STM32 pytest files (SVD, images, SPSC ring, QEMU boot, tick cost)
-#   stm32-bench      instructions per tick in unicorn (bench_tick.py; image: build/stm32-<v>/bench/)
+#   stm32-bench      instructions per tick in unicorn (tools/stm32/bench_tick.py; image: build/stm32-<v>/bench/)
 #   stm32-bench-all  stm32-bench of float (M4F), fixed (M4, no FPU) and fixed-m3 (Cortex-M3)
 #   stm32-bench-elf-<v>  just the benchmark image of variant <v> (float, fixed, fixed-m3)
 #   stm32-clean      remove build/stm32-*
@@ -29,6 +30,9 @@
 #   QEMU=qemu-system-arm   PY=build/venv/bin/python (stm32-test, stm32-bench)
 # Linked: the port's sources plus every firmware/core/*.c (the application is
 # firmware/core/nsm_app.c); --gc-sections drops what the image does not use.
+
+STM32_MK := $(lastword $(MAKEFILE_LIST))
+include $(dir $(STM32_MK))quiet.mk
 
 ifeq ($(.DEFAULT_GOAL),)
 .DEFAULT_GOAL := stm32
@@ -51,14 +55,15 @@ STM32_OBJCOPY := $(STM32_PREFIX)objcopy
 STM32_OBJDUMP := $(STM32_PREFIX)objdump
 
 STM32_DIR := firmware/ports/stm32f405
+STM32_TOOLS := tools/stm32
 STM32_CORE_DIR := firmware/core
 STM32_VARIANTS := float fixed
 # fixed-m3: the fixed-point core for a Cortex-M3 (no DSP extension, no FPU), benchmark image only
 STM32_BENCH_VARIANTS := $(STM32_VARIANTS) fixed-m3
 STM32_IMAGE := nsmc-stm32f405
 
-STM32_PORT_SRC := $(STM32_DIR)/startup.c $(STM32_DIR)/main.c $(STM32_DIR)/clock.c $(STM32_DIR)/can.c \
-                  $(STM32_DIR)/log.c $(STM32_DIR)/hal.c
+STM32_PORT_SRC := $(STM32_DIR)/startup.c $(STM32_DIR)/main.c $(STM32_DIR)/clock.c \
+                  $(STM32_DIR)/can.c $(STM32_DIR)/log.c $(STM32_DIR)/hal.c
 STM32_CORE_SRC := $(wildcard $(STM32_CORE_DIR)/*.c)
 STM32_SRC := $(STM32_PORT_SRC) $(STM32_CORE_SRC)
 
@@ -78,19 +83,22 @@ STM32_LDFLAGS = --specs=nano.specs -nostartfiles -T$(STM32_DIR)/stm32f405.ld -Wl
 .PHONY: stm32 stm32-float stm32-fixed $(foreach v,$(STM32_BENCH_VARIANTS),stm32-bench-elf-$(v)) stm32-size stm32-stack \
         stm32-flash stm32-qemu stm32-test stm32-bench stm32-bench-all stm32-clean size stack flash
 
+##@ board
 stm32: $(foreach v,$(STM32_VARIANTS),stm32-$(v)) ## STM32F405: build the float and fixed images (ELF + .bin)
 
 # $(1) = variant: objects and the benchmark image (every variant, fixed-m3 included)
 define stm32_bench_rules
-$(BUILD)/stm32-$(1)/obj/%.o: %.c $(STM32_DIR)/port.mk
+$(BUILD)/stm32-$(1)/obj/%.o: %.c $(STM32_MK)
 	@mkdir -p $$(@D)
-	$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_VDEFS_$(1)) $$(STM32_CFLAGS) -c $$< -o $$@
+	$(call say_obj,CC,$$@)
+	$(Q)$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_VDEFS_$(1)) $$(STM32_CFLAGS) -c $$< -o $$@
 
 # Benchmark image: bench/bench_main.c + the same core objects as the board image.
 $(BUILD)/stm32-$(1)/bench/nsmc-bench.elf: $(BUILD)/stm32-$(1)/obj/$(STM32_DIR)/bench/bench_main.o \
     $$(patsubst %.c,$(BUILD)/stm32-$(1)/obj/%.o,$(STM32_CORE_SRC)) $(STM32_DIR)/stm32f405.ld
 	@mkdir -p $$(@D)
-	$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_LDFLAGS) -Wl,-u,bench_tick -Wl,-u,bench_state -Wl,-u,bench_fault \
+	$(call say,LD,$$@)
+	$(Q)$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_LDFLAGS) -Wl,-u,bench_tick -Wl,-u,bench_state -Wl,-u,bench_fault \
 	  -Wl,-u,bench_ctrl_copy -Wl,-u,bench_ctrl_step \
 	  $$(filter %.o,$$^) -lm -o $$@
 
@@ -107,11 +115,13 @@ STM32_OBJ_$(1) := $$(patsubst %.c,$(BUILD)/stm32-$(1)/obj/%.o,$(STM32_SRC))
 STM32_ELF_$(1) := $(BUILD)/stm32-$(1)/$(STM32_IMAGE).elf
 
 $$(STM32_ELF_$(1)): $$(STM32_OBJ_$(1)) $(STM32_DIR)/stm32f405.ld
-	$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_LDFLAGS) -Wl,-Map=$(BUILD)/stm32-$(1)/$(STM32_IMAGE).map \
+	$(call say,LD,$$@)
+	$(Q)$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_LDFLAGS) -Wl,-Map=$(BUILD)/stm32-$(1)/$(STM32_IMAGE).map \
 	  $$(STM32_OBJ_$(1)) -lm -o $$@
 
 $(BUILD)/stm32-$(1)/$(STM32_IMAGE).bin: $$(STM32_ELF_$(1))
-	$(STM32_OBJCOPY) -O binary $$< $$@
+	$(call say,OBJCOPY,$$@)
+	$(Q)$(STM32_OBJCOPY) -O binary $$< $$@
 
 stm32-$(1): $(BUILD)/stm32-$(1)/$(STM32_IMAGE).bin
 endef
@@ -134,7 +144,7 @@ stm32-size: stm32 ## STM32F405: flash/RAM use per variant (text+data in flash; d
 stm32-stack: stm32 ## STM32F405: worst-case stack depth of the interrupt paths (from .su + call graph)
 	@for v in $(STM32_VARIANTS); do \
 	  echo "== stm32-$$v"; \
-	  python3 $(STM32_DIR)/stack_depth.py --elf $(BUILD)/stm32-$$v/$(STM32_IMAGE).elf \
+	  python3 $(STM32_TOOLS)/stack_depth.py --elf $(BUILD)/stm32-$$v/$(STM32_IMAGE).elf \
 	    --su-dir $(BUILD)/stm32-$$v/obj --objdump $(STM32_OBJDUMP) --variant $$v || exit 1; \
 	done
 
@@ -147,16 +157,17 @@ stm32-qemu: stm32-$(STM32_VARIANT) ## STM32F405: boot the image in QEMU (netduin
 	  -nographic -icount shift=0,sleep=off
 
 stm32-test: stm32 ## STM32F405: pytest of the register header (SVD), the images, the QEMU boot, the tick cost
-	$(PY) -m pytest -q tests/python/test_stm32_svd.py tests/python/test_stm32_build.py tests/python/test_stm32_qemu.py \
+	$(call say,PYTEST,tests/python/test_stm32_*.py)
+	$(Q)$(PY) -m pytest -q tests/python/test_stm32_svd.py tests/python/test_stm32_build.py tests/python/test_stm32_qemu.py \
 	  tests/python/test_stm32_spsc.py tests/python/test_stm32_bench.py
 
 stm32-bench: stm32-bench-elf-$(STM32_VARIANT) ## STM32F405: instructions per control tick in unicorn (STM32_VARIANT=float|fixed|fixed-m3)
-	$(PY) $(STM32_DIR)/bench_tick.py --variant $(STM32_VARIANT) $(BENCH_ARGS) \
+	$(Q)$(PY) $(STM32_TOOLS)/bench_tick.py --variant $(STM32_VARIANT) $(BENCH_ARGS) \
 	  --elf $(BUILD)/stm32-$(STM32_VARIANT)/bench/nsmc-bench.elf
 
 stm32-bench-all: $(foreach v,$(STM32_BENCH_VARIANTS),stm32-bench-elf-$(v)) ## STM32F405: the tick-cost table of all three builds (float M4F, fixed M4, fixed Cortex-M3)
 	@set -e; for v in $(STM32_BENCH_VARIANTS); do \
-	  $(PY) $(STM32_DIR)/bench_tick.py --variant $$v --elf $(BUILD)/stm32-$$v/bench/nsmc-bench.elf; echo; done
+	  $(PY) $(STM32_TOOLS)/bench_tick.py --variant $$v --elf $(BUILD)/stm32-$$v/bench/nsmc-bench.elf; echo; done
 
 stm32-clean: ## STM32F405: remove build/stm32-*
 	rm -rf $(BUILD)/stm32-*

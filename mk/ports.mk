@@ -1,8 +1,8 @@
-# firmware/ports/host.mk -- host ports of the firmware: the lockstep SIL library and the Linux
+# mk/ports.mk -- host ports of the firmware: the lockstep SIL library and the Linux
 # real-time executable, each in both variants (float, fixed = -DNSM_FIXED=1).
 #
 # A GNU make fragment included by the top-level Makefile (it uses CORE_SRC, CORE_DIR, WARN, OPT,
-# BUILD, VARIANTS, variant_flags, CC, PY and EXTRA_CFLAGS from there). Documented in docs/ports.md.
+# BUILD, VARIANTS, variant_flags, CC, PY, EXTRA_CFLAGS, Q and say from there). Documented in docs/ports.md.
 #
 # Targets:
 #   ports-host            all four builds below, same strict warnings (WARN, -Werror) as the core
@@ -12,7 +12,7 @@
 #   ports-sil-float, ports-sil-fixed, ports-linux-float, ports-linux-fixed   one build each
 #   ports-host-smoke      load both SIL libraries with ctypes and tick them; run nsm_linux
 #                         --can slcan-pty for 2 s against python-can's slcan interface
-#                         (needs the venv: make setup)
+#                         (tests/smoke/sil_smoke.py, tests/smoke/slcan_smoke.py; needs the venv: make setup)
 #   ports-host-clean      remove $(BUILD)/sil-* and $(BUILD)/linux-*
 # Variables: BUILD=build, CC=gcc, OPT="-O2 -g", EXTRA_CFLAGS= (e.g. -fsanitize=address,undefined),
 #            PORTS_SMOKE_S=2 (seconds nsm_linux runs in ports-host-smoke).
@@ -33,6 +33,7 @@ PORTS_SMOKE_S ?= 2
 .PHONY: ports-host ports-sil ports-linux ports-host-smoke ports-host-clean \
         $(foreach v,$(VARIANTS),ports-sil-$(v) ports-linux-$(v))
 
+##@ sil
 ports-host: ports-sil ports-linux ## Build the SIL library and the Linux executable, float and fixed
 ports-sil: $(foreach v,$(VARIANTS),$(BUILD)/sil-$(v)/libnsm_sil.so) ## Build build/sil-{float,fixed}/libnsm_sil.so
 ports-linux: $(foreach v,$(VARIANTS),$(BUILD)/linux-$(v)/nsm_linux) ## Build build/linux-{float,fixed}/nsm_linux
@@ -43,29 +44,37 @@ ports-linux-$(1): $(BUILD)/linux-$(1)/nsm_linux
 
 $(BUILD)/sil-$(1)/obj/%.o: %.c
 	@mkdir -p $$(@D)
-	$(CC) $$(PORTS_CFLAGS) -fPIC $(call variant_flags,$(1)) -c $$< -o $$@
+	$(call say_obj,CC,$$@)
+	$(Q)$(CC) $$(PORTS_CFLAGS) -fPIC $(call variant_flags,$(1)) -c $$< -o $$@
 $(BUILD)/sil-$(1)/libnsm_sil.so: $(patsubst %.c,$(BUILD)/sil-$(1)/obj/%.o,$(CORE_SRC) $(PORTS_SIL_SRC)) \
                                  $(PORTS_DIR)/sil/nsm_sil.map
-	$(CC) -shared -Wl,--version-script=$(PORTS_DIR)/sil/nsm_sil.map -Wl,-z,defs $(EXTRA_CFLAGS) \
+	$(call say,LD,$$@)
+	$(Q)$(CC) -shared -Wl,--version-script=$(PORTS_DIR)/sil/nsm_sil.map -Wl,-z,defs $(EXTRA_CFLAGS) \
 	  $$(filter %.o,$$^) -lm -o $$@
 
 $(BUILD)/linux-$(1)/obj/%.o: %.c
 	@mkdir -p $$(@D)
-	$(CC) $$(PORTS_CFLAGS) -pthread $(call variant_flags,$(1)) -c $$< -o $$@
+	$(call say_obj,CC,$$@)
+	$(Q)$(CC) $$(PORTS_CFLAGS) -pthread $(call variant_flags,$(1)) -c $$< -o $$@
 $(BUILD)/linux-$(1)/nsm_linux: $(patsubst %.c,$(BUILD)/linux-$(1)/obj/%.o,$(CORE_SRC) $(PORTS_LINUX_SRC))
-	$(CC) $(EXTRA_CFLAGS) -pthread $$^ -lm -o $$@
+	$(call say,LD,$$@)
+	$(Q)$(CC) $(EXTRA_CFLAGS) -pthread $$^ -lm -o $$@
 
 -include $(patsubst %.c,$(BUILD)/sil-$(1)/obj/%.d,$(CORE_SRC) $(PORTS_SIL_SRC))
 -include $(patsubst %.c,$(BUILD)/linux-$(1)/obj/%.d,$(CORE_SRC) $(PORTS_LINUX_SRC))
 endef
 $(foreach v,$(VARIANTS),$(eval $(call ports_host_rules,$(v))))
 
+##@ tests
 ports-host-smoke: ports-host ## Smoke-test both SIL libraries (ctypes) and nsm_linux over slcan-pty
-	$(PY) $(PORTS_DIR)/sil/sil_smoke.py $(foreach v,$(VARIANTS),$(BUILD)/sil-$(v)/libnsm_sil.so)
+	$(call say,SMOKE,$(foreach v,$(VARIANTS),$(BUILD)/sil-$(v)/libnsm_sil.so))
+	$(Q)$(PY) tests/smoke/sil_smoke.py $(foreach v,$(VARIANTS),$(BUILD)/sil-$(v)/libnsm_sil.so)
 	@for v in $(VARIANTS); do \
-	  $(PY) $(PORTS_DIR)/linux/slcan_smoke.py --exe $(BUILD)/linux-$$v/nsm_linux --seconds $(PORTS_SMOKE_S) \
+	  echo "  SMOKE   $(BUILD)/linux-$$v/nsm_linux --can slcan-pty"; \
+	  $(PY) tests/smoke/slcan_smoke.py --exe $(BUILD)/linux-$$v/nsm_linux --seconds $(PORTS_SMOKE_S) \
 	    --stats-json $(BUILD)/linux-$$v/smoke-stats.json || exit 1; \
 	done
 
+##@ sil
 ports-host-clean: ## Remove build/sil-* and build/linux-*
 	rm -rf $(foreach v,$(VARIANTS),$(BUILD)/sil-$(v) $(BUILD)/linux-$(v))

@@ -1,18 +1,19 @@
-# tests/quality.mk -- fuzzing, sanitizers, static analysis and coverage.
+# mk/quality.mk -- fuzzing, sanitizers, static analysis, format check and coverage.
 #
-# Included by the top-level Makefile (-include tests/quality.mk); uses its
-# BUILD, CC, WARN, CORE_DIR, CORE_SRC, CORE_HDR, VARIANTS, UNITY_DIR and
+# Included by the top-level Makefile; uses its
+# BUILD, CC, WARN, CORE_DIR, CORE_SRC, CORE_HDR, VARIANTS, UNITY_DIR, UNITY_TESTS and
 # STAMP_SETUP. Every output goes under $(BUILD)/ (fuzz/, san/, cov/,
 # coverage/, analysis/); the source tree is never written. docs/quality.md
 # describes each target and the measured results.
 #
 # Targets: fuzz, fuzz-long, fuzz-build, fuzz-replay, fuzz-repro, test-sanitize,
-# cppcheck, clang-tidy, analyse, coverage, quality (all of them, short fuzz),
-# quality-clean.
+# cppcheck, clang-tidy, lint-python, format-check, analyse, coverage, quality
+# (all of them, short fuzz), quality-clean.
 # Variables: FUZZ_SECONDS=60, FUZZ_RUNS=10000000, FUZZ_JOBS=1, FUZZ_LONG_JOBS=2,
 # FUZZ_CC=clang, FUZZ_EXTRA_CFLAGS (e.g. -DFUZZ_APP_ALLOW_KNOWN=1), CPPCHECK,
-# CLANG_TIDY, GCOVR, COVERAGE_MIN=90.
+# CLANG_TIDY, GCOVR, COVERAGE_MIN=90, CLANG_FORMAT=clang-format, FORMAT_BASE (format-check).
 
+QUALITY_MK := $(lastword $(MAKEFILE_LIST))
 FUZZ_CC ?= clang
 FUZZ_SECONDS ?= 60
 FUZZ_RUNS ?= 10000000
@@ -28,12 +29,12 @@ FUZZ_BINS := $(foreach h,$(FUZZ_HARNESSES),$(foreach v,$(VARIANTS),$(FUZZ_DIR)/b
 FUZZ_SAN := -fsanitize=fuzzer,address,undefined,float-cast-overflow -fno-sanitize-recover=all
 FUZZ_CFLAGS := $(WARN) -O1 -g -fno-omit-frame-pointer $(FUZZ_SAN) -I$(CORE_DIR) -Itests/fuzz $(FUZZ_EXTRA_CFLAGS)
 FUZZ_SRC := tests/fuzz/fuzz_hal.c $(CORE_SRC)
-FUZZ_DEPS := $(FUZZ_SRC) $(CORE_HDR) $(wildcard tests/fuzz/*.h) tests/quality.mk
+FUZZ_DEPS := $(FUZZ_SRC) $(CORE_HDR) $(wildcard tests/fuzz/*.h) $(QUALITY_MK)
 # fuzz_slcan: the SLCAN codec/adapter and the Linux port's session glue (no OS includes), nothing of the core.
 FUZZ_SLCAN_SRC := firmware/ports/common/slcan.c firmware/ports/linux/slcan_link.c
 FUZZ_SLCAN_DEPS := $(FUZZ_SLCAN_SRC) firmware/ports/common/slcan.h firmware/ports/common/frame_queue.h \
                    firmware/ports/linux/slcan_link.h firmware/ports/linux/transport.h $(CORE_HDR) \
-                   $(wildcard tests/fuzz/*.h) tests/quality.mk
+                   $(wildcard tests/fuzz/*.h) $(QUALITY_MK)
 
 SAN_BUILD := $(BUILD)/san
 SAN_FLAGS := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all -fno-omit-frame-pointer
@@ -66,7 +67,10 @@ TIDY_STM32_fixed := -mfloat-abi=soft -DNSM_FIXED=1
 # The Linux port's command-line front end prints diagnostics with unchecked fprintf (cert-err33-c).
 TIDY_LINUX_CHECKS := --checks=-cert-err33-c
 
-.PHONY: fuzz fuzz-long fuzz-build fuzz-replay fuzz-repro test-sanitize cppcheck clang-tidy lint-python analyse coverage quality quality-clean
+.PHONY: fuzz fuzz-long fuzz-build fuzz-replay fuzz-repro test-sanitize cppcheck clang-tidy lint-python format-check \
+        analyse coverage quality quality-clean
+
+##@ quality
 
 # ---------------------------------------------------------------- fuzzing (libFuzzer, clang)
 # The binaries are rebuilt when the flags change (e.g. FUZZ_EXTRA_CFLAGS=-DFUZZ_APP_ALLOW_KNOWN=1).
@@ -78,13 +82,16 @@ FORCE:
 
 $(FUZZ_DIR)/bin/%_float: tests/fuzz/%.c $(FUZZ_DEPS) $(FUZZ_FLAGS_STAMP)
 	@mkdir -p $(@D)
-	$(FUZZ_CC) $(FUZZ_CFLAGS) $< $(FUZZ_SRC) -lm -o $@
+	$(call say,CCLD,$@)
+	$(Q)$(FUZZ_CC) $(FUZZ_CFLAGS) $< $(FUZZ_SRC) -lm -o $@
 $(FUZZ_DIR)/bin/%_fixed: tests/fuzz/%.c $(FUZZ_DEPS) $(FUZZ_FLAGS_STAMP)
 	@mkdir -p $(@D)
-	$(FUZZ_CC) $(FUZZ_CFLAGS) -DNSM_FIXED=1 $< $(FUZZ_SRC) -lm -o $@
+	$(call say,CCLD,$@)
+	$(Q)$(FUZZ_CC) $(FUZZ_CFLAGS) -DNSM_FIXED=1 $< $(FUZZ_SRC) -lm -o $@
 $(FUZZ_DIR)/bin/fuzz_slcan: tests/fuzz/fuzz_slcan.c $(FUZZ_SLCAN_DEPS) $(FUZZ_FLAGS_STAMP)
 	@mkdir -p $(@D)
-	$(FUZZ_CC) $(FUZZ_CFLAGS) -Ifirmware/ports/common -Ifirmware/ports/linux $< $(FUZZ_SLCAN_SRC) -o $@
+	$(call say,CCLD,$@)
+	$(Q)$(FUZZ_CC) $(FUZZ_CFLAGS) -Ifirmware/ports/common -Ifirmware/ports/linux $< $(FUZZ_SLCAN_SRC) -o $@
 
 fuzz-build: $(FUZZ_BINS) ## Build the libFuzzer harnesses (proto, app x float, fixed; slcan) in build/fuzz/bin
 
@@ -101,13 +108,14 @@ fuzz-replay: $(FUZZ_BINS) ## Re-run every seed and every saved corpus entry once
 REPRO_BINS := $(foreach v,$(VARIANTS),$(FUZZ_DIR)/repro/repro_app_$(v))
 $(FUZZ_DIR)/repro/repro_app_%: tests/fuzz/repro/repro_app.c $(FUZZ_DEPS)
 	@mkdir -p $(@D)
-	$(CC) $(WARN) -O1 -g $(SAN_FLAGS) $(call variant_flags,$*) -I$(CORE_DIR) -Itests/fuzz $< $(FUZZ_SRC) -lm -o $@
+	$(call say,CCLD,$@)
+	$(Q)$(CC) $(WARN) -O1 -g $(SAN_FLAGS) $(call variant_flags,$*) -I$(CORE_DIR) -Itests/fuzz $< $(FUZZ_SRC) -lm -o $@
 
 fuzz-repro: $(REPRO_BINS) ## Run the reproducers of the fuzzers' firmware findings (K1..K6, docs/quality.md); fails if one is back
 	@rc=0; for b in $(REPRO_BINS); do $(SAN_ENV) $$b || rc=1; done; exit $$rc
 
 # ---------------------------------------------------------------- sanitizers (gcc, Unity tests)
-# The Unity rules of the top-level Makefile in a separate BUILD; EXTRA_CFLAGS reaches
+# The Unity rules of mk/host.mk in a separate BUILD; EXTRA_CFLAGS reaches
 # the compile and the link of every test, and UNITY_CFLAGS takes its -fsanitize flags.
 test-sanitize: $(STAMP_SETUP) $(UNITY_DIR)/src/unity.c ## Unity tests (float, fixed) under ASan+UBSan in build/san; fail on any report
 	@rc=0; $(SAN_ENV) $(MAKE) --no-print-directory BUILD=$(SAN_BUILD) UNITY_DIR=$(UNITY_DIR) \
@@ -154,9 +162,33 @@ clang-tidy: ## clang-tidy (.clang-tidy checks, warnings are errors) of firmware/
 lint-python: $(STAMP_SETUP) ## ruff over the Python tree (rules in pyproject.toml)
 	@$(PY) -m ruff check --no-fix . && echo "ruff: no finding" || { echo "ruff: findings above"; exit 1; }
 
-analyse: ## cppcheck, clang-tidy and ruff
-	@rc=0; $(MAKE) --no-print-directory cppcheck || rc=1; $(MAKE) --no-print-directory clang-tidy || rc=1; \
-	$(MAKE) --no-print-directory lint-python || rc=1; exit $$rc
+# format-check: clang-format (.clang-format) on the C lines changed since FORMAT_BASE, through
+# git clang-format; fails with the diff it would apply. The tree as a whole does not follow
+# .clang-format (hand-aligned tables): only changed lines are held to it. FORMAT_BASE defaults
+# to where HEAD left origin/main (git merge-base), or to HEAD (the uncommitted changes) when
+# there is no origin/main or HEAD is on it, as on a fresh clone. The working tree's changes
+# are always included. E.g. `make format-check FORMAT_BASE=HEAD~3`. Fix: git clang-format <base>.
+CLANG_FORMAT ?= clang-format
+FORMAT_BASE ?=
+FORMAT_PATHS := firmware tests
+format-check: ## clang-format (.clang-format) on the C lines changed since FORMAT_BASE (default: merge-base with origin/main, else HEAD); fails with the diff
+	@if ! git rev-parse --is-inside-work-tree >/dev/null 2>&1; then echo "format-check: not a git checkout: skipped"; exit 0; fi; \
+	command -v $(CLANG_FORMAT) >/dev/null || { echo "format-check: $(CLANG_FORMAT) not found (apt-get install clang-format; make setup)"; exit 1; }; \
+	base='$(FORMAT_BASE)'; \
+	if [ -z "$$base" ]; then \
+	  base=HEAD; \
+	  if up=$$(git rev-parse -q --verify origin/main) && mb=$$(git merge-base HEAD "$$up" 2>/dev/null); then \
+	    [ "$$mb" = "$$(git rev-parse HEAD)" ] || base=$$mb; fi; \
+	fi; \
+	desc=$$(git rev-parse --short "$$base^{commit}" 2>/dev/null) || { echo "format-check: FORMAT_BASE=$$base is no commit"; exit 1; }; \
+	files=$$(git diff --name-only "$$base" -- $(FORMAT_PATHS) | grep -E '\.(c|h)$$' | wc -l); \
+	out=$$(GIT_PAGER=cat git -c color.ui=never clang-format --binary "$$(command -v $(CLANG_FORMAT))" --diff "$$base" -- $(FORMAT_PATHS) 2>&1); rc=$$?; \
+	if [ $$rc -eq 0 ]; then echo "format-check: ok (C lines changed since $$base = $$desc in $$files files of $(FORMAT_PATHS) follow .clang-format)"; \
+	else echo "$$out"; echo "format-check: the changed lines above do not follow .clang-format (apply: git clang-format $$desc)"; exit 1; fi
+
+analyse: ## cppcheck, clang-tidy, ruff and format-check
+	@rc=0; $(MAKE) cppcheck || rc=1; $(MAKE) clang-tidy || rc=1; \
+	$(MAKE) lint-python || rc=1; $(MAKE) format-check || rc=1; exit $$rc
 
 # ---------------------------------------------------------------- coverage (gcc --coverage, gcovr)
 # One report per variant: gcovr 5.2 (Debian 12) cannot merge the two builds (functions

@@ -3,11 +3,11 @@
 
 Runs with the project's venv (unicorn, pyelftools, python-can, numpy)::
 
-    build/venv/bin/python firmware/ports/stm32f405/bench_tick.py --variant float
-    make -f firmware/ports/stm32f405/port.mk stm32-bench STM32_VARIANT=fixed
+    build/venv/bin/python tools/stm32/bench_tick.py --variant float
+    make stm32-bench STM32_VARIANT=fixed
 
-The benchmark image (``bench/bench_main.c`` linked with the same
-``firmware/core`` objects as the board image, by ``port.mk``) puts the core
+The benchmark image (``firmware/ports/stm32f405/bench/bench_main.c`` linked with the same
+``firmware/core`` objects as the board image, by ``mk/stm32.mk``) puts the core
 behind a HAL of plain arrays. This script loads that ELF into unicorn
 (``UC_MODE_THUMB | UC_MODE_MCLASS``, Cortex-M4, or Cortex-M3 for the
 ``fixed-m3`` build), runs its ``Reset_Handler``
@@ -48,7 +48,7 @@ import uuid
 from collections import defaultdict
 from pathlib import Path
 
-REPO = Path(__file__).resolve().parents[3]
+REPO = Path(__file__).resolve().parents[2]
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))
 
@@ -251,7 +251,7 @@ def build_bench(variant: str, build: Path) -> Path:
             "make",
             "--no-print-directory",
             "-f",
-            str(REPO / "firmware/ports/stm32f405/port.mk"),
+            str(REPO / "mk/stm32.mk"),
             f"stm32-bench-elf-{variant}",
             f"BUILD={build}",
         ],

@@ -1,6 +1,6 @@
 """Smoke check of libnsm_sil.so through ctypes (not the SIL harness: that lives in host/).
 
-Usage: build/venv/bin/python firmware/ports/sil/sil_smoke.py build/sil-float/libnsm_sil.so [...]
+Usage: build/venv/bin/python tests/smoke/sil_smoke.py build/sil-float/libnsm_sil.so [...]
 
 For each library: set parameters, init, tick 100 times with the simulated clock,
 read the status (expects WAIT_DRIVES: no drive is talking) and check that no
