@@ -62,7 +62,7 @@ STM32_VARIANTS := float fixed
 STM32_BENCH_VARIANTS := $(STM32_VARIANTS) fixed-m3
 STM32_IMAGE := nsmc-stm32f405
 
-STM32_PORT_SRC := $(STM32_DIR)/startup.c $(STM32_DIR)/main.c $(STM32_DIR)/clock.c \
+STM32_PORT_SRC := $(STM32_DIR)/startup.c $(STM32_DIR)/main.c $(STM32_DIR)/clock.c $(STM32_DIR)/gpio.c \
                   $(STM32_DIR)/can.c $(STM32_DIR)/log.c $(STM32_DIR)/hal.c
 STM32_CORE_SRC := $(wildcard $(STM32_CORE_DIR)/*.c)
 STM32_SRC := $(STM32_PORT_SRC) $(STM32_CORE_SRC)

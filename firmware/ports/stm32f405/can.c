@@ -12,10 +12,13 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#include "board.h"
 #include "board_config.h"
+#include "can.h"
+#include "clock.h"
+#include "gpio.h"
 #include "nsm_err.h"
 #include "nsm_hal.h"
+#include "nsm_proto.h"
 #include "spsc.h"
 #include "stm32f405_regs.h"
 
@@ -36,12 +39,12 @@
 #endif
 #define CAN_AF 9u
 
-/* Set_Input_Torque's command id (DBC: Axis1_Set_Input_Torque = 0x2E = 1 << 5 | 0x0E). */
-#define CAN_CMD_SET_INPUT_TORQUE 0x0Eu
-#define CAN_NODE_SHIFT 5u
-#define CAN_CMD_MASK 0x1Fu
-/* Accept node << 5 | any cmd: the top 6 id bits must match. */
-#define CAN_NODE_ID_MASK 0x7E0u
+/* CAN Simple ids from the protocol header (nsm_proto.h, from the DBC): id = node << 5 | cmd. */
+#define CAN_NODE_SHIFT NSM_PROTO_CMD_BITS
+#define CAN_CMD_MASK NSM_PROTO_CMD_MASK
+#define CAN_CMD_SET_INPUT_TORQUE ((uint32_t)NSM_CMD_SET_INPUT_TORQUE)
+/* Accept node << 5 | any cmd: the top 6 of the 11 id bits must match. */
+#define CAN_NODE_ID_MASK (0x7FFu & ~CAN_CMD_MASK)
 
 _Static_assert((NSM_STM32_CAN_RX_RING & (NSM_STM32_CAN_RX_RING - 1u)) == 0u, "RX ring: power of two");
 _Static_assert(NSM_STM32_CAN_BRP >= 1u && NSM_STM32_CAN_BRP <= 1024u, "BRP 1..1024");

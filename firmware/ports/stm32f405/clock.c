@@ -5,8 +5,8 @@
  */
 #include <stdint.h>
 
-#include "board.h"
 #include "board_config.h"
+#include "clock.h"
 #include "nsm_hal.h"
 #include "stm32f405_regs.h"
 

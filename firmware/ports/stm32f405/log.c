@@ -9,8 +9,9 @@
  */
 #include <stdint.h>
 
-#include "board.h"
 #include "board_config.h"
+#include "gpio.h"
+#include "log.h"
 #include "spsc.h"
 #include "stm32f405_regs.h"
 

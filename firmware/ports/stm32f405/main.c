@@ -8,13 +8,13 @@
 
 #include "board.h"
 #include "board_config.h"
+#include "can.h"
+#include "clock.h"
+#include "log.h"
 #include "nsm_app.h"
 #include "nsm_hal.h"
 #include "nsm_scalar.h"
 #include "stm32f405_regs.h"
-
-uint32_t board_stack_high_water(void);
-uint32_t board_stack_size(void);
 
 #ifndef NSM_STM32_BUILD_ID
 #define NSM_STM32_BUILD_ID "dev"

@@ -5,6 +5,7 @@
 #include <stdint.h>
 
 #include "board.h"
+#include "log.h"
 #include "stm32f405_regs.h"
 
 int main(void);
