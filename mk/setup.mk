@@ -9,7 +9,7 @@ setup: $(STAMP_SETUP) ## Install apt packages, the pinned Python venv and Unity 
 
 $(STAMP_SETUP): requirements.txt scripts/setup.sh
 	@bash scripts/setup.sh "$(VENV)" "$(UNITY_DIR)" $(APT_PACKAGES)
-	@touch $@
+	@mkdir -p $(@D) && touch $@
 
 venv: $(STAMP_SETUP) ## Alias: the Python venv in build/venv
 
