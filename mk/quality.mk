@@ -168,6 +168,7 @@ lint-python: $(STAMP_SETUP) ## ruff over the Python tree (rules in pyproject.tom
 # to where HEAD left origin/main (git merge-base), or to HEAD (the uncommitted changes) when
 # there is no origin/main or HEAD is on it, as on a fresh clone. The working tree's changes
 # are always included. E.g. `make format-check FORMAT_BASE=HEAD~3`. Fix: git clang-format <base>.
+# git clang-format 14 (Debian 12) exits 0 whether or not it prints a diff: the diff decides.
 CLANG_FORMAT ?= clang-format
 FORMAT_BASE ?=
 FORMAT_PATHS := firmware tests
@@ -183,8 +184,10 @@ format-check: ## clang-format (.clang-format) on the C lines changed since FORMA
 	desc=$$(git rev-parse --short "$$base^{commit}" 2>/dev/null) || { echo "format-check: FORMAT_BASE=$$base is no commit"; exit 1; }; \
 	files=$$(git diff --name-only "$$base" -- $(FORMAT_PATHS) | grep -E '\.(c|h)$$' | wc -l); \
 	out=$$(GIT_PAGER=cat git -c color.ui=never clang-format --binary "$$(command -v $(CLANG_FORMAT))" --diff "$$base" -- $(FORMAT_PATHS) 2>&1); rc=$$?; \
-	if [ $$rc -eq 0 ]; then echo "format-check: ok (C lines changed since $$base = $$desc in $$files files of $(FORMAT_PATHS) follow .clang-format)"; \
-	else echo "$$out"; echo "format-check: the changed lines above do not follow .clang-format (apply: git clang-format $$desc)"; exit 1; fi
+	if [ $$rc -ne 0 ]; then echo "$$out"; echo "format-check: git clang-format failed (exit $$rc)"; exit 1; fi; \
+	if grep -q '^diff --git' <<< "$$out"; then \
+	  echo "$$out"; echo "format-check: the changed lines above do not follow .clang-format (apply: git clang-format $$desc)"; exit 1; fi; \
+	echo "format-check: ok (C lines changed since $$desc in $$files files of $(FORMAT_PATHS) follow .clang-format)"
 
 analyse: ## cppcheck, clang-tidy, ruff and format-check
 	@rc=0; $(MAKE) cppcheck || rc=1; $(MAKE) clang-tidy || rc=1; \
