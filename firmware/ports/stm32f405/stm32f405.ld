@@ -17,7 +17,7 @@ MEMORY
 }
 
 /* Main stack (MSP) size; every interrupt nests on it. The `stack` target of
- * port.mk checks the computed worst case against it. */
+ * mk/stm32.mk (stm32-stack, tools/stm32/stack_depth.py) checks the computed worst case against it. */
 __stack_size = DEFINED(__stack_size) ? __stack_size : 8K;
 
 SECTIONS
