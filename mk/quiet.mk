@@ -1,7 +1,8 @@
 # mk/quiet.mk -- quiet build output, the Linux/Kbuild convention.
 #
 # By default a rule prints one short line per output ("  CC      build/.../nsm_kin.o") and hides
-# the command; `make V=1 ...` prints every command in full instead (and no short lines).
+# the command; `make V=1 ...` prints every command in full instead (and no short lines); `make -s`
+# prints neither.
 # BRIEF=1 also drops the per-object lines and keeps the link lines (`make sil` builds its
 # libraries that way, so that a newcomer sees the set-up and the results, not 50 objects).
 #
@@ -17,6 +18,11 @@ V ?= 0
 BRIEF ?=
 ifeq ($(V),1)
 Q :=
+say = @:
+say_obj = @:
+else ifneq ($(findstring s,$(firstword -$(MAKEFLAGS))),)
+# make -s: silent, no short lines either (as in Kbuild)
+Q := @
 say = @:
 say_obj = @:
 else
