@@ -29,13 +29,8 @@
 
 from __future__ import annotations
 
-import argparse
-import importlib
-import inspect
-import math
 import sys
 import time
-import tomllib
 from pathlib import Path
 from typing import Any
 
@@ -45,11 +40,32 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 if str(REPO_ROOT) not in sys.path:  # the scripts run as `python hil/xxx.py` too
     sys.path.insert(0, str(REPO_ROOT))
 
-from host.bus import Hook, TapBus  # noqa: F401  (the scripts use C.TapBus)
-from host.monitor import BusOpenError, open_bus
-from host.realtime import realtime_process  # noqa: F401  (the scripts use C.realtime_process)
-from host.trace import TRACE_CHANNEL
+from host.bus import Hook, TapBus
+from host.bus_config import (
+    BUS_KEYS,
+    CONFIG_SECTIONS,
+    LIMIT_KEYS,
+    STRICT_BUS_INTERFACES,
+    BusOpenError,
+    ConfigError,
+    add_bus_arguments,
+    bus_options,
+    bus_settings,
+    load_config,
+    open_bus,
+    open_from_args,
+)
+from host.procs import realtime_process
+from host.trace_io import TRACE_CHANNEL
+from host.vocab import LAW_NAMES
 from sim import protocol as P
+
+#: What the scripts use as ``C.NAME`` from the host modules (re-exported).
+__all__ = [
+    "BUS_KEYS", "CONFIG_SECTIONS", "LIMIT_KEYS", "STRICT_BUS_INTERFACES", "BusOpenError", "ConfigError",
+    "Hook", "TapBus", "add_bus_arguments", "bus_options", "bus_settings", "load_config", "open_bus",
+    "open_from_args", "realtime_process",
+]
 
 #: Exit statuses shared by the scripts.
 EXIT_OK = 0
@@ -60,8 +76,8 @@ EXIT_ESTOP_FAILED = 4  #: bench_bringup: an Estop could not be sent: the drives 
 EXIT_INTERRUPTED = 130  #: Ctrl-C / SIGTERM (the drives were stopped first)
 
 
-class HilError(RuntimeError):
-    """A user-facing error: printed without a traceback, exit status 2."""
+#: A user-facing error: printed without a traceback, exit status 2 (the settings file's too).
+HilError = ConfigError
 
 
 def log(msg: str) -> None:
@@ -70,166 +86,6 @@ def log(msg: str) -> None:
 
 
 # --------------------------------------------------------------------------- configuration
-
-
-def add_bus_arguments(ap: argparse.ArgumentParser) -> None:
-    ap.add_argument("--interface", "-i", help="python-can interface (slcan, socketcan, pcan, gs_usb, kvaser, ...; "
-                    "default slcan)")
-    ap.add_argument("--channel", "-c", help="channel: /dev/ttyACM0, /dev/pts/N, socket://127.0.0.1:PORT (slcan), "
-                    "can0 (socketcan), PCAN_USBBUS1 (pcan), ...")
-    ap.add_argument("--bitrate", type=int, help="CAN bit rate, bit/s (default 1000000; the arm's bus runs at 1 Mbit/s)")
-    ap.add_argument("--config", metavar="TOML", help="settings file ([bus], [limits]; see hil/README.md)")
-
-
-#: Sections of the settings file.
-CONFIG_SECTIONS = ("bus", "limits")
-#: [bus] keys of this project (any other key goes to can.Bus, see :func:`bus_options`).
-BUS_KEYS = {"interface": "python-can interface name", "channel": "adapter channel",
-            "bitrate": "CAN bit rate, bit/s"}
-#: [limits] keys (bench_bringup.py).
-LIMIT_KEYS = {
-    "torque_Nm": "host-side torque command limit, N m: a number or [joint 1, joint 2]",
-    "r_min_m": "workspace: smallest |X|, m",
-    "r_max_m": "workspace: largest |X|, m",
-    "max_speed_m_s": "largest end-effector speed, m/s",
-    "approach_max_speed_m_s": "largest end-effector speed while the board is in APPROACH / HOLD, m/s",
-}
-#: Interfaces whose constructor names every option it takes (the rest of their **kwargs go to
-#: can.BusABC): an unknown [bus] key is an error for them. Other interfaces take documented options
-#: through **kwargs (pcan: fd, f_clock, ...; kvaser: accept_virtual, ...): passed on unchecked.
-STRICT_BUS_INTERFACES = ("slcan", "socketcan", "virtual")
-
-
-def _is_number(v: Any) -> bool:
-    return isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(float(v))
-
-
-def _unknown(where: str, key: str, known: Any) -> HilError:
-    return HilError(f"{where}: unknown key {key!r} (known: {', '.join(known)})")
-
-
-def load_config(path: str | None, sections: tuple[str, ...] = CONFIG_SECTIONS) -> dict[str, Any]:
-    """The TOML settings file (empty without one), checked; :class:`HilError` if unreadable or invalid.
-
-    Checks every section (``sections``), every key of [limits] (:data:`LIMIT_KEYS`: numbers, torque_Nm
-    one or two) and the types of [bus]'s own keys (interface / channel strings, bitrate a positive
-    integer); the other [bus] keys must be plain values (checked against the interface by
-    :func:`bus_settings`).
-    """
-    if not path:
-        return {}
-    p = Path(path)
-    try:
-        with p.open("rb") as f:
-            cfg = tomllib.load(f)
-    except FileNotFoundError as e:
-        raise HilError(f"--config {p}: no such file") from e
-    except (OSError, tomllib.TOMLDecodeError) as e:
-        raise HilError(f"--config {p}: {e}") from e
-    where = f"--config {p}"
-    for sec, body in cfg.items():
-        if not isinstance(body, dict):
-            raise HilError(f"{where}: {sec} = {body!r} is a key outside any section; "
-                           f"keys go into a section ({', '.join(f'[{s}]' for s in sections)})")
-        if sec not in sections:
-            raise HilError(f"{where}: unknown section [{sec}] (known: {', '.join(sections)})")
-    for key, v in cfg.get("bus", {}).items():
-        w = f"{where}: [bus] {key} = {v!r}"
-        if key == "interface" and not (isinstance(v, str) and v):
-            raise HilError(f"{w}: expected a python-can interface name (a string, e.g. \"slcan\")")
-        if key == "channel" and not ((isinstance(v, str) and v) or (isinstance(v, int) and not isinstance(v, bool))):
-            raise HilError(f"{w}: expected a channel (a string, e.g. \"/dev/ttyACM0\", or an integer)")
-        if key == "bitrate" and not (isinstance(v, int) and not isinstance(v, bool) and v > 0):
-            raise HilError(f"{w}: expected a positive integer, bit/s (e.g. 1000000)")
-        if key not in BUS_KEYS and not isinstance(v, str | int | float | bool):
-            raise HilError(f"{w}: expected a plain value (string, number or boolean) for can.Bus")
-    for key, v in cfg.get("limits", {}).items():
-        w = f"{where}: [limits] {key} = {v!r}"
-        if key not in LIMIT_KEYS:
-            raise _unknown(f"{where}: [limits]", key, LIMIT_KEYS)
-        if key == "torque_Nm":
-            vals = v if isinstance(v, list) else [v]
-            if not (1 <= len(vals) <= 2 and all(_is_number(x) and x > 0 for x in vals)):
-                raise HilError(f"{w}: expected a positive number or two ([joint 1, joint 2]), N m")
-        elif not (_is_number(v) and v >= 0):
-            raise HilError(f"{w}: expected a non-negative number ({LIMIT_KEYS[key]})")
-    return cfg
-
-
-def bus_options(interface: str) -> dict[str, Any] | None:
-    """The options (name -> annotation) the interface's bus class names, or ``None`` if it is not one of
-    :data:`STRICT_BUS_INTERFACES` or cannot be imported (then nothing is checked)."""
-    if interface not in STRICT_BUS_INTERFACES:
-        return None
-    from can.interfaces import BACKENDS
-
-    try:
-        mod, cls = BACKENDS[interface]
-        bus_cls = getattr(importlib.import_module(mod), cls)
-        params = dict(inspect.signature(bus_cls.__init__).parameters)
-        params.update({k: v for k, v in inspect.signature(can.BusABC.__init__).parameters.items() if k not in params})
-    except (KeyError, ImportError, AttributeError, ValueError, TypeError):
-        return None
-    return {k: v.annotation for k, v in params.items()
-            if k not in ("self", "channel", "bitrate", "kwargs") and v.kind is not inspect.Parameter.VAR_KEYWORD}
-
-
-def _matches(annotation: Any, v: Any) -> bool:
-    """Whether TOML value ``v`` fits a simple annotation (int, float, bool, str, Optional[...]); others pass."""
-    args = getattr(annotation, "__args__", None)
-    if args is not None:  # Optional[int], Union[...]
-        return any(_matches(a, v) for a in args if a is not type(None))
-    if annotation is bool:
-        return isinstance(v, bool)
-    if annotation is int:
-        return isinstance(v, int) and not isinstance(v, bool)
-    if annotation is float:
-        return _is_number(v)
-    if annotation is str:
-        return isinstance(v, str)
-    return True
-
-
-def bus_settings(args: argparse.Namespace, cfg: dict[str, Any]) -> tuple[str, str | None, int, dict[str, Any]]:
-    """``(interface, channel, bitrate, extra can.Bus kwargs)`` from the command line over the config.
-
-    The extra [bus] keys are checked against the interface's own options (:func:`bus_options`).
-    """
-    b = dict(cfg.get("bus", {}))
-    interface = args.interface or b.pop("interface", None) or "slcan"
-    b.pop("interface", None)
-    channel = args.channel or b.pop("channel", None)
-    b.pop("channel", None)
-    bitrate = int(args.bitrate or b.pop("bitrate", 1_000_000))
-    b.pop("bitrate", None)
-    if bitrate <= 0:
-        raise HilError(f"--bitrate {bitrate}: must be positive (bit/s, e.g. 1000000)")
-    opts = bus_options(interface)
-    if opts is not None:
-        for k, v in b.items():
-            if k not in opts:
-                raise _unknown(f"--config: [bus] (interface {interface})",
-                               k, [*BUS_KEYS, *sorted(opts)])
-            if not _matches(opts[k], v):
-                raise HilError(f"--config: [bus] {k} = {v!r}: wrong type for interface {interface!r} "
-                               f"(expected {getattr(opts[k], '__name__', opts[k])})")
-    if channel is None and interface != "virtual":
-        raise HilError("no CAN channel: give --channel (e.g. --interface slcan --channel /dev/ttyACM0) "
-                       "or [bus] channel in --config")
-    return interface, channel, bitrate, b
-
-
-def open_from_args(args: argparse.Namespace, cfg: dict[str, Any]) -> tuple[can.BusABC, str]:
-    """Open the bus; returns it and a one-line description. :class:`HilError` with a clear message on failure."""
-    interface, channel, bitrate, extra = bus_settings(args, cfg)
-    if interface == "slcan":
-        # non-blocking serial reads: python-can's default 1 ms read timeout would stall every 1 ms poll
-        extra.setdefault("timeout", 0)
-    try:
-        bus = open_bus(interface, channel, bitrate, **extra)
-    except BusOpenError as e:
-        raise HilError(str(e)) from e
-    return bus, f"{interface} {channel} at {bitrate} bit/s"
 
 
 # --------------------------------------------------------------------------- bus tap and frame log
@@ -291,11 +147,9 @@ def board_config(params: list[tuple[str, float]]) -> str:
 def scenario_law(scn: Any) -> str | None:
     """The scenario's control law as Board_Status.Ctrl_Law names it (NSMC, ADAPTIVE, PD, JT_PD), or
     ``None`` if the scenario leaves it to the firmware's default."""
-    from host import trace as T
-
     law = scn.firmware.get("law")
     if law is None:
         return None
     if isinstance(law, str):
         return law.upper()
-    return T.LAW_NAMES.get(int(law), str(law))
+    return LAW_NAMES.get(int(law), str(law))

@@ -55,10 +55,15 @@ import can
 import numpy as np
 
 from hil import common as C
-from host import lockstep as L
+from host import decode as D
 from host import metrics as M
 from host import scenario as S
-from host import trace as T
+from host import trace_io as IO
+from host import vocab as V
+from host.analyze import json_ready, trace_metrics
+from host.checks import check_thresholds
+from host.plant_config import arm_params, drive_configs, elbow_sign, start_pose
+from host.plot_trace import plot_trace
 from sim import protocol as P
 from sim.plant import Plant, RealtimeStats, run_realtime
 
@@ -98,7 +103,7 @@ def listen(tap: C.TapBus, seconds: float) -> dict[str, Any]:
     """Frames seen in ``seconds``: which nodes speak, the board's state."""
     seen: dict[str, Any] = {"frames": 0, "drive_nodes": set(), "board_state": None, "board_fault": None,
                             "board_law": None}
-    dec = T.FrameDecoder()
+    dec = D.FrameDecoder()
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         m = tap.recv(0.0)
@@ -113,9 +118,9 @@ def listen(tap: C.TapBus, seconds: float) -> dict[str, Any]:
         if kind in ("hb", "enc"):
             seen["drive_nodes"].add(axis)
         elif kind == "status":
-            seen["board_state"] = T.state_name(s["Ctrl_State"])
-            seen["board_fault"] = T.fault_name(s["Fault_Code"])
-            seen["board_law"] = T.LAW_NAMES.get(int(s["Ctrl_Law"]), str(int(s["Ctrl_Law"])))
+            seen["board_state"] = V.state_name(s["Ctrl_State"])
+            seen["board_fault"] = V.fault_name(s["Fault_Code"])
+            seen["board_law"] = V.LAW_NAMES.get(int(s["Ctrl_Law"]), str(int(s["Ctrl_Law"])))
     return seen
 
 
@@ -163,15 +168,15 @@ class Recorder:
         c = can.Message(timestamp=msg.timestamp or time.time(), arbitration_id=msg.arbitration_id,
                         is_extended_id=msg.is_extended_id, is_remote_frame=msg.is_remote_frame,
                         is_error_frame=msg.is_error_frame, dlc=msg.dlc, data=bytes(msg.data), is_rx=sent,
-                        channel=T.TRACE_CHANNEL)
+                        channel=IO.TRACE_CHANNEL)
         self.frames.append(c)
         if not sent and msg.arbitration_id == P.BOARD_STATUS_ID and msg.dlc == 8:
             st = msg.data[0]
             if st != self._last_state:
                 self._last_state = st
-                name = T.state_name(st)
+                name = V.state_name(st)
                 self.state_changes.append((c.timestamp, name))
-                C.log(f"board {name} (fault {T.fault_name(msg.data[1])})")
+                C.log(f"board {name} (fault {V.fault_name(msg.data[1])})")
 
     def on_tick(self, p: Plant) -> None:
         # tick k: q at its start, torque applied over [t_k, t_k + dt); stamp in the frames' time base
@@ -194,23 +199,21 @@ def write_outputs(scn: S.Scenario, rec: Recorder, out_dir: Path, bus_desc: str, 
     files: list[Path] = []
     frames = sorted(rec.frames, key=lambda m: m.timestamp)  # stable: bus order within a timestamp
     trace_path = out_dir / "trace.log"
-    w = T.TraceWriter(trace_path)
+    w = IO.TraceWriter(trace_path)
     for msg in frames:
         w.add(msg)
     w.close()
     files.append(trace_path)
-    params = L.arm_params(scn)
+    params = arm_params(scn)
     window = float(scn.values["run"]["window_s"])
     m: dict[str, Any]
-    td: T.TraceData | None = None
+    td: D.TraceData | None = None
     try:
-        td = T.read_trace(trace_path)
-    except T.TraceError as e:
+        td = D.read_trace(trace_path)
+    except IO.TraceError as e:
         C.log(f"the trace is unusable: {e}")
     if td is not None and rec.rows:
-        from host.analyze import trace_metrics
-
-        phase = T.tracking_phase(td)
+        phase = D.tracking_phase(td)
         arr = np.array(rec.rows, dtype=float)
         t = arr[:, 0] - td.t0_s
         q, tau = arr[:, 1:3], arr[:, 3:5]
@@ -219,29 +222,28 @@ def write_outputs(scn: S.Scenario, rec: Recorder, out_dir: Path, bus_desc: str, 
         if phase is not None and mask.any():
             xd[mask] = M.PAPER_CIRCLE.eval(t[mask] - phase.start_s)[0]
         overruns = int(td.status_overruns.max()) if td.status_overruns.size else 0
-        m = M.tracking_metrics(t, q, tau, xd, mask, params=params, window_s=window, elbow=L.elbow_sign(scn),
+        m = M.tracking_metrics(t, q, tau, xd, mask, params=params, window_s=window, elbow=elbow_sign(scn),
                                overruns=overruns, frame_dlcs=td.all_dlc,
                                bus_duration_s=td.duration_s + td.encoder_period_s())
-        tm, _ = trace_metrics(td, params, window, L.elbow_sign(scn))
+        tm, _ = trace_metrics(td, params, window, elbow_sign(scn))
         m["fw_rms_window_mm"] = tm.get("fw_rms_window_mm")
-        m["final_state"], m["final_fault"] = td.final_state()
-        m["reached_tracking"] = bool(mask.any())
+        m.update(M.run_outcome(*td.final_state(), mask))
         m["tracking_phase"] = phase.as_dict() if phase is not None else None
         m["encoder_view"] = {k: tm.get(k) for k in ("rms_window_mm", "max_window_mm", "rms_track_mm")}
         m["gaps"] = [g.as_dict() for g in td.gaps]
         if td.status_law.size:
-            law = T.LAW_NAMES.get(int(td.status_law[-1]), str(int(td.status_law[-1])))
+            law = V.LAW_NAMES.get(int(td.status_law[-1]), str(int(td.status_law[-1])))
             m["board_law"] = law
     else:
         m = {"reached_tracking": False, "final_state": "-", "final_fault": "-"}
     m["interrupted"] = interrupted
-    checks = L.check_thresholds(scn, m)
+    checks = check_thresholds(scn, m)
     doc = {
         "mode": "hil-plant-in-loop",
         "scenario": scn.as_dict(),
         "bus": bus_desc,
         "board_params_expected": dict(scn.firmware_params()),
-        "start_q_rad": list(L.start_pose(scn, params)),
+        "start_q_rad": list(start_pose(scn, params)),
         "duration_s": duration_s,
         "before_start": {k: (sorted(v) if isinstance(v, set) else v) for k, v in seen.items()},
         "board_states": [[round(t, 4), s] for t, s in rec.state_changes],
@@ -256,17 +258,13 @@ def write_outputs(scn: S.Scenario, rec: Recorder, out_dir: Path, bus_desc: str, 
         "checks": checks,
         "passed": all(c["ok"] for c in checks) and not interrupted,
     }
-    from host.analyze import _clean
-
     mpath = out_dir / "metrics.json"
-    mpath.write_text(json.dumps(_clean(doc), indent=2) + "\n")
+    mpath.write_text(json.dumps(json_ready(doc), indent=2) + "\n")
     files.append(mpath)
     if plots and td is not None:
         try:
-            from host.plot_trace import plot_trace
-
             files.extend(plot_trace(td, out_dir, labels=(f"{scn.name} (HIL)", "")))
-        except T.TraceError as e:
+        except IO.TraceError as e:
             C.log(f"no plots: {e}")
     return doc, checks, files
 
@@ -321,8 +319,8 @@ def main(argv: list[str] | None = None) -> int:
             if w:
                 C.log(w)
         rec.frames.clear()
-        params = L.arm_params(scn)
-        plant = Plant(tap, params, q0_rad=L.start_pose(scn, params), drive_configs=L.drive_configs(scn))  # type: ignore[arg-type]
+        params = arm_params(scn)
+        plant = Plant(tap, params, q0_rad=start_pose(scn, params), drive_configs=drive_configs(scn))  # type: ignore[arg-type]
         plant_box.append(plant)
         rec.start(plant)
         C.log(f"running the plant in real time for {duration:g} s (Ctrl-C stops)")

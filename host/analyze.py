@@ -36,8 +36,12 @@ from typing import Any
 
 import numpy as np
 
+from host import decode as D
 from host import metrics as M
-from host import trace as T
+from host import scenario as S
+from host import trace_io as IO
+from host.checks import check_thresholds
+from host.plant_config import arm_params, elbow_sign
 from sim import protocol as P
 from sim.model import ArmParams
 
@@ -47,12 +51,12 @@ BUDGET: float = 0.60
 REQUIRED = ("Axis1_Get_Encoder_Estimates", "Axis2_Get_Encoder_Estimates", "Board_Status")
 
 
-def _clean(o: Any) -> Any:
+def json_ready(o: Any) -> Any:
     """JSON-ready: NaN / inf -> None, numpy scalars -> Python."""
     if isinstance(o, dict):
-        return {str(k): _clean(v) for k, v in o.items()}
+        return {str(k): json_ready(v) for k, v in o.items()}
     if isinstance(o, list | tuple):
-        return [_clean(v) for v in o]
+        return [json_ready(v) for v in o]
     if isinstance(o, np.integer):
         return int(o)
     if isinstance(o, float | np.floating):
@@ -64,10 +68,8 @@ def _clean(o: Any) -> Any:
 # --------------------------------------------------------------------------- scenario / parameters
 
 
-def default_scenario() -> Any:
+def default_scenario() -> S.Scenario:
     """The scenario defaults (host.scenario's SCHEMA): horizontal plane, no payload, window 1 s."""
-    from host import scenario as S
-
     return S.validate({"description": "scenario defaults (no scenario given)"}, name="defaults")
 
 
@@ -77,8 +79,6 @@ def scenario_for_trace(trace_path: Path, name: str | None = None) -> tuple[Any, 
     ``name`` (a scenario name or .toml) wins; else ``metrics.json`` beside the
     trace (its ``scenario.source`` / ``name`` and ``overrides``); else the defaults.
     """
-    from host import scenario as S
-
     if name:
         return S.load(name), f"--scenario {name}"
     mj = trace_path.parent / "metrics.json"
@@ -160,48 +160,42 @@ def peak_ms_bits(t_s: np.ndarray, dlcs: np.ndarray, window_s: float = 1e-3) -> t
 
 
 def trace_metrics(
-    td: T.TraceData,
+    td: D.TraceData,
     params: ArmParams,
     window_s: float = M.WINDOW_S,
     elbow: int | None = None,
     path: M.CirclePath = M.PAPER_CIRCLE,
-) -> tuple[dict[str, Any], T.TrackingPhase | None]:
+) -> tuple[dict[str, Any], D.TrackingPhase | None]:
     """:func:`host.metrics.tracking_metrics` of a trace, plus the SIL's extra keys
     (``fw_rms_window_mm``, ``final_state``, ``final_fault``, ``reached_tracking``)."""
-    phase = T.tracking_phase(td, path)
-    t, q, tau, xd, mask = T.metric_arrays(td, phase, path)
+    phase = D.tracking_phase(td, path)
+    t, q, tau, xd, mask = D.metric_arrays(td, phase, path)
     dur = td.duration_s + td.encoder_period_s() if td.enc_t_s[0].size else td.duration_s
     overruns = int(td.status_overruns.max()) if td.status_overruns.size else 0
     m = M.tracking_metrics(t, q, tau, xd, mask, params=params, path=path, window_s=window_s, elbow=elbow,
                            overruns=overruns, frame_dlcs=td.all_dlc, bus_duration_s=dur)
     m["fw_rms_window_mm"] = None
     if phase is not None and td.telem_t_s.size:
-        sel = phase.mask(td.telem_t_s) & (td.telem_t_s - phase.start_s >= window_s - 1e-9)
-        if sel.any():
-            m["fw_rms_window_mm"] = M.rms(np.hypot(td.err_m[sel, 0], td.err_m[sel, 1])) * 1e3
-    st, fault = td.final_state()
-    m["final_state"] = st
-    m["final_fault"] = fault
-    m["reached_tracking"] = bool(mask.any())
+        sel = phase.mask(td.telem_t_s)
+        m["fw_rms_window_mm"] = M.fw_rms_window_mm(td.telem_t_s[sel], td.err_m[sel], phase.start_s, window_s)
+    m.update(M.run_outcome(*td.final_state(), mask))
     if mask.any() and np.isnan(tau[mask]).any():
         m["torque_gaps_in_tracking"] = int(np.isnan(tau[mask]).any(axis=1).sum())
     return m, phase
 
 
 def analyze(
-    td: T.TraceData,
+    td: D.TraceData,
     scn: Any = None,
     window_s: float | None = None,
     scenario_source: str = "",
 ) -> dict[str, Any]:
     """Everything ``nsm-analyze`` prints, as one JSON-ready dict."""
-    from host import lockstep as L
-
     td.require(REQUIRED, "the tracking metrics")
     scn = scn if scn is not None else default_scenario()
-    params = L.arm_params(scn)
+    params = arm_params(scn)
     w = float(window_s if window_s is not None else scn.values["run"]["window_s"])
-    m, phase = trace_metrics(td, params, w, L.elbow_sign(scn))
+    m, phase = trace_metrics(td, params, w, elbow_sign(scn))
     dur = td.duration_s + td.encoder_period_s()
     whole = bus_load_table(td.all_id, td.all_dlc, dur)
     steady = None
@@ -215,7 +209,7 @@ def analyze(
     ref = steady if steady is not None else whole
     checks = []
     if scn is not None and scn.name != "defaults":
-        checks = L.check_thresholds(scn, m)
+        checks = check_thresholds(scn, m)
     checks.append({"name": "bus_load", "value": ref["load"], "limit": BUDGET, "ok": ref["load"] <= BUDGET})
     doc = {
         "trace": td.source,
@@ -223,7 +217,7 @@ def analyze(
         "duration_s": td.duration_s,
         "scenario": scn.name,
         "scenario_source": scenario_source,
-        "frames": T.summary(td),
+        "frames": D.summary(td),
         "tracking_phase": phase.as_dict() if phase is not None else None,
         "metrics": m,
         "bus": {
@@ -241,7 +235,7 @@ def analyze(
         "checks": checks,
         "passed": all(c["ok"] for c in checks),
     }
-    return _clean(doc)
+    return json_ready(doc)
 
 
 # --------------------------------------------------------------------------- text output
@@ -298,7 +292,7 @@ def format_report(doc: dict[str, Any]) -> str:
                  f"({'tracking phase' if bus['tracking'] else 'whole trace'}); busiest 1 ms: "
                  f"{bus['peak_1ms_bits']} bits at {bus['peak_1ms_at_s']:.3f} s")
     gaps = doc["gaps"]
-    lines.append(f"gaps (a stream missing > {T.GAP_FACTOR:g} periods): {len(gaps) or 'none'}")
+    lines.append(f"gaps (a stream missing > {D.GAP_FACTOR:g} periods): {len(gaps) or 'none'}")
     for g in gaps[:20]:
         lines.append(f"  {g['stream']}: {g['kind']} {g['start_s']:.4f} .. {g['end_s']:.4f} s "
                      f"({g['duration_s'] * 1e3:.1f} ms, ~{g['missing_frames']} frames)")
@@ -318,7 +312,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="nsm-analyze",
         description="Tracking metrics (as the SIL computes them), measured bus load per id and gaps of a "
-        "recorded CAN trace. Formats: " + ", ".join(T.SUPPORTED_FORMATS) + " (also .gz); convert others "
+        "recorded CAN trace. Formats: " + ", ".join(IO.SUPPORTED_FORMATS) + " (also .gz); convert others "
         "with `python -m can.logconvert IN OUT.log`.",
     )
     ap.add_argument("trace", help="trace file (candump .log, .asc, .blf, ...)")
@@ -331,13 +325,11 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
-    from host import scenario as S
-
     try:
-        td = T.read_trace(a.trace)
+        td = D.read_trace(a.trace)
         scn, src = scenario_for_trace(Path(a.trace), a.scenario)
         doc = analyze(td, scn, a.window, src)
-    except (T.TraceError, S.ScenarioError) as e:
+    except (IO.TraceError, S.ScenarioError) as e:
         print(f"nsm-analyze: error: {e}", file=sys.stderr)
         return 2
     if a.json:

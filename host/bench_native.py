@@ -27,22 +27,22 @@ class NumpyNsmc:
         self.kappa, self.gamma, self.mu, self.lam = 5.1, 2.5, 0.18, 34.4
         self.l = np.array([0.5, 0.35])
         self.lh = 0.1 * self.l
-        self.sd = None
+        self.sd: np.ndarray | None = None
         self.sigma = np.zeros(2)
         self.w = np.zeros((2, 4))
         self.tau_max = np.array([50.0, 20.0])
 
     @staticmethod
-    def jac(l: np.ndarray, q: np.ndarray) -> np.ndarray:
+    def jac(ln: np.ndarray, q: np.ndarray) -> np.ndarray:
         s1, c1, s12, c12 = np.sin(q[0]), np.cos(q[0]), np.sin(q.sum()), np.cos(q.sum())
-        return np.array([[-l[0] * s1 - l[1] * s12, -l[1] * s12], [l[0] * c1 + l[1] * c12, l[1] * c12]])
+        return np.array([[-ln[0] * s1 - ln[1] * s12, -ln[1] * s12], [ln[0] * c1 + ln[1] * c12, ln[1] * c12]])
 
     @staticmethod
-    def jac_dot(l: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
+    def jac_dot(ln: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         s1, c1, s12, c12 = np.sin(q[0]), np.cos(q[0]), np.sin(q.sum()), np.cos(q.sum())
         w1, w12 = qd[0], qd.sum()
-        return np.array([[-l[0] * c1 * w1 - l[1] * c12 * w12, -l[1] * c12 * w12],
-                         [-l[0] * s1 * w1 - l[1] * s12 * w12, -l[1] * s12 * w12]])
+        return np.array([[-ln[0] * c1 * w1 - ln[1] * c12 * w12, -ln[1] * c12 * w12],
+                         [-ln[0] * s1 * w1 - ln[1] * s12 * w12, -ln[1] * s12 * w12]])
 
     def step(self, q: np.ndarray, qd: np.ndarray, xd: np.ndarray, vd: np.ndarray, ad: np.ndarray,
              dt: float = 1e-3) -> np.ndarray:
@@ -51,11 +51,12 @@ class NumpyNsmc:
         xdot = self.jac(self.l, q) @ qd
         dx, dxd = x - xd, xdot - vd
         sx = dxd + self.alpha * dx
-        self.sd = sx.copy() if self.sd is None else self.sd * np.exp(-self.kappa * dt)
-        se = sx - self.sd
+        sd = sx.copy() if self.sd is None else self.sd * np.exp(-self.kappa * dt)
+        self.sd = sd
+        se = sx - sd
         th = np.tanh(self.lam * se)
-        xr = vd - self.alpha * dx + self.sd - self.ki * self.sigma
-        xdd_cont = ad - self.alpha * dxd - self.kappa * self.sd - self.ki * th
+        xr = vd - self.alpha * dx + sd - self.ki * self.sigma
+        xdd_cont = ad - self.alpha * dxd - self.kappa * sd - self.ki * th
         jh = self.jac(self.lh, q)
         jhi = np.linalg.inv(jh)
         jhi_dot = -jhi @ self.jac_dot(self.lh, q, qd) @ jhi

@@ -9,10 +9,21 @@ from __future__ import annotations
 import collections
 import time
 from collections.abc import Callable
+from typing import Protocol
 
 import can
 
 Hook = Callable[[can.Message, bool], None]
+
+
+class FrameBus(Protocol):
+    """What :class:`TapBus` needs of a bus: a python-can bus, or a stand-in with the same three calls."""
+
+    def recv(self, timeout: float | None = None) -> can.Message | None: ...
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None: ...
+
+    def shutdown(self) -> None: ...
 
 
 class TapBus:
@@ -25,7 +36,7 @@ class TapBus:
     polling this object (they never see their own frames).
     """
 
-    def __init__(self, bus: can.BusABC, hooks: list[Hook] | None = None, loopback: bool = False) -> None:
+    def __init__(self, bus: FrameBus, hooks: list[Hook] | None = None, loopback: bool = False) -> None:
         self.bus = bus
         #: hand the script's own commands to the local (emulated) drives too
         self.loopback = loopback

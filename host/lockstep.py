@@ -18,12 +18,17 @@ So all torque and encoder data crosses the bus as frames, with the one-sample
 transport delay of a real 1 kHz controller. Nothing reads a clock: the run is
 a pure function of the scenario (two runs give byte-identical traces).
 See docs/sil.md.
+
+The public API: :func:`run_lockstep` (one run) -> :class:`LockstepResult` (named arrays, its
+:meth:`~LockstepResult.metrics`), and the :class:`FrameInjector` hook the fault injector
+(:mod:`host.fault_inject`) implements. Writing a run's files is :mod:`host.runs`; the
+scenario-to-plant mapping :mod:`host.plant_config` (re-exported here for the scripts that import
+it from this module).
 """
 
 from __future__ import annotations
 
 import ctypes
-import json
 import math
 import time
 import uuid
@@ -37,72 +42,32 @@ import numpy as np
 import numpy.typing as npt
 
 from host import metrics as M
+from host.plant_config import arm_params, configure_library, drive_configs, elbow_sign, start_pose
 from host.scenario import Scenario
-from host.sil_lib import FAULTS, STATE_FAULT, STATE_TRACKING, STATES, SilLib
-from host.trace import TRACE_CHANNEL, TraceWriter
-from sim.drive import DriveConfig
-from sim.model import ArmParams
+from host.sil_lib import SilLib
+from host.trace_io import TRACE_CHANNEL, TraceWriter
+from host.vocab import FAULT_NAMES, STATE_NAMES, STATE_TRACKING, TICK_US
 from sim.plant import Plant
+
+__all__ = [
+    "OUT_ROOT",
+    "REPO_ROOT",
+    "TICK_US",
+    "FrameInjector",
+    "LockstepResult",
+    "LoopData",
+    "ProgressFn",
+    "arm_params",
+    "configure_library",
+    "drive_configs",
+    "elbow_sign",
+    "run_lockstep",
+    "start_pose",
+]
 
 FloatArray = npt.NDArray[np.float64]
 REPO_ROOT = Path(__file__).resolve().parent.parent
 OUT_ROOT = REPO_ROOT / "out"
-
-#: Simulated time per tick [us].
-TICK_US = 1000
-
-
-# --------------------------------------------------------------------------- scenario -> plant
-
-
-def arm_params(scn: Scenario) -> ArmParams:
-    """Physical parameters of the plant: Table 1 with the scenario's payload, friction and plane."""
-    a = scn.values["arm"]
-    return ArmParams(
-        payload_kg=a["payload_kg"],
-        gravity=a["gravity"],
-        viscous_Nm_s_rad=tuple(a["viscous_Nm_s_rad"]),  # type: ignore[arg-type]
-        coulomb_Nm=tuple(a["coulomb_Nm"]),  # type: ignore[arg-type]
-        coulomb_eps_rad_s=a["coulomb_eps_rad_s"],
-    )
-
-
-def elbow_sign(scn: Scenario) -> int:
-    """+1 for elbow 'down' (q2 > 0), -1 for 'up'."""
-    return 1 if scn.values["arm"]["elbow"] == "down" else -1
-
-
-def start_pose(scn: Scenario, params: ArmParams | None = None) -> tuple[float, float]:
-    """Initial joint angles (at rest): ``arm.start_q_rad`` or the IK of circle start + ``arm.start_m``."""
-    a = scn.values["arm"]
-    if a["start_q_rad"] is not None:
-        return float(a["start_q_rad"][0]), float(a["start_q_rad"][1])
-    p = params or arm_params(scn)
-    sx, sy = M.PAPER_CIRCLE.start_m
-    q = M.inverse_kinematics([[sx + a["start_m"][0], sy + a["start_m"][1]]], p, elbow_sign(scn))[0]
-    return float(q[0]), float(q[1])
-
-
-def drive_configs(scn: Scenario) -> tuple[DriveConfig, DriveConfig]:
-    """The two drives' configuration from ``[drive]`` (0 = ideal encoder / no PLL / no watchdog)."""
-    d = scn.values["drive"]
-    cpr = d["cpr"] or None
-    bw = d["pll_bandwidth_rad_s"] or None
-    wd = d["watchdog_ms"] or None
-    return tuple(  # type: ignore[return-value]
-        DriveConfig(torque_limit_Nm=lim, watchdog_ms=wd, cpr=cpr, pll_bandwidth_rad_s=bw)
-        for lim in d["torque_limit_Nm"]
-    )
-
-
-def configure_library(lib: SilLib, scn: Scenario) -> list[tuple[str, float]]:
-    """Reset the library's parameters, apply the scenario's, init. Returns what was set."""
-    lib.params_reset()
-    params = scn.firmware_params()
-    for k, v in params:
-        lib.param_set(k, v)
-    lib.init()
-    return params
 
 
 # --------------------------------------------------------------------------- result
@@ -161,12 +126,10 @@ class LockstepResult:
         # the firmware's own view (nominal kinematics from the encoder data), for comparison
         idx = np.nonzero(self.tracking)[0]
         if idx.size:
-            win = (self.t_s[idx] - self.t_s[idx[0]]) >= scn.values["run"]["window_s"] - 1e-9
-            e = np.hypot(self.fw_dx_m[idx, 0], self.fw_dx_m[idx, 1])
-            m["fw_rms_window_mm"] = M.rms(e[win]) * 1e3 if win.any() else None
-        m["final_state"] = self.final_state
-        m["final_fault"] = self.final_fault
-        m["reached_tracking"] = bool(idx.size > 0)
+            m["fw_rms_window_mm"] = M.fw_rms_window_mm(
+                self.t_s[idx], self.fw_dx_m[idx], self.t_s[idx[0]], scn.values["run"]["window_s"]
+            )
+        m.update(M.run_outcome(self.final_state, self.final_fault, self.tracking))
         return m
 
 
@@ -182,7 +145,7 @@ class FrameInjector:
     bus, in order; returns those the firmware receives), ``before_tick(i)`` (just before
     ``nsm_sil_tick``), ``to_drives(i, frames)`` (the firmware's frames; returns those
     that go on the bus). The trace records what the firmware received and what it sent
-    (before ``to_drives``). The implementation is :class:`host.faults.Injector`
+    (before ``to_drives``). The implementation is :class:`host.fault_inject.Injector`
     (docs/faults.md).
     """
 
@@ -209,6 +172,21 @@ class FrameInjector:
 
 
 ProgressFn = Callable[[float, float], None]  # (simulated s done, total s)
+
+
+@dataclass
+class LoopData:
+    """What the tick loop recorded, one row per tick (the raw material of :class:`LockstepResult`)."""
+
+    t_s: FloatArray
+    q_rad: FloatArray
+    qd_rad_s: FloatArray
+    tau_Nm: FloatArray
+    state: npt.NDArray[np.int64]
+    fw_dx_m: FloatArray
+    frame_dlcs: list[int]
+    wall_s: float
+    timing_s: dict[str, float]
 
 
 def run_lockstep(
@@ -246,7 +224,7 @@ def run_lockstep(
         writer.close()
         fw_bus.shutdown()
         plant_bus.shutdown()
-    (t_s, q, qd, tau, state, fw_dx, dlcs, wall, timing) = res
+    t_s, state = res.t_s, res.state
     st = lib.status()
     # tick i's control step used the state it had after tick i - 1
     pre = np.concatenate(([0], state[:-1]))
@@ -259,23 +237,23 @@ def run_lockstep(
         scenario=scn,
         variant=lib.variant,
         t_s=t_s,
-        q_rad=q,
-        qd_rad_s=qd,
-        tau_Nm=tau,
+        q_rad=res.q_rad,
+        qd_rad_s=res.qd_rad_s,
+        tau_Nm=res.tau_Nm,
         state=state,
         tracking=tracking,
         xd_m=xd,
-        fw_dx_m=fw_dx,
-        final_state=STATES.get(int(st.state), str(st.state)),
-        final_fault=FAULTS.get(int(st.fault), str(st.fault)),
+        fw_dx_m=res.fw_dx_m,
+        final_state=STATE_NAMES.get(int(st.state), str(st.state)),
+        final_fault=FAULT_NAMES.get(int(st.fault), str(st.fault)),
         overruns=int(st.overruns),
-        frame_dlcs=dlcs,
+        frame_dlcs=res.frame_dlcs,
         trace_path=trace_path,
-        wall_s=wall,
+        wall_s=res.wall_s,
         firmware_params=fw_params,
         library=str(lib.path),
         drive_counters=[dict(d.counters) for d in plant.drives.drives],
-        timing_s=timing,
+        timing_s=res.timing_s,
     )
 
 
@@ -290,7 +268,7 @@ def _loop(
     profile: bool,
     delay_s: float = 1e-3,
     injector: FrameInjector | None = None,
-) -> tuple[Any, ...]:
+) -> LoopData:
     arm_state = plant.arm.state
     step = plant.step_1ms
     split = delay_s < 1e-3 - 1e-12
@@ -301,13 +279,13 @@ def _loop(
     tick = lib.tick
     set_time = lib.set_time_us
     tx_pop = lib.tx_pop
-    get_status = lib.lib.nsm_sil_get_status
-    status = lib._status
-    status_ref = ctypes.byref(status)
+    refresh_status = lib.refresh_status
+    status = lib.snapshot
     fid, fdlc, fbuf = ctypes.c_uint32(), ctypes.c_uint8(), (ctypes.c_uint8 * 8)()
     fid_ref, fdlc_ref = ctypes.byref(fid), ctypes.byref(fdlc)
-    buf_add = writer._buf.append
-    chunk = writer._chunk
+    pending = writer.pending
+    buf_add = pending.append
+    chunk = writer.chunk
     flush = writer.flush
     Message = can.Message
     chan = TRACE_CHANNEL
@@ -395,7 +373,7 @@ def _loop(
                     channel=chan,
                 )
             )
-        get_status(status_ref)
+        refresh_status()
         states[i] = status.state
         dx_add((status.dx_m[0], status.dx_m[1]))
         if profile:
@@ -417,7 +395,7 @@ def _loop(
             plant.tau_Nm = tau_new
             plant.steps += 1
             tau_add(tau_new)
-        if len(writer._buf) >= chunk:
+        if len(pending) >= chunk:
             if profile:
                 f0 = pc()
                 flush()
@@ -447,121 +425,14 @@ def _loop(
         }
     arr = np.array(qs, dtype=float).reshape(-1, 4)
     t_s = np.arange(n, dtype=float) * 1e-3
-    return (
-        t_s,
-        arr[:, 0:2].copy(),
-        arr[:, 2:4].copy(),
-        np.array(taus, dtype=float).reshape(-1, 2),
-        states,
-        np.array(dxs, dtype=float).reshape(-1, 2),
-        dlcs,
-        wall,
-        timing,
+    return LoopData(
+        t_s=t_s,
+        q_rad=arr[:, 0:2].copy(),
+        qd_rad_s=arr[:, 2:4].copy(),
+        tau_Nm=np.array(taus, dtype=float).reshape(-1, 2),
+        state=states,
+        fw_dx_m=np.array(dxs, dtype=float).reshape(-1, 2),
+        frame_dlcs=dlcs,
+        wall_s=wall,
+        timing_s=timing,
     )
-
-
-# --------------------------------------------------------------------------- outputs
-
-
-def check_thresholds(scn: Scenario, m: dict[str, Any]) -> list[dict[str, Any]]:
-    """Evaluate ``[thresholds]``: one ``{name, value, limit, ok}`` per configured check."""
-    th = scn.values["thresholds"]
-    checks: list[dict[str, Any]] = []
-
-    def add(name: str, value: Any, limit: Any, ok: bool) -> None:
-        checks.append({"name": name, "value": value, "limit": limit, "ok": bool(ok)})
-
-    if th["require_tracking"]:
-        add("reached_tracking", m["reached_tracking"], True, m["reached_tracking"])
-    if not th["allow_fault"]:
-        add("no_fault", m["final_fault"], "NONE", m["final_state"] != STATES[STATE_FAULT])
-    for key in ("rms_window_mm", "rms_track_mm", "max_window_mm", "settle_1mm_s"):
-        lim = th[key]
-        if lim is None:
-            continue
-        v = m.get(key)
-        add(key, v, lim, v is not None and v <= lim)
-    if th["peak_torque_Nm"] is not None:
-        v = m.get("peak_torque_Nm")
-        add(
-            "peak_torque_Nm",
-            v,
-            th["peak_torque_Nm"],
-            v is not None and all(a <= b for a, b in zip(v, th["peak_torque_Nm"], strict=True)),
-        )
-    if th["tv_ratio"] is not None:
-        v = m.get("tv_ratio")
-        add(
-            "tv_ratio",
-            v,
-            th["tv_ratio"],
-            v is not None and all(x is not None and x <= th["tv_ratio"] for x in v),
-        )
-    return checks
-
-
-@dataclass
-class RunReport:
-    """What :func:`run_scenario` produced."""
-
-    result: LockstepResult
-    metrics: dict[str, Any]
-    checks: list[dict[str, Any]]
-    out_dir: Path
-    files: list[Path]
-
-    @property
-    def passed(self) -> bool:
-        return all(c["ok"] for c in self.checks)
-
-
-def run_document(scn: Scenario, res: LockstepResult, m: dict[str, Any], checks: list[dict[str, Any]]) -> dict[str, Any]:
-    """The common part of a run's ``metrics.json``: scenario, build, timing, metrics, checks, verdict."""
-    return {
-        "scenario": scn.as_dict(),
-        "variant": res.variant,
-        "library": res.library,
-        "firmware_params": dict(res.firmware_params),
-        "start_q_rad": list(start_pose(scn)),
-        "duration_s": res.duration_s,
-        "wall_s": round(res.wall_s, 3),
-        "speed_ratio": round(res.speed_ratio, 2),
-        "metrics": m,
-        "checks": checks,
-        "passed": all(c["ok"] for c in checks),
-        "drive_counters": res.drive_counters,
-    }
-
-
-def run_scenario(
-    scn: Scenario,
-    variant: str = "float",
-    out_dir: Path | None = None,
-    plots: bool = True,
-    trace: bool = True,
-    progress: ProgressFn | None = None,
-    lib: SilLib | None = None,
-) -> RunReport:
-    """Run a scenario and write ``trace.log``, ``metrics.json`` and the PNG plots into ``out_dir``
-
-    (default ``out/<scenario>/`` for float, ``out/<scenario>-fixed/`` for fixed).
-    """
-    if out_dir is None:
-        out_dir = OUT_ROOT / (scn.name if variant == "float" else f"{scn.name}-{variant}")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    trace_path = out_dir / "trace.log" if trace else None
-    res = run_lockstep(scn, variant, trace_path=trace_path, lib=lib, progress=progress)
-    m = res.metrics()
-    checks = check_thresholds(scn, m)
-    files: list[Path] = []
-    if trace_path is not None:
-        files.append(trace_path)
-    doc = run_document(scn, res, m, checks)
-    mpath = out_dir / "metrics.json"
-    mpath.write_text(json.dumps(doc, indent=2, sort_keys=False) + "\n")
-    files.append(mpath)
-    if plots:
-        from host import plots as PL
-
-        files.extend(PL.plot_run(res, out_dir))
-    return RunReport(result=res, metrics=m, checks=checks, out_dir=out_dir, files=files)

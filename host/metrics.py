@@ -297,3 +297,30 @@ def tracking_metrics(
         out["bus_frames_per_s"] = float(d.size / bus_duration_s) if bus_duration_s > 0 else None
         out["bus_load"] = bus_load(d, bus_duration_s)
     return out
+
+
+# --------------------------------------------------------------------------- the SIL's extra keys
+
+
+def fw_rms_window_mm(t_s: npt.ArrayLike, err_m: npt.ArrayLike, start_s: float, window_s: float) -> float | None:
+    """``fw_rms_window_mm``: RMS of the controller's own error ``|Delta X|`` (Board_Telemetry or the
+    SIL's status, nominal kinematics of the encoder data) over the samples of the tracking phase at
+    ``t - start_s >= window_s`` (1 ns slack), in mm; ``None`` without such a sample.
+
+    ``t_s`` / ``err_m`` (n, 2): the samples of the tracking phase only. The one implementation
+    used by the lockstep run, the real-time run and ``nsm-analyze``."""
+    t = np.asarray(t_s, dtype=float)
+    e = np.asarray(err_m, dtype=float).reshape(-1, 2)
+    win = (t - start_s) >= window_s - 1e-9
+    if not win.any():
+        return None
+    return rms(np.hypot(e[:, 0], e[:, 1])[win]) * 1e3
+
+
+def run_outcome(final_state: str, final_fault: str, tracking: npt.ArrayLike) -> dict[str, Any]:
+    """The SIL's verdict keys of a run's metrics: ``final_state``, ``final_fault``, ``reached_tracking``."""
+    return {
+        "final_state": final_state,
+        "final_fault": final_fault,
+        "reached_tracking": bool(np.asarray(tracking, dtype=bool).any()),
+    }

@@ -40,52 +40,19 @@ from typing import Any
 
 import can
 
+from host import decode as D
 from host import metrics as M
-from host import trace as T
+from host import trace_io as IO
+from host import vocab as V
+from host.bus_config import BusOpenError, ConfigError, add_bus_arguments, bus_settings, load_config, open_bus
 
 # --------------------------------------------------------------------------- opening a bus
-
-
-class BusOpenError(RuntimeError):
-    """The CAN interface / channel cannot be opened; the message says what to check."""
-
-
-def open_bus(interface: str, channel: str | None, bitrate: int | None = 1_000_000, **kwargs: Any) -> can.BusABC:
-    """``can.Bus(interface=..., channel=..., bitrate=...)`` with clear errors (:class:`BusOpenError`)."""
-    kw: dict[str, Any] = dict(kwargs)
-    if bitrate and interface not in ("virtual", "socketcan"):
-        kw["bitrate"] = int(bitrate)
-    if interface == "slcan" and channel and (channel.startswith("/dev/pts/") or "://" in channel):
-        # python-can waits 2 s after opening a serial port (for adapters that reset on open); a pty or a
-        # socket is no such device
-        kw.setdefault("sleep_after_open", 0)
-    where = f"python-can interface {interface!r}, channel {channel!r}"
-    try:
-        return can.Bus(interface=interface, channel=channel, **kw)
-    except can.CanInterfaceNotImplementedError as e:
-        raise BusOpenError(f"cannot use {where}: {e} (is the interface name right, its driver / library "
-                           "installed? `python -c 'import can; print(can.VALID_INTERFACES)'` lists the names)") from e
-    except can.CanInitializationError as e:
-        raise BusOpenError(f"cannot open {where}: no such channel or it cannot be opened: {e} "
-                           "(CanInitializationError; is the adapter plugged in, the path right, the device free?)") from e
-    except (OSError, ValueError, TypeError, can.CanError) as e:
-        raise BusOpenError(f"cannot open {where}: {type(e).__name__}: {e}") from e
-
-
-def add_bus_arguments(ap: argparse.ArgumentParser, channel_required: bool = False) -> None:
-    """The ``--interface / --channel / --bitrate`` options every live tool takes."""
-    ap.add_argument("--interface", "-i", default=None,
-                    help="python-can interface: socketcan, slcan, pcan, gs_usb, kvaser, virtual, ... (default slcan)")
-    ap.add_argument("--channel", "-c", required=channel_required, default=None,
-                    help="channel: vcan0 / can0 (socketcan), /dev/ttyACM0, /dev/pts/N or socket://127.0.0.1:PORT "
-                    "(slcan), PCAN_USBBUS1 (pcan), ...")
-    ap.add_argument("--bitrate", type=int, default=None, help="bit rate, bit/s (default 1000000)")
 
 
 # --------------------------------------------------------------------------- live state
 
 
-class LiveState(can.Listener):  # type: ignore[misc]
+class LiveState(can.Listener):
     """Decoded state of the bus, kept by a :class:`can.Notifier` thread; read with :meth:`snapshot`.
 
     Rolling buffers (``window_s``) of ``|Err|`` and the torque commands; the
@@ -94,7 +61,7 @@ class LiveState(can.Listener):  # type: ignore[misc]
 
     def __init__(self, window_s: float = 10.0) -> None:
         self.window_s = window_s
-        self.decoder = T.FrameDecoder()
+        self.decoder = D.FrameDecoder()
         self.lock = threading.Lock()
         n_tel = int(window_s * 600) + 100
         n_tq = int(window_s * 1100) + 100
@@ -176,8 +143,8 @@ class LiveState(can.Listener):  # type: ignore[misc]
             "frames_per_s": fps,
             "load": load,
             "board": None if st is None or st_age > 0.5 else {
-                "state": T.state_name(st["Ctrl_State"]), "fault": T.fault_name(st["Fault_Code"]),
-                "law": T.LAW_NAMES.get(int(st["Ctrl_Law"]), str(int(st["Ctrl_Law"]))),
+                "state": V.state_name(st["Ctrl_State"]), "fault": V.fault_name(st["Fault_Code"]),
+                "law": V.LAW_NAMES.get(int(st["Ctrl_Law"]), str(int(st["Ctrl_Law"]))),
                 "drives_alive": int(st["Drives_Alive"]), "overruns": int(st["Tick_Overruns"]),
                 "tick_time_max_us": float(st["Tick_Time_Max"]),
                 "can_errors": (int(st["Can_Tx_Errors"]), int(st["Can_Rx_Errors"])),
@@ -187,7 +154,7 @@ class LiveState(can.Listener):  # type: ignore[misc]
             "torque_Nm": tq,
             "drives": [
                 None if h is None or hb_age[a] > 0.5 else {
-                    "state": T.axis_state_name(h["Axis_State"]), "error": T.axis_error_names(int(h["Axis_Error"])),
+                    "state": V.axis_state_name(h["Axis_State"]), "error": V.axis_error_names(int(h["Axis_Error"])),
                     "encoder": enc_age[a] < 0.1,
                 }
                 for a, h in enumerate(hb)
@@ -252,7 +219,7 @@ class Recorder:
                 return self.current  # type: ignore[return-value]
             p = self._next_path()
             p.parent.mkdir(parents=True, exist_ok=True)
-            kw = {"channel": T.TRACE_CHANNEL} if p.suffix == ".log" else {}
+            kw = {"channel": IO.TRACE_CHANNEL} if p.suffix == ".log" else {}
             self.logger = can.Logger(str(p), **kw)
             self.current = p
             self.files.append(p)
@@ -301,9 +268,10 @@ def run_text(state: LiveState, rec: Recorder | None, duration_s: float | None, o
 def run_gui(state: LiveState, rec: Recorder, duration_s: float | None) -> None:
     """Matplotlib animation: |Err| and torques rolling, a state panel; 'r' (or the button) starts / stops
     ``rec``. Returns when the window is closed (or after ``duration_s``)."""
-    import matplotlib.pyplot as plt
-    from matplotlib.animation import FuncAnimation
-    from matplotlib.widgets import Button
+    # matplotlib only in GUI mode (the text mode runs without a display and starts faster)
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+    from matplotlib.animation import FuncAnimation  # noqa: PLC0415
+    from matplotlib.widgets import Button  # noqa: PLC0415
 
     fig = plt.figure(figsize=(10, 7))
     fig.canvas.manager.set_window_title("nsm-monitor")  # type: ignore[union-attr]
@@ -349,15 +317,15 @@ def run_gui(state: LiveState, rec: Recorder, duration_s: float | None) -> None:
             pairs = [(t - now, max(v, 1e-4)) for t, v in zip(et, ev, strict=True) if t >= now - w]
             if pairs:
                 xs, ys = zip(*pairs, strict=True)
-                l_e.set_data(*T.with_breaks(xs, ys, T.GAP_FACTOR * 2e-3))  # a gap shows as a break
+                l_e.set_data(*D.with_breaks(xs, ys, D.GAP_FACTOR * 2e-3))  # a gap shows as a break
                 ax_e.set_ylim(max(min(ys) * 0.5, 1e-4), max(ys) * 2.0)
         lo, hi = 0.0, 0.0
         for a in range(2):
             pairs = [(t - now, v) for t, v in zip(tt[a], tv[a], strict=True) if t >= now - w]
             if pairs:
                 xs, ys = zip(*pairs, strict=True)
-                l_t[a].set_data(*T.with_breaks(xs, ys, T.GAP_FACTOR * 1e-3))
-                lo, hi = min(lo, min(ys)), max(hi, max(ys))
+                l_t[a].set_data(*D.with_breaks(xs, ys, D.GAP_FACTOR * 1e-3))
+                lo, hi = min(lo, *ys), max(hi, *ys)
         span = max(hi - lo, 0.1)
         ax_t.set_ylim(lo - 0.1 * span, hi + 0.1 * span)
         ax_e.set_xlim(-w, 0.0)
@@ -398,7 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Live view of the arm's CAN bus (any python-can interface): tracking error, torques, board "
         "and drive states; records the candump .log format (docs/tools.md).",
     )
-    add_bus_arguments(ap, channel_required=False)
+    add_bus_arguments(ap, channel_required=False, config=False)
     ap.add_argument("--config", metavar="TOML",
                     help="bus settings file: the [bus] section of the HIL scripts' --config (interface, channel, "
                     "bitrate, any other can.Bus option, e.g. tty_baudrate); the command line wins (hil/README.md)")
@@ -411,18 +379,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
-    # the HIL scripts' settings file and its checks (hil/common.py), [bus] only
-    from hil import common as hil_common
-
+    # the HIL scripts' settings file and its checks (host/bus_config.py), [bus] only
     try:
-        interface, channel, bitrate, extra = hil_common.bus_settings(
-            a, hil_common.load_config(a.config, sections=("bus",)))
-    except hil_common.HilError as e:
+        interface, channel, bitrate, extra = bus_settings(a, load_config(a.config, sections=("bus",)))
+    except ConfigError as e:
         print(f"nsm-monitor: error: {e}", file=sys.stderr)
         return 2
     gui = not a.no_gui
     if gui:
-        from host.plot_trace import display_problem, use_interactive_backend
+        from host.plot_trace import display_problem, use_interactive_backend  # noqa: PLC0415  (GUI mode only)
 
         problem = display_problem()
         backend = use_interactive_backend() if problem is None else None

@@ -40,9 +40,13 @@ if not os.environ.get("MPLBACKEND"):
 import matplotlib.pyplot as plt
 import numpy as np
 import numpy.typing as npt
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
+from host import decode as D
 from host import metrics as M
-from host import trace as T
+from host import trace_io as IO
+from host import vocab as V
 
 _META = {"Software": None}
 #: Names of the written files (without the output folder).
@@ -78,8 +82,8 @@ class Run:
     """A decoded trace with what the plots need."""
 
     label: str
-    td: T.TraceData
-    phase: T.TrackingPhase | None
+    td: D.TraceData
+    phase: D.TrackingPhase | None
     t0: float  # time origin of the plots (tracking start, or 0)
     t: npt.NDArray[np.float64]  # encoder sample times (paired)
     x: npt.NDArray[np.float64]  # X (n, 2)
@@ -89,20 +93,20 @@ class Run:
     enc_gap_s: float
 
     @classmethod
-    def from_trace(cls, td: T.TraceData, label: str) -> Run:
+    def from_trace(cls, td: D.TraceData, label: str) -> Run:
         td.require(("Axis1_Get_Encoder_Estimates", "Axis2_Get_Encoder_Estimates"), "the plots")
-        phase = T.tracking_phase(td)
-        t, q, tau, xd, mask = T.metric_arrays(td, phase)
+        phase = D.tracking_phase(td)
+        t, q, tau, xd, mask = D.metric_arrays(td, phase)
         x = M.ee_position(q)
         return cls(label, td, phase, phase.start_s if phase else 0.0, t, x, tau, xd, mask,
-                   T.GAP_FACTOR * td.encoder_period_s())
+                   D.GAP_FACTOR * td.encoder_period_s())
 
     @property
     def time_label(self) -> str:
         return "time since tracking start [s]" if self.phase else "time since trace start [s]"
 
 
-def _shade_gaps(ax: plt.Axes, run: Run, streams: Sequence[str]) -> None:
+def _shade_gaps(ax: Axes, run: Run, streams: Sequence[str]) -> None:
     first = True
     for g in run.td.gaps:
         if g.stream in streams:
@@ -111,12 +115,12 @@ def _shade_gaps(ax: plt.Axes, run: Run, streams: Sequence[str]) -> None:
             first = False
 
 
-def _line(ax: plt.Axes, t: np.ndarray, y: np.ndarray, max_dt: float, *args: object, **kw: object) -> None:
-    tb, yb = T.with_breaks(t, y, max_dt)
-    ax.plot(tb, yb, *args, **kw)  # type: ignore[arg-type]
+def _line(ax: Axes, t: np.ndarray, y: np.ndarray, max_dt: float, *args: Any, **kw: Any) -> None:
+    tb, yb = D.with_breaks(t, y, max_dt)
+    ax.plot(tb, yb, *args, **kw)
 
 
-def _save(fig: plt.Figure, out_dir: Path, name: str, files: list[Path]) -> None:
+def _save(fig: Figure, out_dir: Path, name: str, files: list[Path]) -> None:
     fig.tight_layout()
     p = out_dir / name
     fig.savefig(p, dpi=100, metadata=_META)
@@ -152,11 +156,11 @@ def plot_runs(runs: Sequence[Run], out_dir: Path, keep_open: bool = False) -> li
             sel = r.phase.mask(r.td.telem_t_s)
             tt2 = r.td.telem_t_s[sel] - r.t0
             fw = np.maximum(np.hypot(r.td.err_m[sel, 0], r.td.err_m[sel, 1]) * 1e3, 1e-4)
-            _line(axs[1], tt2, fw, T.GAP_FACTOR * 2e-3, color="tab:green" if k == 0 else "tab:olive", lw=0.7,
+            _line(axs[1], tt2, fw, D.GAP_FACTOR * 2e-3, color="tab:green" if k == 0 else "tab:olive", lw=0.7,
                   alpha=0.6, label=f"board's |Delta X| (telemetry){tag}")
         if k == 0:
             for a in axs:
-                _shade_gaps(a, r, ENC_STREAMS + ("Board_Telemetry",))
+                _shade_gaps(a, r, (*ENC_STREAMS, "Board_Telemetry"))
     axs[1].set_yscale("log")
     axs[1].axhline(1.0, color="k", lw=0.8, ls="--")
     axs[0].set_ylabel("error [mm]")
@@ -186,7 +190,7 @@ def plot_runs(runs: Sequence[Run], out_dir: Path, keep_open: bool = False) -> li
         if k == 0 and pre.any():
             _line(ax, r.x[pre, 0], r.x[pre, 1], np.inf, color="tab:gray", lw=0.8, label="before tracking")
         if r.mask.any():
-            tb, xb = T.with_breaks(r.t[r.mask], r.x[r.mask], r.enc_gap_s)
+            tb, xb = D.with_breaks(r.t[r.mask], r.x[r.mask], r.enc_gap_s)
             ax.plot(xb[:, 0], xb[:, 1], color="tab:blue" if k == 0 else "tab:purple", lw=0.9,
                     label=f"tracking{tag}", **st)
         if k == 0 and r.x.shape[0]:
@@ -213,7 +217,7 @@ def plot_runs(runs: Sequence[Run], out_dir: Path, keep_open: bool = False) -> li
         st = styles[min(k, 2)]
         for j in range(2):
             tt = r.td.torque_t_s[j]
-            gap = T.GAP_FACTOR * T.stream_period(tt, 1e-3)
+            gap = D.GAP_FACTOR * D.stream_period(tt, 1e-3)
             _line(axs[j], tt - r.t0, r.td.torque_Nm[j], gap, color="tab:blue" if k == 0 else "tab:purple", lw=0.8,
                   label=f"tau_{j + 1} command{tag}", **st)
             if k == 0:
@@ -238,7 +242,7 @@ def plot_runs(runs: Sequence[Run], out_dir: Path, keep_open: bool = False) -> li
         st = styles[min(k, 2)]
         tt = r.td.telem_t_s
         if tt.size:
-            gap = T.GAP_FACTOR * T.stream_period(tt, 2e-3)
+            gap = D.GAP_FACTOR * D.stream_period(tt, 2e-3)
             _line(ax, tt - r.t0, r.td.sx_m_s[:, 0], gap, color="tab:blue", lw=0.8, label=f"S_x (x){tag}", **st)
             _line(ax, tt - r.t0, r.td.sx_m_s[:, 1], gap, color="tab:orange", lw=0.8, label=f"S_x (y){tag}", **st)
         if k == 0:
@@ -265,35 +269,35 @@ def plot_runs(runs: Sequence[Run], out_dir: Path, keep_open: bool = False) -> li
         tag = f" ({r.label})" if len(runs) > 1 else ""
         st = styles[min(k, 2)]
         col = "tab:blue" if k == 0 else "tab:purple"
-        gap_st = T.GAP_FACTOR * T.stream_period(td.status_t_s, 10e-3)
+        gap_st = D.GAP_FACTOR * D.stream_period(td.status_t_s, 10e-3)
         if td.status_t_s.size:
             ts = td.status_t_s - r.t0
-            tb, yb = T.with_breaks(ts, td.status_state.astype(float), gap_st)
+            tb, yb = D.with_breaks(ts, td.status_state.astype(float), gap_st)
             axs[0].step(tb, yb, where="post", color=col, label=f"Ctrl_State{tag}", **st)
-            tb, yb = T.with_breaks(ts, td.status_fault.astype(float), gap_st)
+            tb, yb = D.with_breaks(ts, td.status_fault.astype(float), gap_st)
             axs[1].step(tb, yb, where="post", color="tab:red" if k == 0 else "tab:brown", label=f"Fault_Code{tag}",
                         **st)
             fault_codes.update(int(v) for v in np.unique(td.status_fault))
             for i in np.nonzero(np.diff(td.status_fault, prepend=0))[0]:
                 if td.status_fault[i]:
-                    axs[1].annotate(f"{T.fault_name(td.status_fault[i])}{tag}", (ts[i], td.status_fault[i]),
+                    axs[1].annotate(f"{V.fault_name(td.status_fault[i])}{tag}", (ts[i], td.status_fault[i]),
                                     fontsize=7, color="tab:red", xytext=(3, -10), textcoords="offset points")
-            tb, yb = T.with_breaks(ts, td.status_overruns.astype(float), gap_st)
+            tb, yb = D.with_breaks(ts, td.status_overruns.astype(float), gap_st)
             axs[4].step(tb, yb, where="post", color="tab:red", label=f"Tick_Overruns{tag}", **st)
-            tb, yb = T.with_breaks(ts, td.status_tick_time_max_us, gap_st)
+            tb, yb = D.with_breaks(ts, td.status_tick_time_max_us, gap_st)
             axs[4].step(tb, yb, where="post", color="tab:gray", label=f"Tick_Time_Max [us]{tag}", **st)
         for a in range(2):
             if td.hb_t_s[a].size:
                 th = td.hb_t_s[a] - r.t0
-                gap_hb = T.GAP_FACTOR * T.stream_period(td.hb_t_s[a], 10e-3)
-                tb, yb = T.with_breaks(th, td.hb_state[a].astype(float) + 0.15 * a, gap_hb)
+                gap_hb = D.GAP_FACTOR * D.stream_period(td.hb_t_s[a], 10e-3)
+                tb, yb = D.with_breaks(th, td.hb_state[a].astype(float) + 0.15 * a, gap_hb)
                 axs[2].step(tb, yb, where="post", label=f"drive {a + 1} Axis_State{tag}", **st)
                 errs = td.hb_error[a]
-                tb, yb = T.with_breaks(th, (errs != 0).astype(float) + 0.1 * a, gap_hb)
+                tb, yb = D.with_breaks(th, (errs != 0).astype(float) + 0.1 * a, gap_hb)
                 axs[3].step(tb, yb, where="post", label=f"drive {a + 1} Axis_Error != 0{tag}", **st)
                 for i in np.nonzero(np.diff(errs, prepend=0))[0]:
                     if errs[i]:
-                        axs[3].annotate(f"{a + 1}: {T.axis_error_names(int(errs[i]))}{tag}", (th[i], 1.0 + 0.1 * a),
+                        axs[3].annotate(f"{a + 1}: {V.axis_error_names(int(errs[i]))}{tag}", (th[i], 1.0 + 0.1 * a),
                                         fontsize=7, xytext=(3, -12 - 10 * a), textcoords="offset points")
         if k == 0:
             for evt in td.events:
@@ -305,10 +309,10 @@ def plot_runs(runs: Sequence[Run], out_dir: Path, keep_open: bool = False) -> li
                                  (axs[2], ("Axis1_Heartbeat", "Axis2_Heartbeat")),
                                  (axs[3], ("Axis1_Heartbeat", "Axis2_Heartbeat"))):
                 _shade_gaps(ax_, r, streams)
-    axs[0].set_yticks(sorted(T.STATE_NAMES), [T.STATE_NAMES[k] for k in sorted(T.STATE_NAMES)], fontsize=7)
+    axs[0].set_yticks(sorted(V.STATE_NAMES), [V.STATE_NAMES[k] for k in sorted(V.STATE_NAMES)], fontsize=7)
     axs[0].set_ylabel("board state")
     fc = sorted(fault_codes)
-    axs[1].set_yticks(fc, [T.fault_name(v) for v in fc], fontsize=7)
+    axs[1].set_yticks(fc, [V.fault_name(v) for v in fc], fontsize=7)
     axs[1].set_ylabel("board fault")
     axs[2].set_yticks([0, 1, 8], ["UNDEFINED", "IDLE", "CLOSED_LOOP"], fontsize=7)
     axs[2].set_ylabel("drive state")
@@ -327,7 +331,7 @@ def plot_runs(runs: Sequence[Run], out_dir: Path, keep_open: bool = False) -> li
     return files
 
 
-def plot_trace(trace: T.TraceData, out_dir: Path, compare: T.TraceData | None = None,
+def plot_trace(trace: D.TraceData, out_dir: Path, compare: D.TraceData | None = None,
                labels: tuple[str, str] = ("run", "compare"), keep_open: bool = False) -> list[Path]:
     """Decoded trace(s) -> the PNGs in ``out_dir``."""
     runs = [Run.from_trace(trace, labels[0])]
@@ -344,7 +348,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="nsm-plot",
         description="Plot a recorded CAN trace (the paper's Figures 3-7 and the drive states) as PNG. "
-        "Formats: " + ", ".join(T.SUPPORTED_FORMATS) + " (also .gz); convert others with "
+        "Formats: " + ", ".join(IO.SUPPORTED_FORMATS) + " (also .gz); convert others with "
         "`python -m can.logconvert IN OUT.log`.",
     )
     ap.add_argument("trace", help="trace file")
@@ -365,18 +369,18 @@ def main(argv: Sequence[str] | None = None) -> int:
                   "writing the PNGs only", file=sys.stderr)
     try:
         p = Path(a.trace)
-        td = T.read_trace(p)
+        td = D.read_trace(p)
         other = None
         labels = (_label(p), "compare")
         if a.compare:
             q = Path(a.compare)
-            other = T.read_trace(q)
+            other = D.read_trace(q)
             labels = (_label(p), _label(q))
             if labels[0] == labels[1]:
                 labels = (str(p), str(q))
         out = Path(a.out) if a.out else p.parent
         files = plot_trace(td, out, other, labels, keep_open=backend is not None)
-    except T.TraceError as e:
+    except IO.TraceError as e:
         print(f"nsm-plot: error: {e}", file=sys.stderr)
         return 2
     for f in files:

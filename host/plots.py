@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -19,9 +18,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from host import metrics as M
-
-if TYPE_CHECKING:
-    from host.lockstep import LockstepResult
+from host.decode import read_trace
+from host.lockstep import LockstepResult
+from host.plant_config import arm_params, elbow_sign
 
 _META = {"Software": None}
 
@@ -39,8 +38,6 @@ def with_breaks(idx: np.ndarray, *cols: np.ndarray) -> list[np.ndarray]:
 
 def plot_run(res: LockstepResult, out_dir: Path) -> list[Path]:
     """Write the four PNGs into ``out_dir``; returns their paths."""
-    from host.lockstep import arm_params, elbow_sign
-
     params = arm_params(res.scenario)
     files: list[Path] = []
     idx = np.nonzero(res.tracking)[0]
@@ -132,8 +129,6 @@ def plot_run(res: LockstepResult, out_dir: Path) -> list[Path]:
 
     # S_x from the trace
     if res.trace_path is not None and res.trace_path.exists():
-        from host.trace import read_trace
-
         td = read_trace(res.trace_path)
         fig, ax = plt.subplots(figsize=(8, 4))
         if td.telem_t_s.size:

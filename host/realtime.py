@@ -28,17 +28,13 @@ trace's Board_Telemetry).
 
 from __future__ import annotations
 
-import contextlib
-import gc
 import json
 import math
-import os
 import select
-import signal
 import socket
 import subprocess
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -48,22 +44,31 @@ import numpy as np
 
 from host import metrics as M
 from host.bus import TapBus
-from host.lockstep import (
-    OUT_ROOT,
-    REPO_ROOT,
-    LockstepResult,
-    arm_params,
-    drive_configs,
-    elbow_sign,
-    start_pose,
-)
+from host.decode import decode_frames
+from host.lockstep import OUT_ROOT, REPO_ROOT, LockstepResult
+from host.plant_config import arm_params, drive_configs, elbow_sign, start_pose
+from host.procs import realtime_process, stop_process
 from host.scenario import Scenario
-from host.sil_lib import FAULTS, STATE_TRACKING, STATES
-from host.trace import TRACE_CHANNEL, TraceError, TraceWriter, decode_frames
+from host.trace_io import TRACE_CHANNEL, TraceError, TraceWriter
+from host.vocab import (
+    BOARD_STATUS_ID,
+    BOARD_TELEMETRY_ID,
+    FAULT_NAMES,
+    STATE_FAULT,
+    STATE_NAMES,
+    STATE_TRACKING,
+)
 from sim.plant import Plant, RealtimeStats
 from sim.plant import run_realtime as plant_run_realtime
 
 TRANSPORTS = ("slcan-pty", "vcan")
+#: What draws a run's plots: ``(result, out_dir) -> files`` (:func:`host.plots.plot_run`).
+PlotFn = Callable[[LockstepResult, Path], list[Path]]
+__all__ = [
+    "TIMING_FAULTS", "TRANSPORTS", "PlotFn", "RealtimeError", "RealtimeReport", "TraceTap", "executable",
+    "fit_tracking_start", "format_report", "plot_result", "realtime_process", "run_realtime", "stop_process",
+    "vcan_available",
+]
 #: Faults that come from wall-clock timing (a loaded machine), not from the control loop.
 TIMING_FAULTS = ("TICK_OVERRUN", "FEEDBACK_TIMEOUT")
 
@@ -166,42 +171,6 @@ def _start(cmd: list[str], key: str, timeout_s: float = 5.0) -> tuple[subprocess
     raise RealtimeError(f"{cmd[0]} did not announce {key}... (exit {proc.returncode}): {err.strip()}")
 
 
-def stop_process(proc: subprocess.Popen[str], timeout_s: float = 5.0) -> tuple[int | None, str]:
-    """SIGINT (nsm_linux estops and exits), wait ``timeout_s``, else kill; returns ``(exit code, stderr)``."""
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    try:
-        _, err = proc.communicate(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        _, err = proc.communicate(timeout=5)
-    return proc.returncode, err or ""
-
-
-@contextlib.contextmanager
-def realtime_process(prio: int = 40) -> Iterator[bool]:
-    """SCHED_FIFO ``prio`` (if allowed) and no cyclic GC pauses inside the block; yields whether FIFO was granted."""
-    got = False
-    old: tuple[int, Any] | None = None
-    if prio > 0 and hasattr(os, "sched_setscheduler"):
-        try:
-            old = (os.sched_getscheduler(0), os.sched_getparam(0))
-            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(prio))
-            got = True
-        except OSError:
-            old = None
-    was = gc.isenabled()
-    gc.disable()
-    try:
-        yield got
-    finally:
-        if was:
-            gc.enable()
-        if old is not None:
-            with contextlib.suppress(OSError):
-                os.sched_setscheduler(0, old[0], old[1])
-
-
 def fit_tracking_start(
     t_s: np.ndarray,
     x_true_m: np.ndarray,
@@ -236,7 +205,7 @@ def run_realtime(
     rms_limit_mm: float = 5.0,
     allow_timing_faults: bool = False,
     rt_prio: int = 40,
-    plots: bool = True,
+    plot: PlotFn | None = None,
 ) -> RealtimeReport:
     """Run ``scn`` in real time for ``duration_s`` (plant time) against ``nsm_linux``.
 
@@ -246,7 +215,8 @@ def run_realtime(
     1 kHz) after TRACKING was reached is accepted; the error is then taken until the fault.
     ``rt_prio``: SCHED_FIFO priority asked for this process while the plant runs (below nsm_linux's
     80; 0 = do not ask; refused silently without the privilege, see ``metrics['plant_sched_fifo']``).
-    ``plots``: write the PNGs of a lockstep run (errors, path, torques, S_x) into ``out_dir``.
+    ``plot``: writes the PNGs of a lockstep run (errors, path, torques, S_x) into ``out_dir``
+    (``nsm-sil realtime`` passes :func:`host.plots.plot_run`; ``None``: no plots).
     """
     if transport not in TRANSPORTS:
         raise RealtimeError(f"unknown transport {transport!r} ({', '.join(TRANSPORTS)})")
@@ -372,11 +342,9 @@ def run_realtime(
     }
     (out_dir / "metrics.json").write_text(json.dumps(doc, indent=2, default=str) + "\n")
     rep.files = [out_dir / "metrics.json", stats_path] + ([out_dir / "trace.log"] if trace else [])
-    if plots:
-        from host import plots as PL
-
+    if plot is not None:
         res = plot_result(scn, variant, series, m, out_dir / "trace.log" if trace else None)
-        rep.files.extend(PL.plot_run(res, out_dir))
+        rep.files.extend(plot(res, out_dir))
     return rep
 
 
@@ -447,14 +415,14 @@ def _metrics(
         )
         return out, series
     # simulated time at which the drives read each board frame
-    t_st = np.array([ts for ts, m in board if m.arbitration_id == 0x201 and m.dlc == 8])
-    t_tm = np.array([ts for ts, m in board if m.arbitration_id == 0x202 and m.dlc == 8])
+    t_st = np.array([ts for ts, m in board if m.arbitration_id == BOARD_STATUS_ID and m.dlc == 8])
+    t_tm = np.array([ts for ts, m in board if m.arbitration_id == BOARD_TELEMETRY_ID and m.dlc == 8])
     states = td.status_state
     tracking_idx = np.nonzero(states == STATE_TRACKING)[0]
-    fault_idx = np.nonzero(states == 6)[0]
-    out["states_seen"] = sorted({STATES.get(int(s), str(s)) for s in states})
+    fault_idx = np.nonzero(states == STATE_FAULT)[0]
+    out["states_seen"] = sorted({STATE_NAMES.get(int(s), str(s)) for s in states})
     out["fault_before_stop"] = (
-        FAULTS.get(int(td.status_fault[fault_idx[0]]), "?") if fault_idx.size else "NONE"
+        FAULT_NAMES.get(int(td.status_fault[fault_idx[0]]), "?") if fault_idx.size else "NONE"
     )
     out["reached_tracking"] = bool(tracking_idx.size)
     out["board_status_frames"] = int(states.size)
@@ -488,10 +456,7 @@ def _metrics(
         bus_duration_s=duration_s,
     )
     out.update(m)
-    tr = t_tm[sel] - t0
-    win = tr >= scn.values["run"]["window_s"]
-    fw_err = np.hypot(td.err_m[sel][:, 0], td.err_m[sel][:, 1])
-    out["fw_rms_window_mm"] = M.rms(fw_err[win]) * 1e3 if win.any() else None
+    out["fw_rms_window_mm"] = M.fw_rms_window_mm(t_tm[sel], td.err_m[sel], t0, scn.values["run"]["window_s"])
     fw_dx = np.full((t.size, 2), np.nan)
     for j in range(2):
         fw_dx[mask, j] = np.interp(t[mask], t_tm[sel], td.err_m[sel][:, j])

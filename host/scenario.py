@@ -68,7 +68,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from host.sil_lib import FAULTS, LAWS, PRESETS
+from host.fault_spec import FaultSpec, FaultSpecError
+from host.metrics import PAPER_CIRCLE
+from host.vocab import FAULT_NAMES, LAWS, PRESETS
 
 SCENARIO_DIR: Path = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -154,7 +156,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
             "choice",
             None,
             "with [[faults]]: the Fault_Code the firmware must report after the first fault (NONE: none)",
-            choices=tuple(FAULTS.values()),
+            choices=tuple(FAULT_NAMES.values()),
         ),
         "zero_torque_ms": Key(
             "float",
@@ -245,7 +247,7 @@ class Scenario:
     source: Path | None = None
     overrides: list[str] = field(default_factory=list)
     #: ``[[faults]]``: :class:`host.faults.FaultSpec` objects, in file order (empty: no injection).
-    faults: list[Any] = field(default_factory=list)
+    faults: list[FaultSpec] = field(default_factory=list)
 
     # --- convenient views -------------------------------------------------------
 
@@ -540,8 +542,6 @@ def validate(
     if r["window_s"] >= r["duration_s"]:
         raise ScenarioError(f"{fname}: run.window_s ({r['window_s']}) must be below run.duration_s")
     if arm["start_q_rad"] is None:
-        from host.metrics import PAPER_CIRCLE
-
         sx = PAPER_CIRCLE.start_m[0] + arm["start_m"][0]
         sy = PAPER_CIRCLE.start_m[1] + arm["start_m"][1]
         rr = math.hypot(sx, sy)
@@ -571,14 +571,12 @@ def validate(
     )
 
 
-def _faults(fname: str, raw: Any) -> list[Any]:
-    """The ``[[faults]]`` tables as validated :class:`host.faults.FaultSpec` objects."""
+def _faults(fname: str, raw: Any) -> list[FaultSpec]:
+    """The ``[[faults]]`` tables as validated :class:`host.fault_spec.FaultSpec` objects."""
     if not isinstance(raw, list) or not all(isinstance(x, dict) for x in raw):
         raise ScenarioError(f"{fname}: faults must be [[faults]] tables (type = ..., start_s = ...)")
     if not raw:
         return []
-    from host.faults import FaultSpec, FaultSpecError  # imports the SIL machinery: only when needed
-
     try:
         return [FaultSpec.from_dict(d, where=f"{fname} [[faults]] #{k + 1}") for k, d in enumerate(raw)]
     except FaultSpecError as e:

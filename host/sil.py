@@ -8,9 +8,12 @@ Commands::
     params [--variant float|fixed]
     realtime SCENARIO [--transport slcan-pty|vcan] [--duration S] [--variant ...] [--set k=v ...] [--out DIR]
              [--allow-timing-faults] [--rt-prio N] [--rms-limit MM] [--no-plots]
+    faults matrix [--variant float|fixed] [--scenario NAME] [--cases a,b] [--all] [--quiet]
+    faults types
 
-A scenario with ``[[faults]]`` runs with the fault injector (host/faults.py) and writes the same
-outputs plus the fault outcome. ``compare`` runs a named list of scenarios (:data:`COMPARE_SETS`:
+A scenario with ``[[faults]]`` runs with the fault injector (host/fault_inject.py) and writes the same
+outputs plus the fault outcome (host/runs.py). ``nsm-faults`` is an alias of ``nsm-sil faults``
+(``nsm-faults run`` = ``nsm-sil run``). ``compare`` runs a named list of scenarios (:data:`COMPARE_SETS`:
 ``90``, the default, = ``make sil``; ``paper``: the paper's two experiments) or ``--scenarios``.
 
 Exit status: 0 all thresholds passed, 1 a threshold failed, 2 a usage, scenario or library error.
@@ -26,9 +29,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from host import fault_matrix as FM
+from host import plots as PL
+from host import realtime as RT
 from host import scenario as S
+from host.fault_spec import FaultSpecError
 from host.progress import Progress
+from host.runs import RunReport, run_scenario
 from host.sil_lib import SilLib, SilLibraryError
+from host.vocab import LAWS, PRESETS
 
 #: The comparison of ``compare`` (the main job, ``make sil``): the paper's 90% experiment (5 cm off
 #: the path) under the tuned preset with NSMC and each baseline, and the paper's own Table 2 gains,
@@ -61,8 +70,8 @@ PAPER: tuple[tuple[str, str], ...] = (
 )
 #: Named lists of ``(label, scenario)`` for ``compare SET``.
 COMPARE_SETS: dict[str, tuple[tuple[str, str], ...]] = {"90": COMPARE, "paper": PAPER}
-_LAW_LABELS = {0: "NSMC", 1: "adaptive (Thm 1)", 2: "PD", 3: "JT-PD"}
-_PRESET_NAMES = {v: k for k, v in S.PRESETS.items()}
+_LAW_LABELS = {LAWS["nsmc"]: "NSMC", LAWS["adaptive"]: "adaptive (Thm 1)", LAWS["pd"]: "PD", LAWS["jt_pd"]: "JT-PD"}
+_PRESET_NAMES = {v: k for k, v in PRESETS.items()}
 
 
 class CliError(Exception):
@@ -83,23 +92,16 @@ def _load(name: str, overrides: Sequence[str], lib: SilLib | None) -> S.Scenario
         raise CliError(str(e)) from e
 
 
-def run_any(scn: S.Scenario, variant: str, **kw: Any) -> Any:
-    """One lockstep run with outputs: :func:`host.lockstep.run_scenario`, or with ``[[faults]]``
-    :func:`host.faults.run_scenario` (same outputs plus the fault outcome). Returns a ``RunReport``."""
-    seed = kw.pop("seed", 0)
-    if scn.faults:
-        from host import faults as F
-
-        return F.run_scenario(scn, variant, seed=seed, **kw)
-    from host.lockstep import run_scenario
-
+def run_any(scn: S.Scenario, variant: str, **kw: Any) -> RunReport:
+    """One lockstep run with outputs (:func:`host.runs.run_scenario`; with ``[[faults]]`` the same
+    outputs plus the fault outcome)."""
     return run_scenario(scn, variant, **kw)
 
 
 def _label(scn: S.Scenario) -> str:
     """A table label from the scenario's law and preset (for ``compare --scenarios``)."""
-    law = _LAW_LABELS.get(int(scn.firmware.get("law", 0)), "?")
-    preset = _PRESET_NAMES.get(int(scn.firmware.get("preset", S.PRESETS["tuned"])), "?")
+    law = _LAW_LABELS.get(int(scn.firmware.get("law", LAWS["nsmc"])), "?")
+    preset = _PRESET_NAMES.get(int(scn.firmware.get("preset", PRESETS["tuned"])), "?")
     return f"{law} {preset}" + (" + faults" if scn.faults else "")
 
 
@@ -212,9 +214,8 @@ def cmd_compare(a: argparse.Namespace) -> int:
             rep = run_any(
                 scn, v, out_dir=out, plots=not a.no_plots, progress=Progress(f"{name} ({v})"), lib=lib
             )
-            label = label or _label(scn)
             ok = ok and rep.passed
-            rows.append((label, scn, v, rep))
+            rows.append((label or _label(scn), scn, v, rep))
             print(_one_line(f"  {name} ({v})", rep), file=sys.stderr)
     hdr = (
         "controller",
@@ -267,7 +268,7 @@ def cmd_compare(a: argparse.Namespace) -> int:
             f"({_fmt(m0['tv_perfect_per_s_Nm_s'], 2)} N m/s), per joint; metrics: host/metrics.py"
         )
     print(f"outputs (trace.log, metrics.json{'' if a.no_plots else ', *.png'}):")
-    for _, scn, v, rep in rows:
+    for *_, rep in rows:
         print(f"  {rep.out_dir}/")
     print("PASS" if ok else "FAIL: some scenario missed its thresholds (see the pass column)")
     return 0 if ok else 1
@@ -298,8 +299,6 @@ def cmd_params(a: argparse.Namespace) -> int:
 
 
 def cmd_realtime(a: argparse.Namespace) -> int:
-    from host import realtime as RT
-
     scn = _load(a.scenario, a.set, None)
     try:
         rep = RT.run_realtime(
@@ -312,7 +311,7 @@ def cmd_realtime(a: argparse.Namespace) -> int:
             allow_timing_faults=a.allow_timing_faults,
             rt_prio=a.rt_prio,
             rms_limit_mm=a.rms_limit,
-            plots=not a.no_plots,
+            plot=None if a.no_plots else PL.plot_run,
         )
     except RT.RealtimeError as e:
         raise CliError(str(e)) from e
@@ -402,6 +401,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--rms-limit", type=float, default=5.0, help="pass limit of the RMS error, mm (default 5)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.set_defaults(func=cmd_realtime)
+
+    p = sub.add_parser("faults", help="fault injection: the fault matrix, the fault types (docs/faults.md)")
+    FM.add_parsers(p.add_subparsers(dest="faults_cmd", required=True))
     return ap
 
 
@@ -413,7 +415,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CliError as e:
         print(f"nsm-sil: error: {e}", file=sys.stderr)
         return 2
-    except S.ScenarioError as e:
+    except (S.ScenarioError, FaultSpecError) as e:
         print(f"nsm-sil: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:

@@ -17,24 +17,33 @@ variants; ``NSM_SIL_LIB_DIR=DIR`` looks in ``DIR/{float,fixed}/`` and
 from __future__ import annotations
 
 import ctypes
+import functools
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
-from host import trace as _trace
+from host.vocab import (
+    FAULT_NAMES,
+    LAWS,
+    PRESETS,
+    STATE_FAULT,
+    STATE_NAMES,
+    STATE_STOPPED,
+    STATE_TRACKING,
+)
 
 REPO_ROOT: Path = Path(__file__).resolve().parent.parent
 VARIANTS: tuple[str, ...] = ("float", "fixed")
 
-#: Firmware preset and law names (firmware/ports/common/nsm_params.c; DBC Ctrl_Law).
-PRESETS: dict[str, int] = {"paper-a": 0, "paper-b": 1, "tuned": 2, "robust": 3}
-LAWS: dict[str, int] = {"nsmc": 0, "adaptive": 1, "pd": 2, "jt_pd": 3}
-#: Ctrl_State and Fault_Code names: the DBC's value tables (firmware/protocol/nsmc_arm.dbc), as
-#: host.trace loads them; the C enums (nsm_app.h, nsm_err.h) are checked against them by the tests.
-STATES: dict[int, str] = _trace.STATE_NAMES
-FAULTS: dict[int, str] = _trace.FAULT_NAMES
-STATE_TRACKING, STATE_FAULT, STATE_STOPPED = _trace.STATE_TRACKING, _trace.STATE_FAULT, _trace.STATE_STOPPED
+#: Ctrl_State and Fault_Code names: the DBC's value tables (host.vocab; the C enums nsm_app.h, nsm_err.h
+#: are checked against them by the tests). PRESETS, LAWS, STATE_* are host.vocab's too.
+STATES: dict[int, str] = STATE_NAMES
+FAULTS: dict[int, str] = FAULT_NAMES
+__all__ = [
+    "FAULTS", "LAWS", "PRESETS", "STATES", "STATE_FAULT", "STATE_STOPPED", "STATE_TRACKING",
+    "STATUS_VERSION", "VARIANTS", "SilLib", "SilLibraryError", "library_path",
+]
 
 
 class SilLibraryError(RuntimeError):
@@ -132,9 +141,9 @@ _loaded: dict[Path, ctypes.CDLL] = {}
 class SilLib:
     """One variant of the SIL library.
 
-    The raw ctypes functions used in the lockstep hot loop are attributes
-    (``rx_push``, ``tick``, ``set_time_us``, ``tx_pop``) so the harness can
-    bind them to locals.
+    The raw ctypes functions used in the lockstep hot loop are public attributes
+    (``rx_push``, ``tick``, ``set_time_us``, ``tx_pop``, ``refresh_status`` with
+    ``snapshot``) so the harness can bind them to locals.
     """
 
     def __init__(self, variant: str = "float", path: str | Path | None = None) -> None:
@@ -162,7 +171,12 @@ class SilLib:
         self.tx_pop = lib.nsm_sil_tx_pop
         self.tick = lib.nsm_sil_tick
         self.set_time_us = lib.nsm_sil_set_time_us
-        self._status = _Status()
+        #: the status snapshot that :meth:`status` and :attr:`refresh_status` fill (one object per instance)
+        self.snapshot = _Status()
+        #: refill :attr:`snapshot` without the version check (the hot loop's call; :meth:`status` checks)
+        self.refresh_status: Callable[[], None] = functools.partial(
+            lib.nsm_sil_get_status, ctypes.byref(self.snapshot)
+        )
 
     # --- parameters -----------------------------------------------------------
 
@@ -213,13 +227,13 @@ class SilLib:
 
     def status(self) -> _Status:
         """Fresh status snapshot (the same object is refilled on every call)."""
-        self.lib.nsm_sil_get_status(ctypes.byref(self._status))
-        if self._status.version != STATUS_VERSION:
+        self.refresh_status()
+        if self.snapshot.version != STATUS_VERSION:
             raise SilLibraryError(
-                f"nsm_sil_status version {self._status.version}, host/sil_lib.py knows "
+                f"nsm_sil_status version {self.snapshot.version}, host/sil_lib.py knows "
                 f"{STATUS_VERSION}: update _Status"
             )
-        return self._status
+        return self.snapshot
 
     def pop_all(self) -> Iterator[tuple[int, bytes]]:
         """Pop every queued TX frame as ``(id, data)``."""

@@ -28,7 +28,7 @@ import numpy as np
 import numpy.typing as npt
 import pymunk
 
-from sim.model import TABLE1, ArmParams, FloatArray
+from sim.model import TABLE1, ArmParams, FloatArray, H
 
 #: Substeps per :meth:`Arm.step` and solver iterations chosen by the chirp
 #: validation (``python -m sim.bench``, ``docs/plant.md``).
@@ -215,8 +215,6 @@ class Arm:
 
 def min_inertia_eigenvalue_kgm2(params: ArmParams, n: int = 72) -> float:
     """Smallest eigenvalue of H(q) over q2 (H does not depend on q1) [kg m^2]."""
-    from sim.model import H
-
     return min(float(np.linalg.eigvalsh(H(params, (0.0, q2)))[0]) for q2 in np.linspace(-math.pi, math.pi, n))
 
 

@@ -34,6 +34,7 @@ from sim import protocol as P
 from sim.arm import DEFAULT_ITERATIONS, DEFAULT_SUBSTEPS, Arm
 from sim.model import (
     ArmParams,
+    FloatArray,
     TorqueFn,
     _consts,
     chirp_torque,
@@ -129,9 +130,11 @@ def energy_drift(
     analytic energy of its joint state (its body energy agrees to ~1e-6).
     """
     scale = energy_scale_J(params, q0_rad, qd0_rad_s)
-    zero: TorqueFn = lambda t, q, qd: (0.0, 0.0)
+    def zero(t: float, q: FloatArray, qd: FloatArray) -> tuple[float, float]:
+        return (0.0, 0.0)
+
     _, qs, qds = simulate(params, q0_rad, qd0_rad_s, zero, duration_s, 1e-3, REF_DT_S)
-    e = np.array([energy(params, q, qd) for q, qd in zip(qs, qds)])
+    e = np.array([energy(params, q, qd) for q, qd in zip(qs, qds, strict=True)])
     rk4 = float(np.abs(e - e[0]).max() / scale)
     arm = Arm(params, substeps=substeps)
     arm.set_state(q0_rad, qd0_rad_s)
@@ -182,7 +185,7 @@ class FakeController:
                 data=struct.pack("<f", t),
                 is_extended_id=False,
             )
-            for a, t in zip(P.AXES, tau_Nm)
+            for a, t in zip(P.AXES, tau_Nm, strict=True)
         ]
         self.rx = 0
 
@@ -281,7 +284,8 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
 
     print(
-        f"python {platform.python_version()}, pymunk {pymunk.version}, numpy {np.__version__}, python-can {can.__version__}"
+        f"python {platform.python_version()}, pymunk {pymunk.version}, numpy {np.__version__}, "
+        f"python-can {can.__version__}"
     )
     print(
         f"substeps {args.substeps}, iterations {args.iterations}, plant dt 1 ms, RK4 reference dt {REF_DT_S * 1e3:g} ms"

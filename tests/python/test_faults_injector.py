@@ -222,13 +222,13 @@ def test_side_channel_actions_happen_on_their_ticks() -> None:
 
 
 def test_spec_validation_messages() -> None:
-    with pytest.raises(F.FaultSpecError, match="unknown fault type 'dorp'.*did you mean drop"):
+    with pytest.raises(F.FaultSpecError, match=r"unknown fault type 'dorp'.*did you mean drop"):
         F.FaultSpec.from_dict({"type": "dorp"})
-    with pytest.raises(F.FaultSpecError, match="no option 'rat'.*did you mean rate"):
+    with pytest.raises(F.FaultSpecError, match=r"no option 'rat'.*did you mean rate"):
         F.FaultSpec.from_dict({"type": "drop", "rat": 0.1})
     with pytest.raises(F.FaultSpecError, match="no option 'ticks'"):
         F.FaultSpec.from_dict({"type": "drop", "ticks": 2})
-    with pytest.raises(F.FaultSpecError, match="rate must be in 0..1"):
+    with pytest.raises(F.FaultSpecError, match=r"rate must be in 0\.\.1"):
         F.FaultSpec("drop", rate=1.5).validate()
     with pytest.raises(F.FaultSpecError, match="delay needs ticks >= 1"):
         F.FaultSpec("delay", ticks=0).validate()

@@ -23,12 +23,14 @@ import numpy as np
 import pytest
 
 from host import faults as F
+from host import scenario as S
+from host.plant_config import arm_params
 
 pytestmark = pytest.mark.usefixtures("sil_libraries")
 
 
 @cache
-def _scenario() -> F.S.Scenario:
+def _scenario() -> S.Scenario:
     return F.matrix_scenario()
 
 
@@ -150,7 +152,7 @@ def test_undetected_faults_degrade_tracking_but_stay_bounded(name: str, variant:
     ref = run("none", variant).result
     from host import metrics as M
 
-    params = F.L.arm_params(r.result.scenario)
+    params = arm_params(r.result.scenario)
     tail = slice(4100, 4300)  # 0.1 s after the longest window
     e = M.error_norm_m(M.ee_position(r.result.q_rad[tail], params), r.result.xd_m[tail])
     e0 = M.error_norm_m(M.ee_position(ref.q_rad[tail], params), ref.xd_m[tail])

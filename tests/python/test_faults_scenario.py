@@ -15,6 +15,7 @@ from host import lockstep as L
 from host import metrics as M
 from host import scenario as S
 from host import sil
+from host.runs import RunReport
 
 REPO = Path(__file__).resolve().parents[2]
 EXAMPLE = "fault-silence-drive1"
@@ -83,7 +84,7 @@ def test_bad_fault_tables_give_clear_errors(tmp_path: Path, text: str, message: 
 
 
 def test_fault_thresholds_need_faults_and_recovery_needs_a_clear(tmp_path: Path) -> None:
-    with pytest.raises(S.ScenarioError, match="thresholds.expect_fault needs"):
+    with pytest.raises(S.ScenarioError, match=r"thresholds\.expect_fault needs"):
         S.load("tuned-90-minus", ["thresholds.expect_fault=FEEDBACK_TIMEOUT"])
     with pytest.raises(S.ScenarioError, match='type = "clear_faults"'):
         S.load(str(write(tmp_path, SILENCE)), ["thresholds.require_recovery=true"])
@@ -108,12 +109,12 @@ pytestmark = pytest.mark.usefixtures("sil_libraries")
 
 
 @pytest.fixture(scope="module")
-def example(tmp_path_factory: pytest.TempPathFactory) -> L.RunReport:
+def example(tmp_path_factory: pytest.TempPathFactory) -> RunReport:
     """One run of the example scenario (6 s, with its outputs) for the tests below."""
     return F.run_scenario(S.load(EXAMPLE), "float", out_dir=tmp_path_factory.mktemp("example"))
 
 
-def test_example_writes_the_outputs_of_any_run_plus_the_fault_outcome(example: L.RunReport) -> None:
+def test_example_writes_the_outputs_of_any_run_plus_the_fault_outcome(example: RunReport) -> None:
     rep = example
     out = rep.out_dir
     assert rep.passed, rep.checks
@@ -149,7 +150,7 @@ def test_example_writes_the_outputs_of_any_run_plus_the_fault_outcome(example: L
     }
 
 
-def test_recovery_rms_threshold_judges_the_segment_after_the_recovery(example: L.RunReport) -> None:
+def test_recovery_rms_threshold_judges_the_segment_after_the_recovery(example: RunReport) -> None:
     m = example.metrics
     v = m["after_recovery"]["rms_window_mm"]
     for lim, ok in ((v + 1e-6, True), (v - 1e-6, False)):
@@ -158,7 +159,7 @@ def test_recovery_rms_threshold_judges_the_segment_after_the_recovery(example: L
         assert (c["value"], c["ok"]) == (v, ok)
 
 
-def test_example_reference_restarts_with_each_tracking_segment(example: L.RunReport) -> None:
+def test_example_reference_restarts_with_each_tracking_segment(example: RunReport) -> None:
     """After the recovery the firmware tracks the circle from its start again: the reference of the
     outputs (metrics, plots) is the controller's own, tick for tick, in both segments."""
     r = example.result

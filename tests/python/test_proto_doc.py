@@ -77,7 +77,7 @@ def test_message_table_matches_dbc(db: cantools.database.can.Database, doc: str)
         names = _expand_axis(name)
         assert len(ids) == len(names), (ids_cell, name)
         words = set(re.findall(r"\w+", signals_cell))
-        for frame_id, n in zip(ids, names):
+        for frame_id, n in zip(ids, names, strict=True):
             m = db.get_message_by_name(n)
             assert (m.frame_id, m.length) == (frame_id, int(dlc)), n
             assert {sig.name for sig in m.signals} <= words, f"{n}: signals missing from the table"

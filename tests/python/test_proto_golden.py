@@ -25,7 +25,7 @@ import pytest
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tests" / "vectors"))
 
-import make_golden
+import make_golden  # noqa: E402  (tests/vectors is on sys.path from the line above)
 
 CORE = ROOT / "firmware" / "core"
 

@@ -70,8 +70,8 @@ def test_compare_prints_the_table_writes_every_folder_and_passes(
 @pytest.mark.usefixtures("sil_libraries")
 def test_compare_exit_status_is_1_when_a_threshold_fails(tmp_path: Path) -> None:
     r = subprocess.run(
-        [sys.executable, "-m", "host.sil", "compare", "--scenarios", PAIR, *SHORT]
-        + ["--set", "thresholds.rms_window_mm=0.001", "--no-plots", "--out", str(tmp_path)],
+        [sys.executable, "-m", "host.sil", "compare", "--scenarios", PAIR, *SHORT,
+         "--set", "thresholds.rms_window_mm=0.001", "--no-plots", "--out", str(tmp_path)],
         cwd=REPO,
         capture_output=True,
         text=True,

@@ -19,6 +19,7 @@ import pytest
 from host import lockstep as L
 from host import metrics as M
 from host import scenario as S
+from host.checks import check_thresholds
 from host.sil_lib import STATE_TRACKING, SilLib
 from host.trace import read_trace
 
@@ -259,9 +260,9 @@ def test_thresholds_pass_and_fail() -> None:
             "thresholds.tv_ratio=20",
         ],
     )
-    assert all(c["ok"] for c in L.check_thresholds(scn, m)), L.check_thresholds(scn, m)
+    assert all(c["ok"] for c in check_thresholds(scn, m)), check_thresholds(scn, m)
     strict = S.load("tuned-90-plus-ideal", ["thresholds.rms_window_mm=0.001", "thresholds.tv_ratio=0.5"])
-    failed = {c["name"] for c in L.check_thresholds(strict, m) if not c["ok"]}
+    failed = {c["name"] for c in check_thresholds(strict, m) if not c["ok"]}
     assert failed == {"rms_window_mm", "tv_ratio"}
 
 

@@ -3,8 +3,8 @@
 Wall-clock runs on a shared 2-core machine: short (3 s), generous thresholds (10 mm RMS for a gentle PD
 that tracks within 2 mm in lockstep), timing faults (TICK_OVERRUN / FEEDBACK_TIMEOUT after TRACKING
 was reached) accepted, and up to three attempts; if all three lose ticks to a stalled machine before
-TRACKING (TICK_OVERRUN with missed ticks), the test skips with that reason. What must hold: the two processes talk over the
-transport, the board enables the drives and reaches TRACKING, the arm follows the circle.
+TRACKING (TICK_OVERRUN with missed ticks), the test skips with that reason. What must hold: the two
+processes talk over the transport, the board enables the drives and reaches TRACKING, the arm follows the circle.
 """
 
 from __future__ import annotations

@@ -135,10 +135,12 @@ def test_viscous_friction_decelerates_like_model() -> None:
     p = ArmParams(gravity=False, viscous_Nm_s_rad=(0.8, 0.4))
     arm = Arm(p)
     arm.set_state((0.0, 0.5), (3.0, -2.0))
-    zero = lambda t, q, qd: (0.0, 0.0)
+    def zero(t: float, q: object, qd: object) -> tuple[float, float]:
+        return (0.0, 0.0)
+
     _, qs, _qds = M.simulate(p, (0.0, 0.5), (3.0, -2.0), zero, 1.0)
     e_prev = arm.energy()
-    for i in range(1000):
+    for _ in range(1000):
         arm.step((0.0, 0.0))
         e = arm.energy()
         assert e < e_prev  # dissipation at every step

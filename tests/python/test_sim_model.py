@@ -108,9 +108,11 @@ def test_forward_kinematics_and_jacobian() -> None:
 @pytest.mark.parametrize("gravity", [False, True])
 def test_rk4_energy_conserved_without_friction(gravity: bool) -> None:
     p = ArmParams(gravity=gravity)
-    zero = lambda t, q, qd: (0.0, 0.0)
+    def zero(t: float, q: object, qd: object) -> tuple[float, float]:
+        return (0.0, 0.0)
+
     _, qs, qds = M.simulate(p, (0.3, 1.2), (2.0, -3.0), zero, 5.0, 1e-3, 1e-4)
-    e = np.array([M.energy(p, q, qd) for q, qd in zip(qs, qds)])
+    e = np.array([M.energy(p, q, qd) for q, qd in zip(qs, qds, strict=True)])
     # Measured ~1e-13 relative; the bound leaves room for platform differences.
     assert np.abs(e - e[0]).max() / abs(e[0]) < 1e-9
 

@@ -53,7 +53,7 @@ class PdController:
             + np.array([80.0, 30.0]) * (self.q_ref - self.q)
             - np.array([8.0, 3.0]) * self.qd
         )
-        for a, t in zip(P.AXES, tau):
+        for a, t in zip(P.AXES, tau, strict=True):
             self.bus.send(P.axis_frame(a, "Set_Input_Torque", Input_Torque=float(t)))
 
 

@@ -154,7 +154,7 @@ def test_fast_codec_bytes_equal_cantools(axis: int, name: str) -> None:
     for _ in range(200):
         values = {s.name: _random_value(s, rnd) for s in msg.signals}
         ordered = [values[f] for f, _ in codec.fields]
-        ordered = [v if code == "f" else int(v) for v, (_, code) in zip(ordered, codec.fields)]
+        ordered = [v if code == "f" else int(v) for v, (_, code) in zip(ordered, codec.fields, strict=True)]
         assert st.pack(*ordered) == msg.encode(values)
         assert list(st.unpack(msg.encode(values))) == pytest.approx(ordered)
 
