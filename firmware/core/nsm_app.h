@@ -10,6 +10,11 @@
  *   any state -> FAULT (latched) -> nsm_app_clear_faults() -> WAIT_DRIVES.
  * Details, timeouts and fault reactions: docs/protocol.md.
  *
+ * Parts (each with its header and Unity test): nsm_app_config.h (configuration,
+ * defaults, check), nsm_link.h (drive link: receive, plausibility), nsm_tx.h (TX
+ * budget, pending commands), nsm_super.h (supervision checks), nsm_counters.h.
+ * This file: states, segments, requests and the tick that runs the parts.
+ *
  * The struct is caller-allocated; treat its fields as private and use the
  * accessors. No heap, no recursion, bounded loops; integer-only in the
  * fixed-point build.
@@ -19,11 +24,16 @@
 
 #include <stdint.h>
 
+#include "nsm_app_config.h"
+#include "nsm_counters.h"
 #include "nsm_ctrl.h"
 #include "nsm_err.h"
 #include "nsm_hal.h"
+#include "nsm_link.h"
 #include "nsm_proto.h"
+#include "nsm_super.h"
 #include "nsm_traj.h"
+#include "nsm_tx.h"
 
 /** Application state (Board_Status.Ctrl_State; values never change meaning). */
 typedef enum {
@@ -38,93 +48,14 @@ typedef enum {
 } nsm_app_state;
 
 /** Most frames taken from nsm_hal_can_recv per tick (the rest wait for the next tick). */
-#define NSM_APP_RX_MAX_PER_TICK 32u
+#define NSM_APP_RX_MAX_PER_TICK NSM_LINK_RX_MAX_PER_TICK
 /** Most queued command frames (mode, axis state, estop, clear errors) sent per tick. */
-#define NSM_APP_CMD_FRAMES_PER_TICK 2u
+#define NSM_APP_CMD_FRAMES_PER_TICK NSM_TX_CMD_FRAMES_PER_TICK
 /** Ticks in FAULT, counted from the fault tick, on which zero torque is sent. */
 #define NSM_APP_FAULT_ZERO_TORQUE_TICKS 2u
 
-/** Configuration. nsm_app_default_config() gives the defaults noted per field. */
-typedef struct {
-    nsm_ctrl_config ctrl;            /**< control law and gains (default: NSM_PRESET_TUNED) */
-    nsm_traj path;                   /**< tracking path (default: nsm_traj_paper_circle) */
-    nsm_vec2 start_offset_m;         /**< approach target = path start + this offset, m (default 0, 0) */
-    uint32_t approach_us;            /**< approach move duration, us (> 0; default 2 s) */
-    uint32_t hold_us;                /**< hold before tracking, us (default 0.5 s; 0 = none) */
-    uint32_t laps;                   /**< path periods to track before STOPPED; 0 = forever (default) */
-    int reset_weights_at_tracking;   /**< 0: nsm_ctrl_restart at tracking start, keep the weights learned in
-                                          the approach (default; W(0) = 0 at the approach start, where every
-                                          run and every recovery begins); 1: nsm_ctrl_reset there (W = 0) */
-    uint32_t tick_us;                /**< tick period = controller dt, us (default 1000) */
-    uint32_t heartbeat_timeout_ticks; /**< heartbeat older than this faults while enabled (default 50) */
-    uint32_t feedback_timeout_ticks; /**< encoder sample older than this faults while active (default 3) */
-    uint32_t feedback_hold_ticks;    /**< sample age up to which the previous torque is re-sent (default 1,
-                                          must be < feedback_timeout_ticks; older: zero torque) */
-    uint32_t enable_timeout_ticks;   /**< closed loop not reached within this faults (default 500) */
-    uint32_t error_passive_ticks;    /**< CAN error-passive for longer than this faults (default 100) */
-    nsm_real max_jump_rad;           /**< plausibility: |dq - qd dt| between consecutive samples above this is a
-                                          BAD_MEASUREMENT (default 0.002 rad; the path needs < 1e-5) */
-    nsm_real qd_max_rad_s;           /**< speed limit: a joint speed above this is an OVERSPEED fault
-                                          (default 10 rad/s; the path needs < 1, the approach < 2) */
-    nsm_real track_err_max_m;        /**< supervisor: |X - X_d| above this for more than track_err_ticks
-                                          ticks in a row latches TRACKING_ERROR (default 0.15 m; 0 = off;
-                                          the tracking starts start_offset_m, 5 cm, off the path) */
-    uint32_t track_err_ticks;        /**< (default 200 = 0.2 s) */
-    nsm_real max_dqd_rad_s;          /**< plausibility: |qd - qd_prev| between consecutive samples above this
-                                          is a BAD_MEASUREMENT (default 1 rad/s per tick = 1000 rad/s^2; the
-                                          torque limits can give the Table 1 arm at most ~600 rad/s^2) */
-    uint32_t status_period_ticks;    /**< Board_Status period (default 10) */
-    uint32_t tx_frames_per_tick;     /**< most frames handed to the HAL per tick (default 3: bxCAN's TX
-                                          mailboxes); torque first, then commands, then board frames */
-    uint32_t telemetry_period_ticks; /**< Board_Telemetry period (default 2) */
-    nsm_real q_min_rad[2];           /**< joint limits, rad (default q1 +-3.1, q2 +-3.0) */
-    nsm_real q_max_rad[2];
-    nsm_real r_min_m;                /**< workspace: |X| of the end effector in [r_min, r_max], m */
-    nsm_real r_max_m;                /**< (default 0.2 .. 0.82; the arm reaches 0.15 .. 0.85) */
-} nsm_app_config;
-
-/** Per-drive link data, latest received values. */
-typedef struct {
-    nsm_proto_heartbeat hb;   /**< latest heartbeat */
-    uint32_t hb_age_ticks;    /**< ticks since it arrived (0 = this tick), saturating */
-    uint8_t hb_seen;          /**< a heartbeat arrived since init */
-    uint8_t hb_new;           /**< a heartbeat arrived since the last Clear_Errors / Set_Axis_State
-                                   to this drive (and since entering WAIT_DRIVES): it reflects them */
-    nsm_proto_encoder enc;    /**< latest valid encoder sample */
-    uint32_t enc_age_ticks;   /**< ticks since it arrived (0 = this tick), saturating */
-    uint8_t enc_seen;         /**< a valid sample arrived since init */
-    uint8_t enc_fresh;        /**< the sample has not been used by a controller step yet */
-    uint8_t enc_bad;          /**< a NaN/Inf/out-of-range or implausible sample arrived this tick */
-    uint8_t enc_overspeed;    /**< a sample faster than qd_max_rad_s arrived this tick */
-    uint8_t enc_beyond_limit; /**< a late (unused) sample outside the joint limits arrived this tick */
-    uint8_t enc_raw[8];       /**< payload of the latest accepted encoder frame */
-    uint32_t enc_replays;     /**< stale samples (bit-identical repeats or out of order, while moving)
-                                   since the latest fresh sample */
-    uint8_t ooo_raw[8];       /**< payload of the latest sample rejected as out of order */
-    uint8_t ooo_run;          /**< samples rejected as out of order since the latest accepted one */
-} nsm_app_drive;
-
-/** Counters (free-running, wrapping). */
-typedef struct {
-    uint32_t ticks;            /**< completed ticks */
-    uint32_t rx_frames;        /**< frames taken from the HAL */
-    uint32_t rx_malformed;     /**< protocol id, wrong DLC */
-    uint32_t rx_unknown;       /**< id not in the protocol */
-    uint32_t rx_ignored;       /**< protocol id the board does not consume (commands, board frames) */
-    uint32_t rx_bad_value;     /**< encoder sample NaN/Inf/out of range */
-    uint32_t rx_replayed;      /**< encoder frames bit-identical to the previous one while moving (not used) */
-    uint32_t rx_implausible;   /**< encoder samples whose jump, speed or speed change is implausible */
-    uint32_t rx_out_of_order;  /**< encoder samples behind the latest accepted one along the motion (not used) */
-    uint32_t tx_frames;        /**< frames accepted by nsm_hal_can_send */
-    uint32_t tx_failed;        /**< frames nsm_hal_can_send refused */
-    uint32_t tx_deferred;      /**< frames held back by the per-tick budget (commands: next tick; board frames: skipped) */
-    uint32_t ctrl_steps;       /**< controller steps */
-    uint32_t torque_holds;     /**< active ticks that re-sent the previous torque (sample 1 tick old) */
-    uint32_t torque_zeroed;    /**< active ticks that sent zero torque (sample older than the hold) */
-    uint32_t overruns;         /**< overruns reported by the port */
-    uint32_t tick_time_last_us; /**< duration of the last tick, us */
-    uint32_t tick_time_max_us; /**< longest tick since init, us (Board_Status.Tick_Time_Max) */
-} nsm_app_counters;
+/** Per-drive link data, latest received values (see nsm_link_drive). */
+typedef nsm_link_drive nsm_app_drive;
 
 /** The application (caller-allocated; fields are private). */
 typedef struct {
@@ -135,7 +66,9 @@ typedef struct {
     nsm_fault fault;
     uint8_t fault_axis;        /**< drive (1, 2) the latched fault came from, 0 if none/both */
     uint32_t fault_zero_left;  /**< zero-torque ticks still to send in FAULT */
-    nsm_app_drive drive[2];
+    nsm_link link;             /**< drive link: latest heartbeats and encoder samples */
+    nsm_tx tx;                 /**< TX budget of the tick and pending command frames */
+    nsm_super super;           /**< supervisor thresholds and timers */
     nsm_app_counters cnt;
     nsm_can_health health;
     nsm_traj seg;              /**< current trajectory segment */
@@ -149,14 +82,6 @@ typedef struct {
     nsm_vec2 tau_cmd_Nm;       /**< torque last sent */
     nsm_ctrl_out out;          /**< last controller output */
     nsm_traj_sample ref;       /**< last reference sample */
-    nsm_real r2_min, r2_max;   /**< squared workspace radii, m^2 */
-    uint32_t pending;          /**< queued command frames (bit set, internal order) */
-    uint32_t tx_left;          /**< frames this tick may still hand to the HAL */
-    uint32_t error_passive_age; /**< consecutive ticks in CAN error-passive */
-    uint32_t track_err_age;    /**< consecutive steps with |X - X_d| above track_err_max_m */
-    nsm_real track_err2_max;   /**< track_err_max_m squared, m^2 */
-    nsm_real tick_s;           /**< tick period, s */
-    nsm_real late_steps_max;   /**< feedback_timeout_ticks + 1 (at most 100): how many steps a late sample lags */
     uint32_t status_phase, telemetry_phase;
     /* Requests from other contexts: each has one writer (see nsm_app.c). */
     volatile uint32_t estop_requests, estop_seen;
@@ -164,8 +89,6 @@ typedef struct {
     volatile uint32_t overrun_reports, overrun_seen;
 } nsm_app;
 
-/** Fill cfg with the defaults (see nsm_app_config). */
-void nsm_app_default_config(nsm_app_config *cfg);
 /** Initialise app with a copy of cfg (no HAL calls). Returns NSM_OK, NSM_ERR_ARG (NULL), or NSM_ERR_CONFIG:
  *  then the app starts latched in FAULT / CONFIG_INVALID and nsm_app_clear_faults cannot leave it. */
 int nsm_app_init(nsm_app *app, const nsm_app_config *cfg);

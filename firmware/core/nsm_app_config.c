@@ -1,0 +1,86 @@
+/* Configuration of the firmware application: defaults and validity check (see nsm_app_config.h). */
+#include "nsm_app_config.h"
+
+#include <stddef.h>
+#include <string.h>
+
+#include "nsm_err.h"
+#include "nsm_proto.h"
+
+void nsm_app_default_config(nsm_app_config *cfg)
+{
+    if (cfg == NULL) return;
+    memset(cfg, 0, sizeof *cfg);
+    (void)nsm_ctrl_preset(NSM_PRESET_TUNED, &cfg->ctrl);
+    nsm_traj_paper_circle(&cfg->path);
+    cfg->start_offset_m.v[0] = 0;
+    cfg->start_offset_m.v[1] = 0;
+    cfg->approach_us = 2000000u;
+    cfg->hold_us = 500000u;
+    cfg->laps = 0u;
+    cfg->reset_weights_at_tracking = 0;
+    cfg->tick_us = 1000u;
+    cfg->heartbeat_timeout_ticks = 50u;
+    cfg->feedback_timeout_ticks = 3u;
+    cfg->feedback_hold_ticks = 1u;
+    cfg->enable_timeout_ticks = 500u;
+    cfg->status_period_ticks = 10u;
+    cfg->telemetry_period_ticks = 2u;
+    cfg->tx_frames_per_tick = 3u;
+    cfg->error_passive_ticks = 100u;
+    cfg->max_jump_rad = NSM_R(0.002);
+    cfg->qd_max_rad_s = NSM_R(10.0);
+    cfg->max_dqd_rad_s = NSM_R(1.0);
+    cfg->track_err_max_m = NSM_R(0.15);
+    cfg->track_err_ticks = 200u;
+    cfg->q_min_rad[0] = NSM_R(-3.1);
+    cfg->q_max_rad[0] = NSM_R(3.1);
+    cfg->q_min_rad[1] = NSM_R(-3.0);
+    cfg->q_max_rad[1] = NSM_R(3.0);
+    cfg->r_min_m = NSM_R(0.2);
+    cfg->r_max_m = NSM_R(0.82);
+}
+
+static int finite_pos(nsm_real x) { return nsm_is_finite(x) && x > 0; }
+
+/* Timeouts, periods and the TX budget (ticks). */
+static int timing_valid(const nsm_app_config *c)
+{
+    if (c->tick_us == 0u || c->approach_us == 0u) return 0;
+    if (c->heartbeat_timeout_ticks == 0u || c->feedback_timeout_ticks == 0u || c->enable_timeout_ticks == 0u)
+        return 0;
+    if (c->feedback_hold_ticks >= c->feedback_timeout_ticks || c->feedback_timeout_ticks >= UINT32_MAX - 1u) return 0;
+    if (c->status_period_ticks == 0u || c->telemetry_period_ticks == 0u) return 0;
+    if (c->tx_frames_per_tick < 2u) return 0; /* both torque frames must fit in every tick */
+    return c->error_passive_ticks != 0u;
+}
+
+/* Plausibility thresholds and the supervisor's tracking-error bound. */
+static int thresholds_valid(const nsm_app_config *c)
+{
+    if (!finite_pos(c->max_jump_rad) || !finite_pos(c->qd_max_rad_s) || !finite_pos(c->max_dqd_rad_s)) return 0;
+    return nsm_is_finite(c->track_err_max_m) && c->track_err_max_m >= 0 && c->track_err_max_m <= NSM_R(10.0);
+}
+
+/* Path, laps, and the per-joint limits (rad, N*m) and the workspace annulus (m). */
+static int path_and_limits_valid(const nsm_app_config *c)
+{
+    unsigned i;
+    if (c->path.kind != NSM_TRAJ_HOLD && c->path.kind != NSM_TRAJ_MOVE && c->path.kind != NSM_TRAJ_CIRCLE) return 0;
+    if (c->laps > 0u && c->path.duration_us == 0u) return 0;
+    if (c->reset_weights_at_tracking != 0 && c->reset_weights_at_tracking != 1) return 0;
+    for (i = 0; i < 2u; i++) {
+        if (!nsm_is_finite(c->q_min_rad[i]) || !nsm_is_finite(c->q_max_rad[i])) return 0;
+        if (!(c->q_min_rad[i] < c->q_max_rad[i])) return 0;
+        if (!nsm_is_finite(c->start_offset_m.v[i])) return 0;
+        if (c->ctrl.tau_max_Nm[i] > nsm_from_int(NSM_PROTO_TORQUE_MAX_NM)) return 0; /* not sendable */
+    }
+    if (!nsm_is_finite(c->r_min_m) || !nsm_is_finite(c->r_max_m)) return 0;
+    return c->r_min_m >= 0 && c->r_min_m < c->r_max_m;
+}
+
+int nsm_app_config_check(const nsm_app_config *cfg)
+{
+    if (cfg == NULL) return NSM_ERR_ARG;
+    return timing_valid(cfg) && thresholds_valid(cfg) && path_and_limits_valid(cfg) ? NSM_OK : NSM_ERR_CONFIG;
+}
