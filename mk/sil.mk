@@ -19,7 +19,7 @@ SIL_RT_DURATION ?= 10
 ##@ sil
 sil: $(STAMP_SETUP) ## Lockstep SIL: the 90% experiment, tuned NSMC vs baselines vs paper gains (outputs in out/)
 	@$(MAKE) BRIEF=1 ports-host
-	$(call say,SIL,compare --variant $(SIL_VARIANT) $(SIL_ARGS))
+	$(call say,SIL,$(strip compare --variant $(SIL_VARIANT) $(SIL_ARGS)))
 	$(Q)$(PY) -m host.sil compare --variant $(SIL_VARIANT) $(SIL_ARGS)
 
 sil-realtime: $(STAMP_SETUP) ## Two-process real-time SIL (nsm_linux + plant over slcan-pty): jitter, overruns
