@@ -52,7 +52,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--spread", type=float, default=0.7, help="log-uniform spread around --base")
     ap.add_argument("--base", default="330,68,28,0.9,20,10,220,0.01")
-    ap.add_argument("--tv-limit", type=float, default=TV_LIMIT, help="total variation (N*m/s) above which the score is penalised")
+    ap.add_argument(
+        "--tv-limit", type=float, default=TV_LIMIT, help="total variation (N*m/s) above which the score is penalised"
+    )
     a = ap.parse_args()
     rng = random.Random(a.seed)
     base = [float(v) for v in a.base.split(",")]

@@ -34,6 +34,10 @@ multiply and divide latencies; the table brackets the time at 1.0 and 1.5
 cycles per instruction, at 168 MHz (STM32F405) or 72 MHz (Cortex-M3).
 """
 
+# unicorn, pyelftools, numpy, python-can and sim/ are imported where they are used: `--help` and the
+# error messages work without them (e.g. outside the venv).
+# ruff: noqa: PLC0415
+
 from __future__ import annotations
 
 import argparse
@@ -320,8 +324,12 @@ def sweep_inputs(n: int, seed: int = 5) -> list[tuple[str, tuple[float, float], 
 def pack_inputs(fixed: bool, q: tuple[float, float], qd: tuple[float, float], ref: list[float]) -> tuple[bytes, bytes]:
     """nsm_meas and nsm_traj_sample as the target lays them out."""
     if fixed:
-        q32 = lambda v: round(v * 2**32)
-        q16 = lambda v: round(v * 2**16)
+        def q32(v: float) -> int:
+            return round(v * 2**32)
+
+        def q16(v: float) -> int:
+            return round(v * 2**16)
+
         meas = struct.pack("<qqii", q32(q[0]), q32(q[1]), q16(qd[0]), q16(qd[1]))
         sample = struct.pack("<qqiiii", q32(ref[0]), q32(ref[1]), *(q16(v) for v in ref[2:]))
     else:
@@ -495,7 +503,7 @@ def main(argv: list[str] | None = None) -> int:
               f"median {statistics.median(n for n, _, _ in sweep):.0f}, max {w[0]} ({w[1]}); per case max: "
               + ", ".join(f"{c} {max(v)}" for c, v in by_case.items()))
         if overhead:
-            step_max = max(w[0], max(step_in_tick))
+            step_max = max(w[0], *step_in_tick)
             bound = max(overhead) + step_max
             print(f"  worst-case TRACKING tick bound = max rest of tick {max(overhead)} + max step {step_max} "
                   f"(closed loop or sweep) = {bound} instructions")

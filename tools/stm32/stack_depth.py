@@ -113,8 +113,8 @@ def reglist_bytes(ops: str) -> int:
     """Bytes pushed by a register list like {r4, r5, lr} or {d8-d9} / {s16-s17}."""
     inner = ops[ops.find("{") + 1 : ops.find("}")]
     total = 0
-    for part in inner.split(","):
-        part = part.strip()
+    for raw in inner.split(","):
+        part = raw.strip()
         if not part:
             continue
         size = 8 if part.startswith("d") else 4
@@ -185,10 +185,10 @@ class Graph:
         if name in self.memo:
             return self.memo[name]
         if name in stack:
-            self.problems.append("recursion: " + " -> ".join(stack + (name,)))
+            self.problems.append("recursion: " + " -> ".join((*stack, name)))
             return 0, [name + " (RECURSION)"]
         f = self.resolve(name)
-        plain = name.split(":")[-1]
+        plain = name.rsplit(":", 1)[-1]
         if f is not None and f.source != "objdump" and plain not in self.dis:
             # A .ci edge to a helper the final code does not call (GCC records
             # some libcalls before they are optimised away): not linked.
@@ -215,11 +215,11 @@ class Graph:
             calls.add(NAKED_TAILS[f.name])
         best, chain = 0, []
         for c in sorted(calls):
-            d, ch = self.worst(c, stack + (name,))
+            d, ch = self.worst(c, (*stack, name))
             if d > best:
                 best, chain = d, ch
         label = f"{name} [{f.frame} B{', ' + f.source if f.source == 'objdump' else ''}]"
-        res = (f.frame + best, [label] + chain)
+        res = (f.frame + best, [label, *chain])
         self.memo[name] = res
         return res
 
