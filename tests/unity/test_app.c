@@ -857,50 +857,7 @@ static void test_app_heartbeat_timeout_faults(void)
 
 /* ---------------------------------------------------------------- bad input */
 
-static void test_app_ignores_and_counts_malformed_frames(void)
-{
-    to_tracking();
-    const nsm_app_counters *c = nsm_app_get_counters(&app);
-    uint32_t steps = c->ctrl_steps;
-    for (unsigned i = 0; i < 20; i++) {
-        nsm_can_frame f;
-        nsm_proto_heartbeat hb = {0x40, NSM_AXIS_STATE_IDLE, 0, 0}; /* would fault if accepted */
-        nsm_proto_encoder e = {nsm_acc_from_double(2.0), 0};
-        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_encode_heartbeat(1, &hb, &f));
-        f.dlc = 7;
-        push(&f);
-        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_encode_encoder(2, &e, &f));
-        f.dlc = 4;
-        push(&f);
-        f.id = 0x123u;
-        push(&f);
-        f.id = 0x61u; /* a heartbeat id of node 3 */
-        f.dlc = 8;
-        push(&f);
-        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_proto_encode_torque(1, tu_r(5.0), &f)); /* a command, not for us */
-        push(&f);
-        sim_tick();
-        torque_sent(1);
-        torque_sent(2);
-    }
-    TEST_ASSERT_EQUAL_INT(NSM_APP_TRACKING, nsm_app_get_state(&app));
-    TEST_ASSERT_EQUAL_UINT32(40, c->rx_malformed);
-    TEST_ASSERT_EQUAL_UINT32(40, c->rx_unknown);
-    TEST_ASSERT_EQUAL_UINT32(20, c->rx_ignored);
-    TEST_ASSERT_EQUAL_UINT32(steps + 20, c->ctrl_steps);
-    TEST_ASSERT_EQUAL_UINT32(0, c->torque_holds);
-}
-
-static void test_app_drains_at_most_32_frames_per_tick(void)
-{
-    nsm_can_frame f;
-    memset(&f, 0, sizeof f);
-    f.id = 0x123u;
-    for (unsigned i = 0; i < 40; i++) push(&f);
-    nsm_app_tick(&app);
-    TEST_ASSERT_EQUAL_UINT32(NSM_APP_RX_MAX_PER_TICK, nsm_app_get_counters(&app)->rx_frames);
-    TEST_ASSERT_EQUAL_UINT(40 - NSM_APP_RX_MAX_PER_TICK, fake_hal_rx_pending());
-}
+/* Frame sorting (malformed, unknown, ignored) and the per-tick drain limit: tests/unity/test_link.c. */
 
 static void test_app_refuses_a_nan_measurement(void)
 {
@@ -1102,15 +1059,9 @@ static void test_app_invalid_config_is_rejected_and_latched(void)
     run(50);
     assert_fault(NSM_FAULT_CONFIG_INVALID);
     TEST_ASSERT_EQUAL_UINT(0, drv[0].n_closed);
-    bad = cfg;
-    bad.r_min_m = bad.r_max_m;
-    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_app_init(&app, &bad));
+    /* the controller's own check also rejects (each rule of nsm_app_config_check: test_app_config.c) */
     bad = cfg;
     bad.ctrl.geom_est.l1_m = 0;
-    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_app_init(&app, &bad));
-    bad = cfg;
-    bad.laps = 1;
-    bad.path.duration_us = 0;
     TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_app_init(&app, &bad));
     TEST_ASSERT_EQUAL_INT(NSM_ERR_ARG, nsm_app_init(NULL, &cfg));
     TEST_ASSERT_EQUAL_INT(NSM_ERR_ARG, nsm_app_init(&app, NULL));
@@ -1257,8 +1208,6 @@ int main(void)
     RUN_TEST(test_app_an_implausible_speed_change_is_a_bad_measurement);
     RUN_TEST(test_app_error_passive_is_tolerated_briefly_then_latches);
     RUN_TEST(test_app_heartbeat_timeout_faults);
-    RUN_TEST(test_app_ignores_and_counts_malformed_frames);
-    RUN_TEST(test_app_drains_at_most_32_frames_per_tick);
     RUN_TEST(test_app_refuses_a_nan_measurement);
     RUN_TEST(test_app_nan_stream_never_counts_as_present);
     RUN_TEST(test_app_drive_error_faults);
