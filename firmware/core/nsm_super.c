@@ -63,16 +63,6 @@ nsm_fault nsm_super_drives_fault(const nsm_app_config *cfg, const nsm_link_drive
     return NSM_FAULT_NONE;
 }
 
-int nsm_super_torque_ok(const nsm_app_config *cfg, const nsm_vec2 *tau_Nm)
-{
-    unsigned i;
-    for (i = 0; i < 2u; i++) {
-        if (!nsm_is_finite(tau_Nm->v[i])) return 0;
-        if (nsm_abs(tau_Nm->v[i]) > cfg->ctrl.tau_max_Nm[i]) return 0;
-    }
-    return 1;
-}
-
 /* Supervisor of a diverging loop (a limit cycle at the torque limits stays inside the workspace):
  * 1 once |X - X_d| has been above track_err_max_m for more than track_err_ticks steps in a row. */
 static int tracking_error_too_long(nsm_super *s, const nsm_app_config *cfg, const nsm_vec2 *dx_m)

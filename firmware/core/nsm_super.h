@@ -41,8 +41,17 @@ nsm_fault nsm_super_drive_fault(const nsm_app_config *cfg, const nsm_link_drive 
  *  untouched if none); NSM_FAULT_NONE if none. */
 nsm_fault nsm_super_drives_fault(const nsm_app_config *cfg, const nsm_link_drive drive[2], int controlled,
                                  unsigned *idx);
-/** 1 if both torques are finite and within cfg->ctrl.tau_max_Nm, N*m. */
-int nsm_super_torque_ok(const nsm_app_config *cfg, const nsm_vec2 *tau_Nm);
+/** 1 if both torques are finite and within cfg->ctrl.tau_max_Nm, N*m. (static inline, like the
+ *  other per-tick checks below: no LTO in the firmware build) */
+static inline int nsm_super_torque_ok(const nsm_app_config *cfg, const nsm_vec2 *tau_Nm)
+{
+    unsigned i;
+    for (i = 0; i < 2u; i++) {
+        if (!nsm_is_finite(tau_Nm->v[i])) return 0;
+        if (nsm_abs(tau_Nm->v[i]) > cfg->ctrl.tau_max_Nm[i]) return 0;
+    }
+    return 1;
+}
 /** Checks of a controller output after its torque: WORKSPACE_LIMIT (|X| outside [r_min_m, r_max_m]),
  *  else TRACKING_ERROR (|X - X_d| above track_err_max_m for more than track_err_ticks steps in a
  *  row; counts the steps, unless track_err_max_m is 0), else NSM_FAULT_NONE. */
