@@ -4,7 +4,7 @@
 #   $OUT/cand/libnsm_sil.so       the same with tools/analysis/candidate_ctrl.patch (env knobs NSMX_*)
 # Nothing in the work tree is touched. Usage: sh tools/analysis/build_candidate_lib.sh [OUT=/tmp/envelope/lib]
 set -eu
-OUT=${OUT:-/tmp/envelope/lib3}
+OUT=${OUT:-/tmp/envelope/lib}
 REV=${REV:-929724f}  # the firmware commit the patch and the figures of docs/envelope-analysis.md are of
 ROOT=$(git rev-parse --show-toplevel)
 for v in base cand; do
