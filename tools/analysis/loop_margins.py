@@ -8,8 +8,8 @@ about a point of the paper's circle, sampled at T = 1 ms:
             the point, Table 1, horizontal plane unless --gravity), ZOH over 1 ms
   delay     the torque computed from the encoder sample of t_k is applied over
             [t_{k+1}, t_{k+2}) (one tick of transport delay, host/lockstep.py)
-  drive     the ODrive PLL of sim/drive.py at 8 kHz (kp = 2 bw, ki = bw^2 / 4... as coded:
-            ki = kp^2 / 4), fed with the 1 ms samples interpolated linearly; the firmware
+  drive     the ODrive PLL of sim/drive.py at 8 kHz (kp = 2 bw, ki = kp^2 / 4 = bw^2), fed with
+            the 1 ms samples interpolated linearly; the firmware
             uses its position AND velocity estimate; quantisation as white noise
             (LSB^2 / 12) at the encoder
   law       nsm_ctrl.c, NSM_LAW_NSMC, linearised with Jh = k J (the link lengths scaled by k):
@@ -30,8 +30,9 @@ Examples (repo root)::
 
     build/venv/bin/python tools/analysis/loop_margins.py                        # the table, W = 0 and learned W
     build/venv/bin/python tools/analysis/loop_margins.py --json out/analysis/margins.json
-    build/venv/bin/python tools/analysis/loop_margins.py --preset tuned --k 0.1 --wa2 0.114 --modes
-    build/venv/bin/python tools/analysis/loop_margins.py --critical           # largest W_a per k
+    build/venv/bin/python tools/analysis/loop_margins.py --preset tuned --k 0.1 --weights sil --modes --noise
+    build/venv/bin/python tools/analysis/loop_margins.py --preset tuned --khat converged   # candidate R1
+    build/venv/bin/python tools/analysis/loop_margins.py --preset tuned --k 0.1 --critical # stable W_a ranges
 """
 
 from __future__ import annotations
