@@ -46,6 +46,7 @@ import random
 import signal
 import sys
 import time
+import tomllib
 from collections import Counter
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
@@ -125,16 +126,33 @@ def parse_grid_axis(spec: str) -> tuple[str, list[str]]:
 
 @dataclass
 class RandomAxis:
+    """A Monte Carlo axis: uniform in ``[lo, hi]``, a choice among ``choices`` (labels; ``cases`` maps a
+    label to its overrides, else the override is ``key=label``), or a point uniform in a disk of radius
+    ``disk`` (a ``[x, y]`` value, e.g. a start offset)."""
+
     key: str
     lo: float | None = None
     hi: float | None = None
     choices: list[str] = field(default_factory=list)
+    cases: dict[str, list[str]] = field(default_factory=dict)
+    disk: float | None = None
 
     def draw(self, rng: random.Random) -> str:
+        return self.draw_labelled(rng)[1]
+
+    def draw_labelled(self, rng: random.Random) -> tuple[str, str, list[str]]:
+        """``(axis, label, overrides)`` of one draw."""
         if self.choices:
-            return rng.choice(self.choices)
+            label = rng.choice(self.choices)
+            return self.key, label, list(self.cases.get(label, [f"{self.key}={label}"]))
+        if self.disk is not None:
+            r = self.disk * math.sqrt(rng.random())
+            a = rng.uniform(-math.pi, math.pi)
+            label = f"[{_fmt(r * math.cos(a))}, {_fmt(r * math.sin(a))}]"
+            return self.key, label, [f"{self.key}={label}"]
         assert self.lo is not None and self.hi is not None
-        return _fmt(rng.uniform(self.lo, self.hi))
+        label = _fmt(rng.uniform(self.lo, self.hi))
+        return self.key, label, [f"{self.key}={label}"]
 
 
 def parse_random_axis(spec: str) -> RandomAxis:
@@ -154,12 +172,13 @@ def parse_random_axis(spec: str) -> RandomAxis:
 
 @dataclass(frozen=True)
 class Cell:
-    """One run: scenario, overrides (``KEY=VALUE`` in order), firmware build."""
+    """One run: scenario, overrides (``KEY=VALUE`` in order), firmware build, and the label of each axis."""
 
     scenario: str
     sets: tuple[str, ...]
     variant: str
     last_s: float = 10.0
+    labels: tuple[tuple[str, str], ...] = ()
 
     def replay(self) -> str:
         """The ``nsm-sil run`` line that reproduces this cell (with trace and plots)."""
@@ -167,9 +186,18 @@ class Cell:
         return f"nsm-sil run {self.scenario} --variant {self.variant} {sets}".rstrip()
 
 
+#: an axis: its name and its values, each a label and the overrides it stands for
+Axis = tuple[str, list[tuple[str, list[str]]]]
+
+
+def key_axis(key: str, values: Sequence[str]) -> Axis:
+    """A plain axis over a scenario key: value ``v`` is the override ``key=v``."""
+    return key, [(v, [f"{key}={v}"]) for v in values]
+
+
 def make_cells(
     scenario: str,
-    grid: Sequence[tuple[str, list[str]]],
+    grid: Sequence[tuple[str, list[str]]] | Sequence[Axis],
     variants: Sequence[str],
     base_sets: Sequence[str] = (),
     random_axes: Sequence[RandomAxis] = (),
@@ -177,8 +205,15 @@ def make_cells(
     seed: int = 0,
     last_s: float = 10.0,
 ) -> list[Cell]:
-    """The grid's product (x the variants), crossed with ``samples`` random draws if any."""
-    keys = [k for k, _ in grid]
+    """The grid's product (x the variants), crossed with ``samples`` random draws if any. A grid axis is
+    ``(key, [value, ...])`` (the override ``key=value``) or an :data:`Axis` of labelled override lists."""
+    axes: list[Axis] = []
+    for name, vals in grid:
+        if vals and isinstance(vals[0], tuple):
+            axes.append((name, list(vals)))  # type: ignore[arg-type]
+        else:
+            axes.append(key_axis(name, vals))  # type: ignore[arg-type]
+    keys = [k for k, _ in axes]
     if len(set(keys)) != len(keys):
         raise SweepError(f"an axis is given twice: {', '.join(sorted(k for k in keys if keys.count(k) > 1))}")
     rkeys = [a.key for a in random_axes]
@@ -188,15 +223,22 @@ def make_cells(
     if random_axes and samples <= 0:
         raise SweepError("--random needs --samples N (N >= 1)")
     rng = random.Random(seed)
-    draws: list[list[str]] = [[]]
+    draws: list[list[tuple[str, str, list[str]]]] = [[]]
     if samples > 0:
-        draws = [[f"{a.key}={a.draw(rng)}" for a in random_axes] for _ in range(samples)]
+        draws = [[a.draw_labelled(rng) for a in random_axes] for _ in range(samples)]
     cells = []
-    for combo in itertools.product(*[v for _, v in grid]):
+    for combo in itertools.product(*[v for _, v in axes]):
         for d in draws:
-            sets = tuple(base_sets) + tuple(f"{k}={v}" for k, v in zip(keys, combo, strict=True)) + tuple(d)
+            sets = list(base_sets)
+            labels = []
+            for k, (label, ovr) in zip(keys, combo, strict=True):
+                sets += ovr
+                labels.append((k, label))
+            for k, label, ovr in d:
+                sets += ovr
+                labels.append((k, label))
             for var in variants:
-                cells.append(Cell(scenario, sets, var, last_s))
+                cells.append(Cell(scenario, tuple(sets), var, last_s, tuple(labels)))
     return cells
 
 
@@ -213,8 +255,109 @@ def library_digest(variant: str) -> str:
 
 def cell_key(cell: Cell, scenario_text: str, lib_digest: str) -> str:
     doc = json.dumps({"v": SOAK_VERSION, "scenario": scenario_text, "sets": cell.sets, "variant": cell.variant,
-                      "lib": lib_digest, "last_s": cell.last_s}, sort_keys=True)
+                      "lib": lib_digest, "last_s": cell.last_s, "labels": cell.labels}, sort_keys=True)
     return hashlib.sha256(doc.encode()).hexdigest()[:24]
+
+
+# --------------------------------------------------------------------------- sweep files
+
+SPEC_KEYS = {"title", "scenario", "set", "variants", "last_s", "grid", "axes", "cases", "random", "samples", "seed",
+             "plot"}
+
+
+def _override_text(key: str, v: Any) -> str:
+    """A TOML value of a sweep file as the text of a ``--set`` value."""
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(v)
+    if isinstance(v, str):
+        return v
+    if isinstance(v, list) and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v):
+        return "[" + ", ".join(repr(x) for x in v) + "]"
+    raise SweepError(f"{key}: {v!r} is not a value an axis can take (a number, string, bool or list of numbers)")
+
+
+@dataclass
+class Spec:
+    """A sweep file (``sweeps/*.toml``): what to run, as the command line would say it."""
+
+    title: str
+    scenario: str
+    sets: list[str]
+    variants: list[str]
+    last_s: float
+    axes: list[Axis]
+    random: list[RandomAxis]
+    samples: int
+    seed: int
+    plot: tuple[str, str] | None
+
+
+def load_spec(path: str | Path) -> Spec:
+    """Read and check a sweep file; every problem is a :class:`SweepError` naming the key."""
+    p = Path(path)
+    try:
+        doc = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise SweepError(f"--spec {p}: {e}") from e
+    unknown = set(doc) - SPEC_KEYS
+    if unknown:
+        raise SweepError(f"--spec {p}: unknown key {min(unknown)!r} (known: {', '.join(sorted(SPEC_KEYS))})")
+    if not isinstance(doc.get("scenario"), str):
+        raise SweepError(f"--spec {p}: scenario = \"NAME\" is required")
+    sets = doc.get("set", [])
+    if not isinstance(sets, list) or not all(isinstance(x, str) and "=" in x for x in sets):
+        raise SweepError(f"--spec {p}: set must be a list of \"KEY=VALUE\" strings")
+    axes: list[Axis] = []
+    for key, vals in (doc.get("grid") or {}).items():
+        if not isinstance(vals, list) or not vals:
+            raise SweepError(f"--spec {p}: [grid] {key} must be a non-empty list of values")
+        axes.append(key_axis(key, [_override_text(key, v) for v in vals]))
+    for name, table in (doc.get("axes") or {}).items():
+        if not isinstance(table, dict) or not table:
+            raise SweepError(f"--spec {p}: [axes.{name}] must map labels to lists of \"KEY=VALUE\" strings")
+        for label, ovr in table.items():
+            if not isinstance(ovr, list) or not all(isinstance(x, str) and "=" in x for x in ovr):
+                raise SweepError(f"--spec {p}: [axes.{name}] {label!r} must be a list of \"KEY=VALUE\" strings")
+        axes.append((name, [(lbl, list(o)) for lbl, o in table.items()]))
+    cases = doc.get("cases") or {}
+    for name, ovr in cases.items():
+        if not isinstance(ovr, list) or not all(isinstance(x, str) and "=" in x for x in ovr):
+            raise SweepError(f"--spec {p}: [cases] {name!r} must be a list of \"KEY=VALUE\" strings")
+    rand: list[RandomAxis] = []
+    for key, v in (doc.get("random") or {}).items():
+        if key == "case":
+            names = v.get("choices", list(cases)) if isinstance(v, dict) else list(cases)
+            bad = [n for n in names if n not in cases]
+            if bad or not names:
+                raise SweepError(f"--spec {p}: [random] case: unknown case {bad[0]!r}" if bad else
+                                 f"--spec {p}: [random] case needs [cases]")
+            rand.append(RandomAxis("case", choices=list(names), cases={n: list(cases[n]) for n in names}))
+        elif isinstance(v, list) and len(v) == 2 and all(isinstance(x, int | float) for x in v):
+            if not float(v[0]) <= float(v[1]):
+                raise SweepError(f"--spec {p}: [random] {key}: need LO <= HI")
+            rand.append(RandomAxis(key, float(v[0]), float(v[1])))
+        elif isinstance(v, dict) and "choices" in v and isinstance(v["choices"], list) and v["choices"]:
+            rand.append(RandomAxis(key, choices=[_override_text(key, x) for x in v["choices"]]))
+        elif isinstance(v, dict) and isinstance(v.get("disk"), int | float) and v["disk"] > 0:
+            rand.append(RandomAxis(key, disk=float(v["disk"])))
+        else:
+            raise SweepError(f"--spec {p}: [random] {key}: give [LO, HI], {{choices = [...]}} or {{disk = R}}")
+    if cases and not any(a.key == "case" for a in rand):
+        axes.append(("case", [(n, list(o)) for n, o in cases.items()]))
+    variants = doc.get("variants", ["float"])
+    if not isinstance(variants, list) or not variants or any(v not in ("float", "fixed") for v in variants):
+        raise SweepError(f"--spec {p}: variants must be a list of float / fixed")
+    plot = doc.get("plot")
+    if plot is not None and not (isinstance(plot, list) and len(plot) == 2 and all(isinstance(x, str) for x in plot)):
+        raise SweepError(f"--spec {p}: plot = [\"X axis\", \"Y axis\"]")
+    try:
+        samples, seed, last_s = int(doc.get("samples", 0)), int(doc.get("seed", 0)), float(doc.get("last_s", 10.0))
+    except (TypeError, ValueError) as e:
+        raise SweepError(f"--spec {p}: samples, seed are whole numbers, last_s seconds") from e
+    return Spec(str(doc.get("title", p.stem)), doc["scenario"], list(sets), list(variants), last_s, axes, rand,
+                samples, seed, (plot[0], plot[1]) if plot else None)
 
 
 # --------------------------------------------------------------------------- one cell
@@ -233,7 +376,7 @@ def run_cell(cell: Cell) -> dict[str, Any]:
 
     t0 = time.monotonic()
     row: dict[str, Any] = {"scenario": cell.scenario, "variant": cell.variant, "sets": list(cell.sets),
-                           "replay": cell.replay()}
+                           "axes": dict(cell.labels), "replay": cell.replay()}
     try:
         scn = S.load(cell.scenario, list(cell.sets))
         lib = SilLib(cell.variant)
@@ -352,15 +495,11 @@ COLUMNS = ["cell", "scenario", "variant", "outcome", "meets_targets", "rms_windo
 
 
 def axis_value(row: dict[str, Any], key: str) -> str | None:
-    """The value of axis ``key`` in a row's overrides (the last ``--set`` of it wins), or None."""
+    """The label of axis ``key`` in a row (``variant``: the build), or None."""
     if key == "variant":
         return str(row.get("variant"))
-    val = None
-    for s in row.get("sets", []):
-        k, _, v = s.partition("=")
-        if k == key:
-            val = v
-    return val
+    v = (row.get("axes") or {}).get(key)
+    return None if v is None else str(v)
 
 
 def write_table(path: Path, rows: Sequence[dict[str, Any]], axes: Sequence[str]) -> None:
@@ -631,53 +770,75 @@ def sweep(
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``nsm-sil sweep`` (also ``python -m host.sweep``)."""
-    p.add_argument("scenario", help="scenario name (nsm-sil list) or path to a .toml file")
+    p.add_argument("scenario", nargs="?", help="scenario name (nsm-sil list) or path to a .toml file "
+                   "(default: the --spec file's)")
+    p.add_argument("--spec", metavar="FILE", help="a sweep file (sweeps/*.toml): scenario, fixed overrides, grid, "
+                   "cases, random axes; the options below add to it")
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2|LO:HI:N",
                    help="a grid axis over any scenario key (repeatable; the product is swept)")
     p.add_argument("--random", action="append", default=[], metavar="KEY=LO:HI|V1,V2",
                    help="a random axis (uniform or a choice); needs --samples")
-    p.add_argument("--samples", type=int, default=0, help="Monte Carlo: this many random draws")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random draws (default 0)")
-    p.add_argument("--variant", default="float", help="firmware builds, comma-separated (float, fixed)")
+    p.add_argument("--samples", type=int, default=None, help="Monte Carlo: this many random draws")
+    p.add_argument("--seed", type=int, default=None, help="seed of the random draws (default 0)")
+    p.add_argument("--variant", default=None, help="firmware builds, comma-separated (float, fixed; default float)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a fixed override for every cell (e.g. run.duration_s=60)")
-    p.add_argument("--last-s", type=float, default=10.0, help="window of rms_last_mm and tv_ratio, s (default 10)")
+    p.add_argument("--last-s", type=float, default=None, help="window of rms_last_mm and tv_ratio, s (default 10)")
     p.add_argument("--jobs", type=int, default=0, help="local worker processes (default: all cores)")
     p.add_argument("--scheduler", help="Dask: 'local' (a LocalCluster of --jobs workers) or tcp://HOST:PORT")
-    p.add_argument("--out", help="output folder (default out/sweeps/<scenario>)")
+    p.add_argument("--out", help="output folder (default out/sweeps/<spec or scenario>)")
     p.add_argument("--no-cache", action="store_true", help="rerun every cell (the cache is rewritten)")
     p.add_argument("--plot", metavar="X,Y", help="heat maps over these two axes")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
+def cells_from_args(a: argparse.Namespace) -> tuple[list[Cell], list[str], tuple[str, str] | None, str]:
+    """The cells, the axis names, the heat-map axes and the sweep's name from a parsed command line."""
+    spec = load_spec(a.spec) if a.spec else None
+    scenario = a.scenario or (spec.scenario if spec else None)
+    if not scenario:
+        raise SweepError("give a scenario (or a --spec file that names one)")
+    samples = a.samples if a.samples is not None else (spec.samples if spec else 0)
+    seed = a.seed if a.seed is not None else (spec.seed if spec else 0)
+    last_s = a.last_s if a.last_s is not None else (spec.last_s if spec else 10.0)
+    if samples < 0 or samples > 1_000_000:
+        raise SweepError(f"--samples {samples}: give 0 .. 1000000")
+    if not (math.isfinite(last_s) and last_s > 0):
+        raise SweepError(f"--last-s {last_s}: give seconds > 0")
+    if a.variant is not None:
+        variants = [v.strip() for v in a.variant.split(",") if v.strip()]
+    else:
+        variants = spec.variants if spec else ["float"]
+    bad = [v for v in variants if v not in ("float", "fixed")]
+    if not variants or bad:
+        raise SweepError(f"--variant {a.variant!r}: float, fixed or float,fixed")
+    for st in a.set:
+        if "=" not in st:
+            raise SweepError(f"--set {st!r}: give KEY=VALUE")
+    axes: list[Axis] = (spec.axes if spec else []) + [key_axis(*parse_grid_axis(g)) for g in a.grid]
+    rand = (spec.random if spec else []) + [parse_random_axis(r) for r in a.random]
+    sets = (spec.sets if spec else []) + list(a.set)
+    cells = make_cells(scenario, axes, variants, sets, rand, samples, seed, last_s)
+    names = [k for k, _ in axes] + [r.key for r in rand] + (["variant"] if len(variants) > 1 else [])
+    plot = spec.plot if spec else None
+    if a.plot:
+        xy = [t.strip() for t in a.plot.split(",")]
+        if len(xy) != 2:
+            raise SweepError(f"--plot {a.plot!r}: give two of the axes ({', '.join(names) or 'none'})")
+        plot = (xy[0], xy[1])
+    if plot is not None and any(k not in names for k in plot):
+        raise SweepError(f"--plot {','.join(plot)}: give two of the axes ({', '.join(names) or 'none'})")
+    name = Path(a.spec).stem if a.spec else Path(scenario).stem
+    return cells, names, plot, name
+
+
 def main_args(a: argparse.Namespace) -> int:
     """Run a parsed ``sweep`` command line; returns the exit status (0 done, 1 interrupted, 2 usage)."""
     try:
-        if a.samples < 0 or a.samples > 1_000_000:
-            raise SweepError(f"--samples {a.samples}: give 0 .. 1000000")
         if a.jobs < 0:
             raise SweepError(f"--jobs {a.jobs}: give a count >= 0 (0: all cores)")
-        if not (math.isfinite(a.last_s) and a.last_s > 0):
-            raise SweepError(f"--last-s {a.last_s}: give seconds > 0")
-        variants = [v.strip() for v in a.variant.split(",") if v.strip()]
-        bad = [v for v in variants if v not in ("float", "fixed")]
-        if not variants or bad:
-            raise SweepError(f"--variant {a.variant!r}: float, fixed or float,fixed")
-        grid = [parse_grid_axis(g) for g in a.grid]
-        rand = [parse_random_axis(r) for r in a.random]
-        for s in a.set:
-            if "=" not in s:
-                raise SweepError(f"--set {s!r}: give KEY=VALUE")
-        cells = make_cells(a.scenario, grid, variants, a.set, rand, a.samples, a.seed, a.last_s)
-        axes = [k for k, _ in grid] + [r.key for r in rand] + (["variant"] if len(variants) > 1 else [])
-        plot = None
-        if a.plot:
-            xy = [s.strip() for s in a.plot.split(",")]
-            if len(xy) != 2 or any(k not in axes for k in xy):
-                raise SweepError(f"--plot {a.plot!r}: give two of the axes ({', '.join(axes) or 'none'})")
-            plot = (xy[0], xy[1])
+        cells, axes, plot, name = cells_from_args(a)
         _check_first_cell(cells)
-        name = Path(a.scenario).stem
         out = Path(a.out) if a.out else OUT_ROOT / name
         if out.exists() and not out.is_dir():
             raise SweepError(f"--out {out}: exists and is not a folder")

@@ -223,3 +223,40 @@ def test_the_same_cells_on_a_two_worker_dask_cluster(tmp_path: Path) -> None:
     assert strip(dask.rows) == strip(local.rows)  # the cell function is the same, so are its rows
     with pytest.raises(W.SweepError, match="cannot reach the Dask scheduler"):
         W.run_dask(cells, "tcp://127.0.0.1:1", 1, lambda c, r: None)
+
+
+# --------------------------------------------------------------------------- sweep files
+
+
+def test_the_envelope_files_give_their_cells() -> None:
+    sp = W.load_spec(REPO / "sweeps" / "envelope.toml")
+    cells = W.make_cells(sp.scenario, sp.axes, sp.variants, sp.sets, sp.random, sp.samples, sp.seed, sp.last_s)
+    assert len(cells) == 3 * 10 * 2 and len(set(cells)) == 60  # k x cases x builds
+    c = next(c for c in cells if dict(c.labels) == {"k": "1.9", "case": "vertical"} and c.variant == "fixed")
+    assert c.sets == ("run.duration_s=60", "jacobian.uncertainty_pct=90", "jacobian.direction=plus",
+                      "arm.gravity=true")
+    mc = W.load_spec(REPO / "sweeps" / "montecarlo.toml")
+    cells = W.make_cells(mc.scenario, mc.axes, mc.variants, mc.sets, mc.random, mc.samples, mc.seed, mc.last_s)
+    assert len(cells) == 500
+    starts = [json.loads(dict(c.labels)["arm.start_m"]) for c in cells]
+    assert all(math.hypot(*s) <= 0.15 + 1e-9 for s in starts) and max(math.hypot(*s) for s in starts) > 0.14
+    assert {dict(c.labels)["case"] for c in cells} == set(W.load_spec(REPO / "sweeps" / "montecarlo.toml").random[2].cases)
+    ks = [float(dict(c.labels)["firmware.est_scale"]) for c in cells]
+    assert 0.1 <= min(ks) < 0.2 and 1.8 < max(ks) <= 1.9
+
+
+def test_a_bad_sweep_file_is_a_clear_error(tmp_path: Path) -> None:
+    p = tmp_path / "s.toml"
+    for text, want in [("scenario = 1\n", "scenario = \"NAME\" is required"),
+                       ("scenario = 'x'\nnope = 1\n", "unknown key 'nope'"),
+                       ("scenario = 'x'\n[grid]\n'a.b' = []\n", "non-empty list"),
+                       ("scenario = 'x'\n[axes.k]\n'0.1' = 'a=1'\n", "[axes.k] '0.1' must be a list"),
+                       ("scenario = 'x'\n[random]\n'a.b' = [2, 1]\n", "LO <= HI"),
+                       ("scenario = 'x'\nvariants = ['double']\n", "variants"),
+                       ("scenario = \n", "--spec")]:
+        p.write_text(text)
+        with pytest.raises(W.SweepError, match=__import__("re").escape(want)):
+            W.load_spec(p)
+    p.write_bytes(b"\xff\xfe")
+    with pytest.raises(W.SweepError, match="--spec"):
+        W.load_spec(p)
