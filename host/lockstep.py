@@ -257,6 +257,35 @@ def run_lockstep(
     )
 
 
+class _BusTimer:
+    """Wraps ``bus.send`` / ``bus.recv`` to add up the time spent in them, until :meth:`stop`."""
+
+    def __init__(self, bus: can.BusABC) -> None:
+        self.bus = bus
+        self.total_s = 0.0
+        self._send, self._recv = bus.send, bus.recv
+        pc = time.perf_counter
+
+        def timed_send(msg: can.Message, timeout: float | None = None) -> None:
+            a = pc()
+            self._send(msg, timeout)
+            self.total_s += pc() - a
+
+        def timed_recv(timeout: float | None = None) -> can.Message | None:
+            a = pc()
+            m = self._recv(timeout)
+            self.total_s += pc() - a
+            return m
+
+        bus.send = timed_send  # type: ignore[method-assign]
+        bus.recv = timed_recv  # type: ignore[method-assign]
+
+    def stop(self) -> float:
+        """Put the bus's own methods back; returns the time spent in them [s]."""
+        self.bus.send, self.bus.recv = self._send, self._recv  # type: ignore[method-assign]
+        return self.total_s
+
+
 def _loop(
     lib: SilLib,
     plant: Plant,
@@ -298,24 +327,8 @@ def _loop(
     q_add, tau_add, dx_add, dlc_add = qs.append, taus.append, dxs.append, dlcs.append
     pc = time.perf_counter
     t_plant = t_bus = t_fw = t_trace = 0.0
-    if profile:
-        # time python-can calls made by the drives separately from the plant's own work
-        bus_time = [0.0]
-        orig_send, orig_recv = plant_bus.send, plant_bus.recv
-
-        def timed_send(msg: can.Message, timeout: float | None = None) -> None:
-            a = pc()
-            orig_send(msg, timeout)
-            bus_time[0] += pc() - a
-
-        def timed_recv(timeout: float | None = None) -> can.Message | None:
-            a = pc()
-            m = orig_recv(timeout)
-            bus_time[0] += pc() - a
-            return m
-
-        plant_bus.send = timed_send  # type: ignore[method-assign]
-        plant_bus.recv = timed_recv  # type: ignore[method-assign]
+    # profile: time the python-can calls made by the drives separately from the plant's own work
+    bus_timer = _BusTimer(plant_bus) if profile else None
     progress_every = 500
     wall0 = pc()
     for i in range(n):
@@ -411,9 +424,8 @@ def _loop(
     if progress is not None:
         progress(n * 1e-3, n * 1e-3)
     timing: dict[str, float] = {}
-    if profile:
-        plant_bus.send, plant_bus.recv = orig_send, orig_recv  # type: ignore[method-assign]
-        tb = bus_time[0]
+    if bus_timer is not None:
+        tb = bus_timer.stop()
         timing = {
             "plant_s": t_plant - tb,
             "bus_s": t_bus + tb,

@@ -46,6 +46,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from host.vocab import PATH_CENTRE_M, PATH_PERIOD_S, PATH_PHASE0_RAD, PATH_RADIUS_M
 from sim import model
 from sim.model import TABLE1, ArmParams
 
@@ -67,10 +68,10 @@ class CirclePath:
     starting at (0.6, 0) m.
     """
 
-    centre_m: tuple[float, float] = (0.5, 0.0)
-    radius_m: float = 0.1
-    period_s: float = 2.5
-    phase0_rad: float = 0.0
+    centre_m: tuple[float, float] = PATH_CENTRE_M
+    radius_m: float = PATH_RADIUS_M
+    period_s: float = PATH_PERIOD_S
+    phase0_rad: float = PATH_PHASE0_RAD
 
     @property
     def start_m(self) -> tuple[float, float]:

@@ -69,8 +69,7 @@ from pathlib import Path
 from typing import Any
 
 from host.fault_spec import FaultSpec, FaultSpecError
-from host.metrics import PAPER_CIRCLE
-from host.vocab import FAULT_NAMES, LAWS, PRESETS
+from host.vocab import FAULT_NAMES, LAWS, PATH_START_M, PRESETS
 
 SCENARIO_DIR: Path = Path(__file__).resolve().parent.parent / "scenarios"
 
@@ -542,8 +541,8 @@ def validate(
     if r["window_s"] >= r["duration_s"]:
         raise ScenarioError(f"{fname}: run.window_s ({r['window_s']}) must be below run.duration_s")
     if arm["start_q_rad"] is None:
-        sx = PAPER_CIRCLE.start_m[0] + arm["start_m"][0]
-        sy = PAPER_CIRCLE.start_m[1] + arm["start_m"][1]
+        sx = PATH_START_M[0] + arm["start_m"][0]
+        sy = PATH_START_M[1] + arm["start_m"][1]
         rr = math.hypot(sx, sy)
         if not 0.2 <= rr <= 0.8:
             raise ScenarioError(

@@ -82,6 +82,18 @@ STATE_STOPPED: int = code(STATE_NAMES, "STOPPED")
 #: Axis_Error bit of a drive fault (the default of the ``drive_error`` fault).
 DRV_FAULT: int = code(AXIS_ERROR_BITS, "DRV_FAULT")
 
+#: The firmware's reference path (``nsm_traj``): the paper's circle, counter-clockwise from
+#: ``PATH_PHASE0_RAD``; :data:`host.metrics.PAPER_CIRCLE` is this circle.
+PATH_CENTRE_M: tuple[float, float] = (0.5, 0.0)
+PATH_RADIUS_M: float = 0.1
+PATH_PERIOD_S: float = 2.5
+PATH_PHASE0_RAD: float = 0.0
+#: Where tracking starts (the circle at t = 0): (0.6, 0) m.
+PATH_START_M: tuple[float, float] = (
+    PATH_CENTRE_M[0] + PATH_RADIUS_M * math.cos(PATH_PHASE0_RAD),
+    PATH_CENTRE_M[1] + PATH_RADIUS_M * math.sin(PATH_PHASE0_RAD),
+)
+
 #: Firmware preset names (firmware/ports/common/nsm_params.c, the ``preset`` key's help; checked by
 #: tests/python/test_layers.py) and law names (the DBC's Ctrl_Law, lower case).
 PRESETS: dict[str, int] = {"paper-a": 0, "paper-b": 1, "tuned": 2, "robust": 3}

@@ -215,3 +215,13 @@ def test_console_scripts() -> None:
 
     scripts = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["scripts"]
     assert scripts["nsm-sil"] == "host.sil:main" and scripts["nsm-faults"] == "host.faults:main"
+
+
+def test_nsm_sil_faults_subcommands_and_the_nsm_faults_alias(capsys: pytest.CaptureFixture[str]) -> None:
+    """`nsm-sil faults types|matrix` and `nsm-faults` (= `nsm-sil faults`): the same output and status."""
+    assert sil.main(["faults", "types"]) == 0
+    via_sil = capsys.readouterr().out
+    assert F.main(["types"]) == 0
+    assert capsys.readouterr().out == via_sil and "drop" in via_sil and "clear_faults" in via_sil
+    assert F.main(["matrix", "--cases", "no-such-case"]) == 2
+    assert "unknown case 'no-such-case'" in capsys.readouterr().err

@@ -107,6 +107,9 @@ def test_vocabulary_equals_cantools_reading_of_the_dbc() -> None:
     assert (V.STATE_TRACKING, V.STATE_FAULT, V.STATE_STOPPED) == (4, 6, 7)
     assert P.DRV_FAULT == V.DRV_FAULT and P.BOARD_STATUS_ID == V.BOARD_STATUS_ID
     assert V.DBC_PATH == P.DBC_PATH
+    from host.metrics import PAPER_CIRCLE
+
+    assert PAPER_CIRCLE.start_m == V.PATH_START_M == (0.6, 0.0)
 
 
 def test_presets_are_the_firmware_parameter_tables() -> None:
@@ -121,7 +124,7 @@ def test_presets_are_the_firmware_parameter_tables() -> None:
 def test_the_vocabulary_and_scenarios_load_without_cantools() -> None:
     code = (
         "import sys; import host.scenario, host.fault_spec, host.vocab; "
-        "bad = [m for m in ('cantools', 'pymunk', 'matplotlib', 'sim.protocol') if m in sys.modules]; "
+        "bad = [m for m in ('cantools', 'numpy', 'pymunk', 'matplotlib', 'sim.protocol') if m in sys.modules]; "
         "print(bad); sys.exit(1 if bad else 0)"
     )
     r = subprocess.run([sys.executable, "-c", code], cwd=REPO_ROOT, capture_output=True, text=True, check=False)
