@@ -10,6 +10,7 @@ Commands::
              [--allow-timing-faults] [--rt-prio N] [--rms-limit MM] [--no-plots]
     faults matrix [--variant float|fixed] [--scenario NAME] [--cases a,b] [--all] [--quiet]
     faults types
+    sweep [SCENARIO] [--spec FILE] ...   (host/sweep.py: ``nsm-sil sweep --help``)
 
 A scenario with ``[[faults]]`` runs with the fault injector (host/fault_inject.py) and writes the same
 outputs plus the fault outcome (host/runs.py). ``nsm-faults`` is an alias of ``nsm-sil faults``
@@ -33,6 +34,7 @@ from host import fault_matrix as FM
 from host import plots as PL
 from host import realtime as RT
 from host import scenario as S
+from host import sweep as SW
 from host.fault_spec import FaultSpecError
 from host.progress import Progress
 from host.runs import RunReport, run_scenario
@@ -404,6 +406,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("faults", help="fault injection: the fault matrix, the fault types (docs/faults.md)")
     FM.add_parsers(p.add_subparsers(dest="faults_cmd", required=True))
+
+    p = sub.add_parser("sweep", help="maps, soak and Monte Carlo runs of one scenario, in parallel, resumable")
+    SW.add_arguments(p)
+    p.set_defaults(func=SW.main_args)
     return ap
 
 
