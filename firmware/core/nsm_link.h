@@ -7,8 +7,8 @@
  * enc_beyond_limit) on which the supervisor (nsm_super.h) latches the fault. Details:
  * docs/protocol.md, "Board behaviour".
  *
- * The struct is caller-allocated. Call nsm_link_tick_begin once per tick, then nsm_link_drain. Counts into the caller's nsm_app_counters (rx_*).
- * No heap, no recursion, bounded loops.
+ * The struct is caller-allocated. Call nsm_link_tick_begin once per tick, then nsm_link_drain;
+ * it counts into the caller's nsm_app_counters (rx_*). No heap, no recursion, bounded loops.
  */
 #ifndef NSM_LINK_H
 #define NSM_LINK_H
@@ -82,7 +82,9 @@ static inline void nsm_link_tick_begin(nsm_link *l)
         d->enc_beyond_limit = 0u;
     }
 }
+
 /** Take up to NSM_LINK_RX_MAX_PER_TICK frames from nsm_hal_can_recv; classify, decode and check each
  *  (an encoder sample is used only if new and plausible, see above), store; count in cnt (rx_*). */
 void nsm_link_drain(nsm_link *l, nsm_app_counters *cnt);
+
 #endif /* NSM_LINK_H */
