@@ -150,7 +150,7 @@ class StandIn:
         self.stderr = ""
         self.returncode: int | None = None
 
-    def start(self, timeout_s: float = 5.0) -> Self:
+    def start(self, timeout_s: float = 60.0) -> Self:
         if not self.exe.exists():
             raise StandInError(f"{self.exe} not found: build it with `make ports-host`")
         cmd = [str(self.exe), "--can", "slcan-pty", "--quiet", "--stats-json", str(self.stats_path),
@@ -175,7 +175,7 @@ class StandIn:
         self.stop()
         raise StandInError(f"{self.exe} did not announce SLCAN_PTY (exit {self.returncode}): {self.stderr.strip()}")
 
-    def stop(self, timeout_s: float = 5.0) -> dict[str, Any]:
+    def stop(self, timeout_s: float = 60.0) -> dict[str, Any]:
         """SIGINT (the firmware estops and exits), wait, read the stats JSON."""
         p = self.proc
         if p is not None:

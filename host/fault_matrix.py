@@ -34,8 +34,10 @@ ONSET_S = 3.0
 CLEAR_AFTER_S = 0.05
 
 
-#: Cases the firmware does not detect and that degrade tracking (no RMS bound; see docs/faults.md).
-DEGRADED = ("delay-1tick-sustained", "delay-2ticks-sustained")
+#: Cases the firmware does not detect and that degrade tracking (no RMS bound; see docs/faults.md). The two
+#: sustained delays were here until the loop monitor: they drive the tuned preset at 0.1x into its
+#: oscillation at the torque limit, which now latches OSCILLATION.
+DEGRADED: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -159,15 +161,22 @@ CASES: tuple[Case, ...] = (
     # --- not detectable (no sequence counter; the samples stay within the plausibility bound): degradation only
     Case(
         "delay-1tick-sustained",
-        (_f("delay", duration_s=1.0, ticks=1),),
-        "NONE",
-        rule="every frame 1 ms later each way for 1 s: loop delay 3 ms instead of 1, not detectable",
+        (_f("delay", duration_s=0.3, ticks=1),),
+        "OSCILLATION",
+        detect_ms=500,
+        zero_ms=500,
+        rule="every frame 1 ms later each way for 0.3 s: loop delay 3 ms instead of 1; the delay itself is not "
+        "detectable, but the tuned preset at 0.1x oscillates at its torque limit: the loop monitor's OSCILLATION "
+        "within 0.5 s",
     ),
     Case(
         "delay-2ticks-sustained",
-        (_f("delay", duration_s=0.5, ticks=2, target="all.encoder"),),
-        "NONE",
-        rule="encoder stream 2 ms late for 0.5 s: stale samples used as fresh, not detectable",
+        (_f("delay", duration_s=0.3, ticks=2, target="all.encoder"),),
+        "OSCILLATION",
+        detect_ms=500,
+        zero_ms=500,
+        rule="encoder stream 2 ms late for 0.3 s: stale samples used as fresh (not detectable); the oscillation "
+        "they cause is: the loop monitor's OSCILLATION within 0.5 s",
     ),
     # --- latched faults
     Case(

@@ -228,6 +228,21 @@ FIRMWARE_KEYS: dict[str, tuple[float, float]] = {
     "track_err_max": (0.0, 10.0),
     "track_err_ticks": (0, 1e6),
     "max_dqd": (0.0, 1000.0),
+    "khat_rate": (0.0, 100.0),
+    "khat_min": (0.0, 100.0),
+    "khat_max": (0.0, 100.0),
+    "learn_in_sat": (0, 1),
+    "wa_max1": (0.0, 3e4),
+    "wa_max2": (0.0, 3e4),
+    "adaline_x0": (0, 1),
+    "vel_bw": (0.0, 1e6),
+    "mon_settle_ticks": (0, 1e7),
+    "mon_tau": (0.0, 100.0),
+    "sat_duty_max": (0.0, 1.0),
+    "osc_hp_hz": (0.0, 499.0),
+    "osc_max_frac": (0.0, 10.0),
+    "div_ratio": (0.0, 1e4),
+    "div_floor": (0.0, 10.0),
 }
 #: Firmware keys that the scenario sets from other sections (not allowed in [firmware]).
 DERIVED_FIRMWARE_KEYS = ("offset_x", "offset_y", "approach_s", "hold_s", "laps")

@@ -96,7 +96,7 @@ PATH_START_M: tuple[float, float] = (
 
 #: Firmware preset names (firmware/ports/common/nsm_params.c, the ``preset`` key's help; checked by
 #: tests/python/test_layers.py) and law names (the DBC's Ctrl_Law, lower case).
-PRESETS: dict[str, int] = {"paper-a": 0, "paper-b": 1, "tuned": 2, "robust": 3}
+PRESETS: dict[str, int] = {"paper-a": 0, "paper-b": 1, "tuned": 2, "robust": 3, "envelope": 4}
 LAWS: dict[str, int] = {v.lower(): k for k, v in LAW_NAMES.items()}
 
 

@@ -53,6 +53,10 @@ static void link_limits(const nsm_app_config *cfg, nsm_link_limits *lim)
     lim->max_jump_rad = cfg->max_jump_rad;
     lim->max_dqd_rad_s = cfg->max_dqd_rad_s;
     lim->qd_max_rad_s = cfg->qd_max_rad_s;
+    /* 2 / (bandwidth x tick), at most 100 ticks (a bandwidth below 20 rad/s at 1 kHz) */
+    lim->vel_lag_ticks = nsm_min(
+        nsm_from_int(100),
+        nsm_div(nsm_from_int(2), nsm_max(nsm_mul(cfg->vel_est_bw_rad_s, lim->tick_s), NSM_R(0.02f))));
     for (i = 0; i < 2u; i++) {
         lim->q_min_rad[i] = cfg->q_min_rad[i];
         lim->q_max_rad[i] = cfg->q_max_rad[i];
@@ -86,6 +90,9 @@ int nsm_app_init(nsm_app *app, const nsm_app_config *cfg)
         nsm_ctrl_prepare_dt(&app->ctrl, cfg->tick_us);
     }
     nsm_super_init(&app->super, cfg);
+    if (ok)
+        nsm_loopmon_init(&app->mon, &cfg->mon, nsm_div(nsm_from_int((int32_t)cfg->tick_us), NSM_R(1e6f)),
+                         cfg->ctrl.tau_max_Nm);
     /* Status on tick 0, 10, ...; telemetry on the odd ticks, so the two never share a tick. */
     app->status_phase = 0u;
     app->telemetry_phase = cfg->telemetry_period_ticks > 1u ? 1u : 0u;
@@ -190,6 +197,7 @@ static void enter_tracking(nsm_app *app)
     app->seg = app->cfg.path;
     if (app->cfg.reset_weights_at_tracking) nsm_ctrl_reset(&app->ctrl);
     else nsm_ctrl_restart(&app->ctrl);
+    nsm_loopmon_restart(&app->mon);
     start_segment(app, app->track_ticks);
     set_state(app, NSM_APP_TRACKING);
 }
@@ -281,6 +289,8 @@ static void controlled_step(nsm_app *app)
         return;
     }
     code = nsm_super_output_fault(&app->super, &app->cfg, out);
+    if (code == NSM_FAULT_NONE && app->state == NSM_APP_TRACKING)
+        code = nsm_loopmon_step(&app->mon, &app->cfg.mon, &out->tau_Nm, &out->dx_m);
     if (code != NSM_FAULT_NONE) {
         enter_fault(app, code);
         return;
@@ -566,11 +576,29 @@ const char *nsm_app_state_name(nsm_app_state s)
 const char *nsm_app_fault_name(nsm_fault f)
 {
     /* index = code (nsm_err.h; the DBC's Fault_Code value table, checked by tests) */
-    static const char *const names[] = {"NONE", "FEEDBACK_TIMEOUT", "FEEDBACK_STALE", "BAD_MEASUREMENT",
-                                        "NONFINITE_OUTPUT", "DRIVE_ERROR", "DRIVE_LEFT_CLOSED_LOOP",
-                                        "ENABLE_TIMEOUT", "JOINT_LIMIT", "WORKSPACE_LIMIT", "SINGULARITY",
-                                        "TICK_OVERRUN", "CAN_BUS_OFF", "CAN_ERROR_PASSIVE", "ESTOP", "ASSERT",
-                                        "CONFIG_INVALID", "HEARTBEAT_TIMEOUT", "OVERSPEED", "TRACKING_ERROR"};
+    static const char *const names[] = {"NONE",
+                                        "FEEDBACK_TIMEOUT",
+                                        "FEEDBACK_STALE",
+                                        "BAD_MEASUREMENT",
+                                        "NONFINITE_OUTPUT",
+                                        "DRIVE_ERROR",
+                                        "DRIVE_LEFT_CLOSED_LOOP",
+                                        "ENABLE_TIMEOUT",
+                                        "JOINT_LIMIT",
+                                        "WORKSPACE_LIMIT",
+                                        "SINGULARITY",
+                                        "TICK_OVERRUN",
+                                        "CAN_BUS_OFF",
+                                        "CAN_ERROR_PASSIVE",
+                                        "ESTOP",
+                                        "ASSERT",
+                                        "CONFIG_INVALID",
+                                        "HEARTBEAT_TIMEOUT",
+                                        "OVERSPEED",
+                                        "TRACKING_ERROR",
+                                        "TORQUE_SATURATION",
+                                        "OSCILLATION",
+                                        "TRACKING_DIVERGED"};
     unsigned i = (unsigned)f;
     return i < sizeof names / sizeof names[0] ? names[i] : "?";
 }

@@ -30,6 +30,7 @@
 #include "nsm_err.h"
 #include "nsm_hal.h"
 #include "nsm_link.h"
+#include "nsm_loopmon.h"
 #include "nsm_proto.h"
 #include "nsm_super.h"
 #include "nsm_traj.h"
@@ -69,6 +70,7 @@ typedef struct {
     nsm_link link;             /**< drive link: latest heartbeats and encoder samples */
     nsm_tx tx;                 /**< TX budget of the tick and pending command frames */
     nsm_super super;           /**< supervisor thresholds and timers */
+    nsm_loopmon mon;           /**< loop-health monitor of the tracking phase */
     nsm_app_counters cnt;
     nsm_can_health health;
     nsm_traj seg;              /**< current trajectory segment */

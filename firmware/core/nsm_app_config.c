@@ -31,6 +31,7 @@ void nsm_app_default_config(nsm_app_config *cfg)
     cfg->max_jump_rad = NSM_R(0.002);
     cfg->qd_max_rad_s = NSM_R(10.0);
     cfg->max_dqd_rad_s = NSM_R(1.0);
+    cfg->vel_est_bw_rad_s = NSM_R(300.0);
     cfg->track_err_max_m = NSM_R(0.15);
     cfg->track_err_ticks = 200u;
     cfg->q_min_rad[0] = NSM_R(-3.1);
@@ -39,6 +40,13 @@ void nsm_app_default_config(nsm_app_config *cfg)
     cfg->q_max_rad[1] = NSM_R(3.0);
     cfg->r_min_m = NSM_R(0.2);
     cfg->r_max_m = NSM_R(0.82);
+    cfg->mon.settle_ticks = 1000u;
+    cfg->mon.tau_s = NSM_R(0.2);
+    cfg->mon.sat_duty_max = NSM_R(0.25);
+    cfg->mon.osc_hp_hz = NSM_R(20.0);
+    cfg->mon.osc_max_frac = NSM_R(0.25);
+    cfg->mon.div_ratio = NSM_R(20.0);
+    cfg->mon.div_floor_m = NSM_R(0.002);
 }
 
 static int finite_pos(nsm_real x) { return nsm_is_finite(x) && x > 0; }
@@ -59,6 +67,8 @@ static int timing_valid(const nsm_app_config *c)
 static int thresholds_valid(const nsm_app_config *c)
 {
     if (!finite_pos(c->max_jump_rad) || !finite_pos(c->qd_max_rad_s) || !finite_pos(c->max_dqd_rad_s)) return 0;
+    if (!finite_pos(c->vel_est_bw_rad_s)) return 0;
+    if (!nsm_loopmon_config_ok(&c->mon)) return 0;
     return nsm_is_finite(c->track_err_max_m) && c->track_err_max_m >= 0 && c->track_err_max_m <= NSM_R(10.0);
 }
 

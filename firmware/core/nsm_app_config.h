@@ -9,6 +9,7 @@
 #include <stdint.h>
 
 #include "nsm_ctrl.h"
+#include "nsm_loopmon.h"
 #include "nsm_scalar.h"
 #include "nsm_traj.h"
 
@@ -41,6 +42,10 @@ typedef struct {
     nsm_real max_dqd_rad_s;          /**< plausibility: |qd - qd_prev| between consecutive samples above this
                                           is a BAD_MEASUREMENT (default 1 rad/s per tick = 1000 rad/s^2; the
                                           torque limits can give the Table 1 arm at most ~600 rad/s^2) */
+    nsm_real vel_est_bw_rad_s;       /**< bandwidth of the drives' velocity estimate (their PLL), rad/s: the order
+                                          check allows for its lag, 2 / (bandwidth x tick) ticks (default 300: the slowest
+                                          estimate of the envelope; a faster one only makes the check stricter
+                                          than it needs to be) */
     uint32_t status_period_ticks;    /**< Board_Status period (default 10) */
     uint32_t tx_frames_per_tick;     /**< most frames handed to the HAL per tick (default 3: bxCAN's TX
                                           mailboxes); torque first, then commands, then board frames */
@@ -49,6 +54,9 @@ typedef struct {
     nsm_real q_max_rad[2];
     nsm_real r_min_m;                /**< workspace: |X| of the end effector in [r_min, r_max], m */
     nsm_real r_max_m;                /**< (default 0.2 .. 0.82; the arm reaches 0.15 .. 0.85) */
+    nsm_loopmon_config mon;          /**< loop-health monitor while TRACKING (nsm_loopmon.h; default: arms after
+                                          1 s, filters 0.2 s, saturation duty 0.25, 20 Hz band at 25 % of the
+                                          torque limit, divergence 20x the converged error and >= 2 mm) */
 } nsm_app_config;
 
 /** Fill cfg with the defaults (see nsm_app_config); a NULL cfg is ignored. */

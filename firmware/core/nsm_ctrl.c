@@ -4,7 +4,7 @@
 
 #include <stddef.h>
 
-static const char *const preset_names[NSM_PRESET_COUNT] = {"paper-a", "paper-b", "tuned", "robust"};
+static const char *const preset_names[NSM_PRESET_COUNT] = {"paper-a", "paper-b", "tuned", "robust", "envelope"};
 
 /* Table 1 of the paper: l1 = 0.5 m, l2 = 0.35 m */
 #define L1_M NSM_R(0.5)
@@ -28,6 +28,27 @@ static void preset_common(nsm_ctrl_config *c)
     c->lambda = NSM_R(100.0);
     c->sigma_smooth = 0;
     c->gamma_norm = 0;
+    c->khat_rate = 0;
+    c->khat_min = NSM_R(0.05);
+    c->khat_max = NSM_R(5.0);
+    c->learn_in_sat = 0;
+    c->wa_max[0] = c->wa_max[1] = 0;
+    c->adaline_x0 = 0;
+}
+
+static void preset_tuned(nsm_ctrl_config *cfg)
+{
+    cfg->kd[0] = NSM_R(18.4);
+    cfg->kd[1] = NSM_R(1.82);
+    cfg->alpha[0] = NSM_R(51.2);
+    cfg->alpha[1] = NSM_R(51.2);
+    cfg->ki[0] = NSM_R(0.92);
+    cfg->ki[1] = NSM_R(0.92);
+    cfg->kappa = NSM_R(5.1);
+    cfg->gamma = NSM_R(2.5);
+    cfg->gamma_norm = NSM_R(0.18);
+    cfg->lambda = NSM_R(34.4);
+    cfg->sigma_smooth = 1;
 }
 
 int nsm_ctrl_preset(nsm_preset p, nsm_ctrl_config *cfg)
@@ -50,14 +71,14 @@ int nsm_ctrl_preset(nsm_preset p, nsm_ctrl_config *cfg)
         cfg->gamma = NSM_R(100.0);
         return NSM_OK;
     case NSM_PRESET_TUNED: /* docs/design.md, "The tuned preset" (make tune SEARCH=1) */
-        cfg->kd[0] = NSM_R(18.4);    cfg->kd[1] = NSM_R(1.82);
-        cfg->alpha[0] = NSM_R(51.2); cfg->alpha[1] = NSM_R(51.2);
-        cfg->ki[0] = NSM_R(0.92);    cfg->ki[1] = NSM_R(0.92);
-        cfg->kappa = NSM_R(5.1);
-        cfg->gamma = NSM_R(2.5);
-        cfg->gamma_norm = NSM_R(0.18);
-        cfg->lambda = NSM_R(34.4);
-        cfg->sigma_smooth = 1;
+        preset_tuned(cfg);
+        return NSM_OK;
+    case NSM_PRESET_ENVELOPE: /* docs/design.md, "The envelope preset"; docs/envelope-analysis.md R1, R3, R4 */
+        preset_tuned(cfg);
+        cfg->khat_rate = NSM_R(1.0);
+        cfg->learn_in_sat = 1;
+        cfg->wa_max[0] = NSM_R(4.0);
+        cfg->wa_max[1] = NSM_R(0.6);
         return NSM_OK;
     case NSM_PRESET_ROBUST: /* docs/design.md, "The tuned preset": stable in all loop models */
         cfg->kd[0] = NSM_R(26.3);    cfg->kd[1] = NSM_R(2.18);
@@ -102,6 +123,11 @@ int nsm_ctrl_config_check(const nsm_ctrl_config *c)
         return NSM_ERR_CONFIG;
     }
     if (c->sin_q2_min >= NSM_ONE) return NSM_ERR_CONFIG;
+    if (!nonneg(c->khat_rate) || !pos(c->khat_min) || !pos(c->khat_max) || c->khat_max < c->khat_min ||
+        !nonneg(c->wa_max[0]) || !nonneg(c->wa_max[1]) || (unsigned)c->learn_in_sat > 1u ||
+        (unsigned)c->adaline_x0 > 1u) {
+        return NSM_ERR_CONFIG;
+    }
     return NSM_OK;
 }
 
@@ -121,6 +147,7 @@ void nsm_ctrl_reset(nsm_ctrl *c)
         for (int k = 0; k < NSM_ADALINE_INPUTS; k++) c->w[i][k] = 0;
     }
     for (int k = 0; k < NSM_REGRESSOR_PARAMS; k++) c->theta[k] = 0;
+    c->khat = nsm_acc_from_real(NSM_ONE);
 }
 
 int nsm_ctrl_init(nsm_ctrl *c, const nsm_ctrl_config *cfg)
@@ -133,6 +160,12 @@ int nsm_ctrl_init(nsm_ctrl *c, const nsm_ctrl_config *cfg)
     c->sd_decay = NSM_ONE;
     c->dt_s = 0;
     c->dt_us = 0;
+    for (int i = 0; i < 2; i++) {
+        for (int k = 0; k < NSM_ADALINE_INPUTS; k++) {
+            nsm_real lim = (k == 3 && cfg->wa_max[i] > 0) ? cfg->wa_max[i] : cfg->w_max;
+            c->w_lim[i][k] = nsm_acc_from_real(lim);
+        }
+    }
     nsm_ctrl_reset(c);
     return NSM_OK;
 }
@@ -354,8 +387,28 @@ static void nsmc_learn(nsm_ctrl *c, unsigned i, const nsm_real x[NSM_ADALINE_INP
     }
     for (int k = 0; k < NSM_ADALINE_INPUTS; k++) {
         nsm_acc inc = nsm_acc_mul(nsm_mul(g, x[k]), c->dt_s);
-        c->w[i][k] = acc_clamp(nsm_acc_add(c->w[i][k], inc), cfg->w_max);
+        nsm_acc w = nsm_acc_add(c->w[i][k], inc), hi = c->w_lim[i][k];
+        c->w[i][k] = w > hi ? hi : (w < -hi ? -hi : w);
     }
+}
+
+/* The online Jacobian-scale estimate (docs/design.md, "The envelope preset"): with Jh^-1 used as
+ * k^ Jh^-1 the sliding integral settles at K_i sigma = (1 - k / k^) Xd_dot, so the projection of
+ * K_i sigma on Xd_dot tells the sign and size of k^'s error: k^' = -rate k^ (K_i sigma . Xd_dot) /
+ * (|Xd_dot|^2 + eps). Runs only while no torque saturates (with sigma). */
+#define KHAT_EPS_M2_S2 NSM_R(1e-3)
+static void nsmc_khat(nsm_ctrl *c, const nsm_traj_sample *r)
+{
+    const nsm_ctrl_config *cfg = &c->cfg;
+    nsm_real num = 0, den = KHAT_EPS_M2_S2, kh = nsm_acc_to_real(c->khat);
+    nsm_acc hi = nsm_acc_from_real(cfg->khat_max), lo = nsm_acc_from_real(cfg->khat_min);
+    for (int i = 0; i < 2; i++) {
+        nsm_real kis = nsm_acc_to_real(nsm_acc_scale(c->sigma[i], cfg->ki[i]));
+        num = nsm_mac(kis, r->xd_m_s.v[i], num);
+        den = nsm_mac(r->xd_m_s.v[i], r->xd_m_s.v[i], den);
+    }
+    c->khat = nsm_acc_sub(c->khat, nsm_acc_mul(nsm_mul(nsm_mul(cfg->khat_rate, kh), nsm_div(num, den)), c->dt_s));
+    c->khat = c->khat > hi ? hi : (c->khat < lo ? lo : c->khat);
 }
 
 /* NSM_LAW_NSMC (Theorem 2): eqs. 12-26. */
@@ -373,8 +426,8 @@ static void law_nsmc(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, c
     qdd_cont(cfg, &s->tr, m, &s->jh_inv, &xdd_cont, &o->qr_dot_rad_s, &o->qdd_cont_rad_s2);
     for (int i = 0; i < 2; i++) {
         o->sq_rad_s.v[i] = nsm_sub(m->qd_rad_s.v[i], o->qr_dot_rad_s.v[i]);
-        /* eq. 23: ADALINE inputs of joint i */
-        x[i][0] = nsm_acc_to_real(m->q_rad.v[i]);
+        /* eq. 23: ADALINE inputs of joint i (the first one optionally the gravity torque's shape) */
+        x[i][0] = cfg->adaline_x0 == 1 ? (i == 0 ? s->tr.c1 : s->tr.c12) : nsm_acc_to_real(m->q_rad.v[i]);
         x[i][1] = m->qd_rad_s.v[i];
         x[i][2] = o->qr_dot_rad_s.v[i];
         x[i][3] = o->qdd_cont_rad_s2.v[i];
@@ -386,14 +439,21 @@ static void law_nsmc(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, c
     }
     o->flags = saturate(cfg, &o->tau_Nm);
     /* Integrators. While a torque saturates, learning and sigma are frozen
-     * (conditional integration): a long saturation cannot wind them up. */
-    if ((o->flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2)) != 0u) return;
+     * (conditional integration): a long saturation cannot wind them up. With learn_in_sat the
+     * weights (bounded by their projection) keep learning and only sigma and k^ freeze: a loop
+     * that starts saturated with W = 0 is unstable, and frozen weights would keep it there. */
+    if ((o->flags & (NSM_CTRL_SAT_J1 | NSM_CTRL_SAT_J2)) != 0u) {
+        if (cfg->learn_in_sat)
+            for (int i = 0; i < 2; i++) nsmc_learn(c, (unsigned)i, x[i], o->sq_rad_s.v[i]);
+        return;
+    }
     for (int i = 0; i < 2; i++) {
         nsmc_learn(c, (unsigned)i, x[i], o->sq_rad_s.v[i]);
         /* eq. 12: sigma' = sgn(S_e) (or its smooth version) */
         nsm_real rate = cfg->sigma_smooth ? th.v[i] : nsm_sgn(o->se_m_s.v[i]);
         c->sigma[i] = acc_clamp(nsm_acc_add(c->sigma[i], nsm_acc_mul(rate, c->dt_s)), cfg->sigma_max_s);
     }
+    if (cfg->khat_rate > 0) nsmc_khat(c, r);
 }
 
 int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint32_t dt_us, nsm_ctrl_out *o)
@@ -406,6 +466,11 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
     if (nsm_kin_jacobian_inv(c->inv_l_est, &s.tr, c->cfg.sin_q2_min, &s.jh_inv) != NSM_OK) {
         o->flags = NSM_CTRL_SINGULAR;
         return NSM_ERR_SINGULAR;
+    }
+    if (c->cfg.law == NSM_LAW_NSMC && c->cfg.khat_rate > 0) {
+        nsm_real kh = nsm_acc_to_real(c->khat);
+        for (int i = 0; i < 2; i++)
+            for (int j = 0; j < 2; j++) s.jh_inv.m[i][j] = nsm_mul(s.jh_inv.m[i][j], kh);
     }
     switch (c->cfg.law) {
     case NSM_LAW_JT_PD: jt_pd(&c->cfg, &s.tr, o); break;

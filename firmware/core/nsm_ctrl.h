@@ -61,15 +61,28 @@ typedef struct {
     nsm_real theta_max;      /**< Theorem 1: box bound on each parameter estimate, kg*m^2 (theta 1-3) or N*m (4-5) */
     nsm_real kp_jt[2];       /**< JT-PD: Cartesian stiffness, N/m */
     nsm_real kv_jt[2];       /**< JT-PD: Cartesian damping, N*s/m */
+    /* Beyond the paper (0 = the paper's law; the envelope preset turns them on, docs/design.md): */
+    nsm_real khat_rate; /**< rate of the online Jacobian-scale estimate k^, 1/s: Jh^-1 is used as k^ Jh^-1 and
+                                  k^' = -rate k^ (K_i sigma . Xd_dot) / (|Xd_dot|^2 + 1e-3 m^2/s^2), the sliding
+                                  integral holding (1 - k/k^) Xd_dot; k^ in [khat_min, khat_max]; 0: k^ = 1 */
+    nsm_real khat_min;  /**< lower bound of k^, dimensionless (> 0) */
+    nsm_real khat_max;  /**< upper bound of k^, dimensionless (>= khat_min) */
+    int learn_in_sat;   /**< 1: the ADALINE keeps learning while a torque saturates (sigma and k^ stay frozen);
+                                  0: all integrators frozen (the paper's conditional integration) */
+    nsm_real wa_max[2]; /**< bound on |w_i3|, the weight of qdd_cont, per joint, N*m*s^2/rad; 0: w_max */
+    int adaline_x0;     /**< the ADALINE's first input: 0 q_i (eq. 23), 1 the gravity shape cos q1 (joint 1),
+                                  cos(q1 + q2) (joint 2), dimensionless */
 } nsm_ctrl_config;
 
 /** Named gain presets. */
 typedef enum {
-    NSM_PRESET_PAPER_A = 0, /**< Table 2, first row (figures 3-4, 75% uncertainty) */
-    NSM_PRESET_PAPER_B = 1, /**< Table 2, second row (figures 5-7, 90% uncertainty) */
-    NSM_PRESET_TUNED = 2,   /**< this project's tuning for 90% uncertainty over CAN (docs/design.md) */
-    NSM_PRESET_ROBUST = 3,  /**< a gentler tuning that stays stable in every loop model tried (docs/design.md) */
-    NSM_PRESET_COUNT = 4
+    NSM_PRESET_PAPER_A = 0,  /**< Table 2, first row (figures 3-4, 75% uncertainty) */
+    NSM_PRESET_PAPER_B = 1,  /**< Table 2, second row (figures 5-7, 90% uncertainty) */
+    NSM_PRESET_TUNED = 2,    /**< this project's tuning for 90% uncertainty over CAN (docs/design.md) */
+    NSM_PRESET_ROBUST = 3,   /**< a gentler tuning that stays stable in every loop model tried (docs/design.md) */
+    NSM_PRESET_ENVELOPE = 4, /**< the tuned gains plus the online Jacobian-scale estimate, learning through saturation
+                                  and a bound on the acceleration weights (docs/design.md, "The envelope preset") */
+    NSM_PRESET_COUNT = 5
 } nsm_preset;
 
 /** Controller state (caller-allocated). */
@@ -84,6 +97,8 @@ typedef struct {
     nsm_acc sigma[2];                     /**< sliding integral sigma, s */
     nsm_acc w[2][NSM_ADALINE_INPUTS];     /**< ADALINE weights, W(0) = 0; N*m/rad, N*m*s/rad, N*m*s/rad, N*m*s^2/rad */
     nsm_acc theta[NSM_REGRESSOR_PARAMS];  /**< Theorem 1 parameter estimates: kg*m^2 (1-3), N*m (4-5) */
+    nsm_acc khat;                         /**< online Jacobian-scale estimate k^, dimensionless (1 at reset) */
+    nsm_acc w_lim[2][NSM_ADALINE_INPUTS]; /**< projection bound of each weight (w_max, or wa_max for w_i3), from init */
 } nsm_ctrl;
 
 /** Joint measurement. */
@@ -115,15 +130,16 @@ typedef struct {
 
 /** Fill cfg with a named preset (law NSMC, Table 1 geometry, no uncertainty). Returns NSM_ERR_ARG for an unknown preset. */
 int nsm_ctrl_preset(nsm_preset p, nsm_ctrl_config *cfg);
-/** Name of a preset ("paper-a", "paper-b", "tuned", "robust"), or NULL. */
+/** Name of a preset ("paper-a", "paper-b", "tuned", "robust", "envelope"), or NULL. */
 const char *nsm_ctrl_preset_name(nsm_preset p);
 /** Check a configuration (positive gains and lengths, finite values); NSM_OK or NSM_ERR_CONFIG. */
 int nsm_ctrl_config_check(const nsm_ctrl_config *cfg);
 /** Initialise the controller with a copy of cfg and reset it; NSM_ERR_CONFIG if cfg is rejected. */
 int nsm_ctrl_init(nsm_ctrl *c, const nsm_ctrl_config *cfg);
-/** Reset the integrators and learned weights (W(0) = 0, sigma = 0); the next step is t0. */
+/** Reset the integrators and learned weights (W(0) = 0, sigma = 0, k^ = 1); the next step is t0. */
 void nsm_ctrl_reset(nsm_ctrl *c);
-/** Restart the sliding reference (sigma = 0, S_d re-captured at the next step) but keep learned weights. */
+/** Restart the sliding reference (sigma = 0, S_d re-captured at the next step) but keep the learned weights
+ *  and k^. */
 void nsm_ctrl_restart(nsm_ctrl *c);
 /** Compute the dt-dependent constants (dt in s, exp(-kappa dt)) for dt_us; nsm_ctrl_step does it
  *  itself when dt changes, so calling this ahead (at start-up) only moves the cost out of a tick. */

@@ -41,7 +41,10 @@ typedef enum {
     NSM_FAULT_CONFIG_INVALID = 16,        /**< configuration rejected at start */
     NSM_FAULT_HEARTBEAT_TIMEOUT = 17,     /**< a drive's heartbeat missing for too long while enabled */
     NSM_FAULT_OVERSPEED = 18,             /**< a joint faster than the configured speed limit (a runaway) */
-    NSM_FAULT_TRACKING_ERROR = 19         /**< the end effector too far from the reference for too long */
+    NSM_FAULT_TRACKING_ERROR = 19,        /**< the end effector too far from the reference for too long */
+    NSM_FAULT_TORQUE_SATURATION = 20,     /**< tracking with a torque at its limit too much of the time */
+    NSM_FAULT_OSCILLATION = 21,           /**< tracking with too much torque power in the high band (a limit cycle) */
+    NSM_FAULT_TRACKING_DIVERGED = 22      /**< the tracking error grew far above the error it had converged to */
 } nsm_fault;
 
 #endif /* NSM_ERR_H */

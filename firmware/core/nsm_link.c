@@ -36,17 +36,21 @@ static int is_replay(const nsm_link_limits *lim, const nsm_link_drive *d, const 
  * along the motion, and an older one (a late duplicate, a delayed frame
  * overtaken by the next) at least a step behind. Behind by more than
  * half a step: older than the one in use, not used (stale). Only while
- * the velocity is about steady (the two samples' velocities within half
- * of it): under a hard acceleration the drive's velocity estimate lags
- * the motion, and a new sample can fall behind the lagging prediction.
+ * the velocity is about steady: under an acceleration the drive's velocity
+ * estimate lags the motion by vel_lag_ticks (2 / (PLL bandwidth x tick)),
+ * and a new sample can fall behind the lagging prediction by up to
+ * vel_lag_ticks |dv| dt. Steady means 2 vel_lag_ticks |dv| < |v|, so a
+ * legitimate sample is never taken for a late one (a margin of 3 on the half
+ * step; docs/envelope-analysis.md, R2).
  * Returns how far behind along the motion (rad, > 0) if so, else 0. */
-static nsm_real behind_in_steady_motion(const nsm_link_drive *d, const nsm_proto_encoder *e, nsm_real dq,
-                                        nsm_real step)
+static nsm_real behind_in_steady_motion(const nsm_link_limits *lim, const nsm_link_drive *d, const nsm_proto_encoder *e,
+                                        nsm_real dq, nsm_real step)
 {
     nsm_real half = nsm_abs(step) / 2;
     nsm_real behind = step > 0 ? nsm_neg(dq) : dq; /* rad, > 0: behind along the motion */
-    if (nsm_abs(step) > NSM_LINK_REPLAY_MIN_STEP_RAD
-        && nsm_abs(nsm_sub(e->vel_rad_s, d->enc.vel_rad_s)) < nsm_abs(d->enc.vel_rad_s) / 2 && behind > half)
+    nsm_real dv = nsm_abs(nsm_sub(e->vel_rad_s, d->enc.vel_rad_s));
+    if (nsm_abs(step) > NSM_LINK_REPLAY_MIN_STEP_RAD &&
+        nsm_mul(nsm_ldexp(lim->vel_lag_ticks, 1), dv) < nsm_abs(d->enc.vel_rad_s) && behind > half)
         return behind;
     return 0;
 }
@@ -91,7 +95,7 @@ static int accept_sample(const nsm_link_limits *lim, nsm_link_drive *d, uint8_t 
     if (d->enc_seen && d->enc_age_ticks <= lim->feedback_timeout_ticks + 1u) {
         nsm_real dq = nsm_acc_to_real(nsm_acc_sub(e->pos_rad, d->enc.pos_rad));
         nsm_real step = nsm_mul(d->enc.vel_rad_s, lim->tick_s); /* expected advance per tick, rad */
-        nsm_real behind = behind_in_steady_motion(d, e, dq, step);
+        nsm_real behind = behind_in_steady_motion(lim, d, e, dq, step);
         if (behind > 0) {
             reject_behind(lim, d, ax, f, e, behind, step, cnt);
             return 0;

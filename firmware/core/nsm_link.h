@@ -56,6 +56,7 @@ typedef struct {
     nsm_real max_jump_rad;           /**< most |dq - qd dt| between samples one tick apart, rad */
     nsm_real max_dqd_rad_s;          /**< most |qd - qd_prev| between samples one tick apart, rad/s */
     nsm_real qd_max_rad_s;           /**< speed limit, rad/s (above: enc_overspeed) */
+    nsm_real vel_lag_ticks;          /**< lag of the drives' velocity estimate, ticks (2 / (bandwidth x tick)) */
     nsm_real q_min_rad[2];           /**< joint limits, rad (a late sample beyond them: enc_beyond_limit) */
     nsm_real q_max_rad[2];
 } nsm_link_limits;

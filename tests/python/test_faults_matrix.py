@@ -107,6 +107,9 @@ def test_a_torque_is_zero_within_the_documented_bound(name: str, variant: str) -
     # what the drives apply (plant): zero one step after the board's zero torque, or on their
     # own watchdog when the board's frames cannot reach them
     bound = o.detect_tick + 1
+    # a case that delays the board's frames towards the drives delays its zero torque as much
+    to_drives = [f for f in c.faults if f.type == "delay" and (f.direction or "both") in ("both", "to_drives")]
+    bound += max((int(f.ticks or 0) for f in to_drives), default=0)
     if name in BOARD_CUT_OFF:
         bound = max(bound, o.onset_tick + DRIVE_WATCHDOG_TICKS)
     assert o.applied_off_tick is not None and o.applied_off_tick <= bound, (o.applied_off_tick, bound)

@@ -63,7 +63,9 @@ def with_board(params: dict[str, float], run: Callable[[str], tuple[bool, str]])
                     f"stderr: {board.stderr[-500:]}")
 
 
-def script(args: list[str], timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
+def script(args: list[str], timeout: float = 900.0) -> subprocess.CompletedProcess[str]:
+    """Run the script; the wall-clock timeout only catches a hang: in virtual time a loaded machine makes a run
+    slower (measured: 60 s instead of 3 s at a load average of 7.5 on 2 cores), never different."""
     return subprocess.run([sys.executable, str(SCRIPT), *args], check=False, cwd=REPO, capture_output=True,
                           text=True, timeout=timeout)
 
@@ -556,12 +558,12 @@ def test_ctrl_c_sends_estop_then_idle(nsm_linux: Path, tmp_path: Path) -> None:
 
     def run(ch: str) -> tuple[bool, str]:
         p = _start(["-i", "slcan", "-c", ch, *EMU, "--arm", "--duration", "30", "--log-frames", str(log)])
-        seen, out = _read_until(p, "board APPROACH", 20.0)
+        seen, out = _read_until(p, "board APPROACH", 300.0)
         if seen:
             time.sleep(0.3)
             p.send_signal(signal.SIGINT)
         try:
-            rest, err = p.communicate(timeout=20)
+            rest, err = p.communicate(timeout=300)
         except subprocess.TimeoutExpired:
             p.kill()
             rest, err = p.communicate()

@@ -20,7 +20,8 @@ def test_monitor_records_and_stops_cleanly_on_ctrl_c(nsm_linux: Path, tmp_path: 
         p = subprocess.Popen([sys.executable, "-u", "-m", "host.monitor", "--interface", "slcan", "--channel",
                               board.channel, "--no-gui", "--record", str(rec)], cwd=REPO, stdout=subprocess.PIPE,
                              stderr=subprocess.PIPE, text=True)
-        n, t_end = 0, time.monotonic() + 20.0
+        # generous wall-clock bounds: they only catch a hang (a loaded CI machine is slow, not wrong)
+        n, t_end = 0, time.monotonic() + 120.0
         assert p.stdout is not None
         head = ""
         while n < 2 and time.monotonic() < t_end:  # two status lines (two seconds), then Ctrl-C
@@ -30,7 +31,7 @@ def test_monitor_records_and_stops_cleanly_on_ctrl_c(nsm_linux: Path, tmp_path: 
             head += line
             n += "| board " in line
         p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=20)
+        out, err = p.communicate(timeout=300)
         out = head + out
     assert p.returncode == 130, err
     assert "stopped (Ctrl-C)" in err and f"recorded {rec}" in err

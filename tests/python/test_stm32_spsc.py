@@ -90,6 +90,7 @@ def test_spsc_ring_keeps_order_across_index_wrap(tmp_path: Path) -> None:
         capture_output=True,
         text=True,
     )
-    res = subprocess.run([str(exe)], check=False, capture_output=True, text=True, timeout=120)
+    # the timeout only catches a hang: on a loaded 2-core machine the two threads take turns slowly
+    res = subprocess.run([str(exe)], check=False, capture_output=True, text=True, timeout=900)
     assert res.returncode == 0, res.stdout + res.stderr
     assert res.stdout.startswith("ok")

@@ -63,6 +63,9 @@ static void test_config(nsm_app_config *c)
     c->approach_us = 20000u; /* 20 ticks */
     c->hold_us = 10000u;     /* 10 ticks */
     c->track_err_max_m = 0;  /* the emulated drives do not follow the torque (no arm) */
+    c->mon.sat_duty_max = 0; /* nor does the loop monitor apply (test_loopmon; the closed-loop tests below) */
+    c->mon.osc_max_frac = 0;
+    c->mon.div_ratio = 0;
 }
 
 void setUp(void)
@@ -454,6 +457,26 @@ static void test_app_approach_ends_at_the_path_start_plus_offset(void)
     TEST_ASSERT_DOUBLE_WITHIN(1e-4, -0.02, nsm_acc_to_double(r->x_m.v[1]));
 }
 
+static void test_app_a_loop_held_at_its_torque_limit_latches_torque_saturation(void)
+{
+    /* The emulated drives do not move: the controller's torque climbs to its limit and stays there.
+     * With the loop monitor on, TORQUE_SATURATION latches once its settle time has passed and the
+     * filtered duty crosses 0.25 (1 - 0.995^n > 0.25: n = 58 saturated ticks), zero torque at once. */
+    nsm_app_config def;
+    unsigned n;
+    nsm_app_default_config(&def);
+    cfg.mon = def.mon;
+    cfg.mon.settle_ticks = 100u;
+    reinit();
+    run_until(NSM_APP_TRACKING, 5000);
+    n = run_until(NSM_APP_FAULT, 2000);
+    assert_fault(NSM_FAULT_TORQUE_SATURATION);
+    assert_zero_torque_both();
+    TEST_ASSERT_TRUE(n > 100u && n < 100u + 500u); /* within half a second of the settle time */
+    TEST_ASSERT_EQUAL_STRING("TORQUE_SATURATION", nsm_app_fault_name(NSM_FAULT_TORQUE_SATURATION));
+    TEST_ASSERT_EQUAL_STRING("TRACKING_DIVERGED", nsm_app_fault_name(NSM_FAULT_TRACKING_DIVERGED));
+}
+
 static void test_app_stops_after_the_laps_and_holds_the_end_point(void)
 {
     cfg.laps = 1;
@@ -486,6 +509,11 @@ static void test_app_tracks_the_circle_on_the_arm_model(void)
     cfg.approach_us = 1000000u;
     cfg.hold_us = 200000u;
     cfg.laps = 2;
+    {
+        nsm_app_config def; /* a real loop: the loop monitor with its defaults must not trip on it */
+        nsm_app_default_config(&def);
+        cfg.mon = def.mon;
+    }
     reinit();
     run_until(NSM_APP_TRACKING, 1300);
     run(2500); /* first lap: convergence */
@@ -1189,6 +1217,7 @@ int main(void)
     RUN_TEST(test_app_runs_approach_hold_tracking_with_one_step_per_tick);
     RUN_TEST(test_app_approach_ends_at_the_path_start_plus_offset);
     RUN_TEST(test_app_stops_after_the_laps_and_holds_the_end_point);
+    RUN_TEST(test_app_a_loop_held_at_its_torque_limit_latches_torque_saturation);
     RUN_TEST(test_app_tracks_the_circle_on_the_arm_model);
     RUN_TEST(test_app_holds_previous_torque_for_one_missing_sample);
     RUN_TEST(test_app_sends_zero_torque_when_the_sample_is_two_ticks_old);

@@ -65,6 +65,34 @@ static void check_tracks(double k)
     check_tracks_in(k, 1, 500.0); /* the CAN loop: measured <= 217 N*m/s */
 }
 
+/* The envelope preset (online Jacobian-scale estimate): in the CAN loop over 20 s it converges well
+ * below the tuned preset's plateau (about 0.42 mm at 0.1x, 0.36 mm at 1.9x over the same run) at both
+ * ends of the 90% uncertainty and at 1x; measured in the SIL over 60 s: 0.03 / 0.04 mm. */
+static void check_envelope_converges(double k)
+{
+    cl_scenario s;
+    cl_result r;
+    cl_default(&s, NSM_PRESET_ENVELOPE);
+    cl_set_realistic(&s);
+    s.cpr = 1048576ul;
+    s.duration_s = 20.0;
+    s.metric_from_s = 10.0;
+    cl_set_uncertainty(&s, k);
+    TEST_ASSERT_EQUAL_INT(0, cl_run(&s, &r));
+    printf("  envelope CAN loop Jh x%.1f, 20 s: RMS t>=10 s %.4f mm, max %.4f mm, TV %.1f / %.1f N*m/s\n", k,
+           r.rms_after_m * 1e3, r.max_after_m * 1e3, r.tv_Nm_s[0], r.tv_Nm_s[1]);
+    TU_ASSERT_BELOW(r.rms_after_m, 0.1e-3);
+    TU_ASSERT_BELOW(r.max_after_m, 0.3e-3);
+    TEST_ASSERT_EQUAL_INT(0, r.ctrl_errors);
+}
+
+static void test_closed_loop_envelope_preset_converges_far_below_the_tuned_plateau(void)
+{
+    check_envelope_converges(0.1);
+    check_envelope_converges(1.0);
+    check_envelope_converges(1.9);
+}
+
 static void test_closed_loop_tuned_tracks_circle_exact_jacobian(void) { check_tracks(1.0); }
 static void test_closed_loop_tuned_tracks_circle_jacobian_x0_1(void) { check_tracks(0.1); }
 static void test_closed_loop_tuned_tracks_circle_jacobian_x1_9(void) { check_tracks(1.9); }
@@ -98,5 +126,6 @@ int main(void)
     RUN_TEST(test_closed_loop_tuned_tracks_circle_jacobian_x1_9);
     RUN_TEST(test_closed_loop_pd_baseline_is_ten_times_worse_under_90pct);
     RUN_TEST(test_closed_loop_paper_gains_do_not_reach_submm_under_90pct);
+    RUN_TEST(test_closed_loop_envelope_preset_converges_far_below_the_tuned_plateau);
     return UNITY_END();
 }

@@ -34,7 +34,7 @@ typedef enum {
 } nsm_params_err;
 
 /** Number of keys (nsm_params_name(0 .. NSM_PARAMS_COUNT - 1)). */
-#define NSM_PARAMS_COUNT 51
+#define NSM_PARAMS_COUNT 66
 /** Longest error message, including the terminating NUL. */
 #define NSM_PARAMS_ERR_LEN 256
 
