@@ -85,11 +85,14 @@ import can
 
 from hil import common as C
 from hil.standin import ClockedBus
+from host import lockstep as L
 from host import metrics as M
+from host import scenario as S
 from host import trace as T
 from sim import model
 from sim import protocol as P
 from sim.model import TABLE1
+from sim.plant import Plant
 
 #: Drive error bits that a stop leaves latched (cleared by --arm); any other bit fails the checks.
 LATCHED_STOP_BITS = P.ESTOP_REQUESTED | P.WATCHDOG_TIMER_EXPIRED
@@ -121,7 +124,7 @@ def mode_text(control_mode: int, input_mode: int) -> str:
     m = P.load_db().get_message_by_name("Axis1_Set_Controller_Mode")
     names = []
     for sig, v in (("Control_Mode", control_mode), ("Input_Mode", input_mode)):
-        ch = m.get_signal_by_name(sig).choices or {}
+        ch: dict[Any, Any] = dict(m.get_signal_by_name(sig).choices or {})
         names.append(str(ch.get(v, v)))
     return "/".join(names)
 
@@ -352,7 +355,7 @@ class Bench:
             return None
         try:
             self.tap.send_command(msg)
-        except Exception as e:  # noqa: BLE001  (CanError, a serial port gone, a closed bus: an Estop path)
+        except Exception as e:
             why = f"{type(e).__name__}: {e}"
             C.log(f"could not send {C.frame_text(msg)}: {why}")
             return why
@@ -419,7 +422,7 @@ class Bench:
         except Interrupted as e:
             self.late_signal = str(e)
             C.log(f"{e} while stopping: the stop frames were already sent")
-        except Exception as e:  # noqa: BLE001  (the bus that failed the run may fail here too; never raise)
+        except Exception as e:
             C.log(f"could not watch the drives after the stop: {type(e).__name__}: {e}")
         for a, h in enumerate(self.sup.seen.hb):
             if h is not None:
@@ -682,9 +685,6 @@ def _ignore_stop_signals() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
-    from host import lockstep as L
-    from host import scenario as S
-
     if a.virtual_clock and not a.emulate_drives:
         print(f"{PROG}: error: --virtual-clock needs --emulate-drives (the script must own the plant's clock)",
               file=sys.stderr)
@@ -707,8 +707,6 @@ def main(argv: list[str] | None = None) -> int:
     tap = C.TapBus(clocked if clocked is not None else bus, hooks, loopback=a.emulate_drives)
     plant = None
     if a.emulate_drives:
-        from sim.plant import Plant
-
         params = L.arm_params(scn)
         plant = Plant(tap, params, q0_rad=L.start_pose(scn, params), drive_configs=L.drive_configs(scn))  # type: ignore[arg-type]
         for d in plant.drives.drives:
@@ -735,7 +733,7 @@ def main(argv: list[str] | None = None) -> int:
             else:
                 C.log(f"{e}: stopped before arming; nothing was sent")
             rc = C.EXIT_INTERRUPTED
-        except Exception as e:  # noqa: BLE001  (an adapter error, a bug: whatever it is, stop the drives)
+        except Exception as e:
             _ignore_stop_signals()
             error = e
             if bench.armed_once and not bench.stopped:

@@ -55,7 +55,7 @@ def lap_rms_mm(t_rel_s: FloatArray, err_m: FloatArray, period_s: float) -> list[
     if t_rel_s.size == 0 or period_s <= 0:
         return []
     dt = float(np.median(np.diff(t_rel_s))) if t_rel_s.size > 1 else 0.0
-    laps = int(math.floor((t_rel_s[-1] + dt + 1e-9) / period_s))  # the last sample covers [t, t + dt)
+    laps = math.floor((t_rel_s[-1] + dt + 1e-9) / period_s)  # the last sample covers [t, t + dt)
     out = []
     for k in range(laps):
         sel = (t_rel_s >= k * period_s - 1e-9) & (t_rel_s < (k + 1) * period_s - 1e-9)
@@ -97,7 +97,7 @@ def high_band(t_s: FloatArray, tau_Nm: FloatArray, hf_hz: float) -> tuple[float,
 
 def perfect_tv_per_s(params: ArmParams, elbow: int, path: M.CirclePath = M.PAPER_CIRCLE) -> FloatArray:
     """Total variation per second of the perfect tracker's torque (one period of the periodic path)."""
-    n = max(int(round(path.period_s / 1e-3)), 2)
+    n = max(round(path.period_s / 1e-3), 2)
     t = np.arange(n + 1) * (path.period_s / n)
     tau = M.perfect_tracker_torque(path, t, params, elbow)
     tv: FloatArray = np.sum(np.abs(np.diff(tau, axis=0)), axis=0) / path.period_s

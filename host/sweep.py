@@ -54,6 +54,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from tqdm import tqdm
+
+from host import lockstep as L
+from host import scenario as S
+from host import soak as K
+from host.sil_lib import SilLib, library_path
+
 #: bump when the row's meaning changes: cached cells of an older version rerun
 SOAK_VERSION = 1
 OUT_ROOT = Path(__file__).resolve().parent.parent / "out" / "sweeps"
@@ -210,7 +217,7 @@ def make_cells(
     axes: list[Axis] = []
     for name, vals in grid:
         if vals and isinstance(vals[0], tuple):
-            axes.append((name, list(vals)))  # type: ignore[arg-type]
+            axes.append((name, list(vals)))
         else:
             axes.append(key_axis(name, vals))  # type: ignore[arg-type]
     keys = [k for k, _ in axes]
@@ -244,8 +251,6 @@ def make_cells(
 
 def library_digest(variant: str) -> str:
     """SHA-256 of the firmware library a cell runs (a rebuilt firmware reruns its cells)."""
-    from host.sil_lib import library_path
-
     p = library_path(variant)
     try:
         return hashlib.sha256(p.read_bytes()).hexdigest()
@@ -369,11 +374,6 @@ def run_cell(cell: Cell) -> dict[str, Any]:
     A scenario or firmware error is a row with ``outcome = error:<message>``, not an exception, so a sweep
     always completes. Runs in a worker process (local or Dask): everything it needs is in ``cell``.
     """
-    from host import lockstep as L
-    from host import scenario as S
-    from host import soak as K
-    from host.sil_lib import SilLib
-
     t0 = time.monotonic()
     row: dict[str, Any] = {"scenario": cell.scenario, "variant": cell.variant, "sets": list(cell.sets),
                            "axes": dict(cell.labels), "replay": cell.replay()}
@@ -389,7 +389,7 @@ def run_cell(cell: Cell) -> dict[str, Any]:
         soak = K.soak_metrics(res.t_s, res.q_rad, res.tau_Nm, res.xd_m, res.tracking, params, L.elbow_sign(scn),
                               lim, final_fault=res.final_fault, last_s=cell.last_s,
                               window_s=float(scn.values["run"]["window_s"]))
-    except Exception as e:  # noqa: BLE001  (one bad cell must not stop the map; the row says why)
+    except Exception as e:
         row.update(outcome=f"error:{type(e).__name__}: {e}", meets_targets=False, wall_s=time.monotonic() - t0)
         return row
     for k in ("rms_window_mm", "max_err_window_mm", "reached_tracking", "final_state", "final_fault"):
@@ -452,17 +452,17 @@ def run_dask(cells: Sequence[Cell], scheduler: str, jobs: int,
     """The same cells on Dask: ``scheduler`` = ``local`` (a LocalCluster of ``jobs`` single-threaded worker
     processes on 127.0.0.1) or ``tcp://HOST:PORT`` (an existing cluster whose workers can import ``host``)."""
     try:
-        from distributed import Client, LocalCluster, as_completed
+        from distributed import Client, LocalCluster, as_completed  # noqa: PLC0415 (the optional dask extra)
     except ImportError as e:
         raise SweepError("--scheduler needs Dask: pip install 'nsmc-arm[dask]' (dask[distributed])") from e
     cluster = None
     if scheduler == "local":
-        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,  # type: ignore[no-untyped-call]
+        cluster = LocalCluster(n_workers=jobs, threads_per_worker=1, processes=True,
                                host="127.0.0.1", dashboard_address=None)
-        client = Client(cluster)  # type: ignore[no-untyped-call]
+        client = Client(cluster)
     elif scheduler.startswith("tcp://"):
         try:
-            client = Client(scheduler, timeout=10)  # type: ignore[no-untyped-call]
+            client = Client(scheduler, timeout=10)
         except OSError as e:
             raise SweepError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({e})") from e
     else:
@@ -473,14 +473,14 @@ def run_dask(cells: Sequence[Cell], scheduler: str, jobs: int,
         for c in cells:
             futures[client.submit(run_cell, c, pure=False)] = c
         try:
-            for f in as_completed(list(futures)):  # type: ignore[no-untyped-call]
+            for f in as_completed(list(futures)):
                 on_row(futures[f], f.result())
         except KeyboardInterrupt:
             interrupted = True
             print(f"\n{PROG}: Ctrl-C: cancelling the cells not finished (finished cells are kept)", file=sys.stderr)
-            client.cancel(list(futures))  # type: ignore[no-untyped-call]
+            client.cancel(list(futures))
     finally:
-        client.close()  # type: ignore[no-untyped-call]
+        client.close()
         if cluster is not None:
             cluster.close()
     return not interrupted
@@ -582,11 +582,11 @@ def plot_heatmaps(rows: Sequence[dict[str, Any]], x_key: str, y_key: str, others
                   out_dir: Path) -> list[Path]:
     """Heat maps of rms_last_mm, tv_ratio and the outcome over (x_key, y_key), one panel per value of the other
     axes (laws, presets, builds side by side). Returns the PNG paths."""
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 (plots only: a sweep without --plot never loads matplotlib)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    import numpy as np
+    import matplotlib.pyplot as plt  # noqa: PLC0415
+    import numpy as np  # noqa: PLC0415
 
     def sort_vals(vals: Iterable[str | None]) -> list[str]:
         vs = sorted({v for v in vals if v is not None})
@@ -625,7 +625,7 @@ def plot_heatmaps(rows: Sequence[dict[str, Any]], x_key: str, y_key: str, others
                 im = ax.imshow(z, origin="lower", aspect="auto", cmap="viridis")
             for (iy, ix), v in np.ndenumerate(z):
                 if not np.isnan(v):
-                    txt = (list(OUTCOME_CODES) + ["fault", "error"])[int(v)] if name == "outcome" else f"{10 ** v:.2g}"
+                    txt = [*OUTCOME_CODES, "fault", "error"][int(v)] if name == "outcome" else f"{10 ** v:.2g}"
                     ax.text(ix, iy, txt, ha="center", va="center", fontsize=7, color="w")
             ax.set_xticks(range(len(xs)), xs, rotation=45, fontsize=7)
             ax.set_yticks(range(len(ys)), ys, fontsize=7)
@@ -648,10 +648,10 @@ def plot_lap_trends(rows: Sequence[dict[str, Any]], out_dir: Path, most: int = 1
     laps = [r for r in rows if isinstance(r.get("lap_rms_mm"), list) and len(r["lap_rms_mm"]) >= 3]
     if not laps:
         return None
-    import matplotlib
+    import matplotlib  # noqa: PLC0415 (plots only)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # noqa: PLC0415
 
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for r in sorted(laps, key=_worst_key, reverse=True)[:most]:
@@ -693,8 +693,6 @@ def sweep(
     progress: bool = True,
 ) -> SweepResult:
     """Run (or take from the cache) every cell; write the table, the summary and the pictures."""
-    from host import scenario as S
-
     out_dir.mkdir(parents=True, exist_ok=True)
     cache = out_dir / "cells"
     cache.mkdir(exist_ok=True)
@@ -720,8 +718,6 @@ def sweep(
     by_cell = {c: k for c, k in todo}
     bar = None
     if progress and todo:
-        from tqdm import tqdm
-
         bar = tqdm(total=len(cells), initial=cached, unit="cell", desc="sweep", file=sys.stderr, dynamic_ncols=True)
     failed = 0
 
@@ -859,8 +855,6 @@ def main_args(a: argparse.Namespace) -> int:
 
 def _check_first_cell(cells: Sequence[Cell]) -> None:
     """Validate every distinct override set before any worker starts (a typo fails at once, exit 2)."""
-    from host import scenario as S
-
     if not cells:
         raise SweepError("no cells (an empty axis?)")
     seen = set()

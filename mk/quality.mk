@@ -159,8 +159,12 @@ clang-tidy: ## clang-tidy (.clang-tidy checks, warnings are errors) of firmware/
 	if [ $$rc -eq 0 ]; then echo "clang-tidy: no finding ($(words $(CORE_SRC) $(HOST_PORT_SRC) $(STM32_ANALYSIS_SRC)) files x 2 variants)"; \
 	else echo "clang-tidy: findings above"; fi; exit $$rc
 
-lint-python: $(STAMP_SETUP) ## ruff over the Python tree (rules in pyproject.toml)
-	@$(PY) -m ruff check --no-fix . && echo "ruff: no finding" || { echo "ruff: findings above"; exit 1; }
+lint-python: $(STAMP_SETUP) ## The layer contracts (import-linter), mypy (strict) and ruff over the Python tree (pyproject.toml)
+	@rc=0; \
+	$(VENV)/bin/lint-imports --no-cache >$(BUILD)/lint-imports.log 2>&1 && echo "lint-imports: every contract kept" \
+	  || { cat $(BUILD)/lint-imports.log; echo "lint-imports: a layer contract is broken (above)"; rc=1; }; \
+	$(PY) -m mypy && echo "mypy: no issue" || { echo "mypy: issues above"; rc=1; }; \
+	$(PY) -m ruff check --no-fix . && echo "ruff: no finding" || { echo "ruff: findings above"; rc=1; }; exit $$rc
 
 # format-check: clang-format (.clang-format) on the C lines changed since FORMAT_BASE, through
 # git clang-format; fails with the diff it would apply. The tree as a whole does not follow

@@ -14,7 +14,12 @@ SIL_RT_SCENARIO ?= realtime-smoke
 SIL_RT_TRANSPORT ?= slcan-pty
 SIL_RT_DURATION ?= 10
 
-.PHONY: sil sil-realtime bench-sil test-sil sil-list
+.PHONY: sil sil-realtime bench-sil test-sil sil-list envelope envelope-ci montecarlo results
+
+# Sweeps (host/sweep.py, sweeps/*.toml): cached under out/sweeps/<name>/cells, so a rerun only runs
+# what changed (a new firmware reruns everything). JOBS=N local processes (default: all cores).
+JOBS ?= 0
+MC_SAMPLES ?= 500
 
 ##@ sil
 sil: $(STAMP_SETUP) ## Lockstep SIL: the 90% experiment, tuned NSMC vs baselines vs paper gains (outputs in out/)
@@ -29,6 +34,25 @@ sil-realtime: $(STAMP_SETUP) ## Two-process real-time SIL (nsm_linux + plant ove
 
 bench-sil: $(STAMP_SETUP) ports-sil ## Lockstep SIL speed: ratio to real time, cost per tick (plant, bus, firmware)
 	$(Q)$(PY) -m host.bench_sil
+
+envelope: $(STAMP_SETUP) ## The envelope, cell by cell: k x 10 cases x both builds x {envelope, tuned} presets, 60 s (sweeps/envelope.toml)
+	@$(MAKE) BRIEF=1 ports-sil
+	$(call say,SWEEP,envelope: preset envelope vs tuned)
+	$(Q)$(PY) -m host.sweep --spec sweeps/envelope.toml --grid firmware.preset=envelope,tuned --jobs $(JOBS) \
+	  --out out/sweeps/envelope
+
+envelope-ci: $(STAMP_SETUP) ## The reduced envelope of CI (sweeps/envelope-ci.toml), both presets, 12 s runs
+	@$(MAKE) BRIEF=1 ports-sil
+	$(Q)$(PY) -m host.sweep --spec sweeps/envelope-ci.toml --grid firmware.preset=envelope,tuned --jobs $(JOBS) \
+	  --out out/sweeps/envelope-ci
+
+montecarlo: $(STAMP_SETUP) ## Monte Carlo over the envelope: MC_SAMPLES (500) random cells x 60 s, envelope preset (sweeps/montecarlo.toml)
+	@$(MAKE) BRIEF=1 ports-sil
+	$(Q)$(PY) -m host.sweep --spec sweeps/montecarlo.toml --set firmware.preset=envelope --samples $(MC_SAMPLES) \
+	  --jobs $(JOBS) --out out/sweeps/montecarlo
+
+results: $(STAMP_SETUP) ## Write docs/results.md from the runs' JSON in out/ (run make envelope / montecarlo first)
+	$(Q)$(PY) -m host.results --out docs/results.md
 
 sil-list: $(STAMP_SETUP) ## List the SIL scenarios (scenarios/*.toml)
 	$(Q)$(PY) -m host.sil list

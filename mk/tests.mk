@@ -3,7 +3,7 @@
 # ("Tests: N passed, M failed", scripts/test_summary.py). The binaries come from mk/host.mk,
 # the ports from mk/ports.mk; the sanitizer, analysis and coverage gates from mk/quality.mk.
 
-.PHONY: test test-unity test-python test-vcan
+.PHONY: test test-unity test-python test-vcan test-flake
 
 ##@ tests
 # A module that does not compile leaves no result (scripts/test_summary.py counts it as a
@@ -33,6 +33,9 @@ test-vcan: $(STAMP_SETUP) ## Run the SocketCAN (vcan0) tests; they fail instead 
 	$(Q)NSM_REQUIRE_VCAN=1 $(PY) -m pytest tests/python -q -k vcan
 
 CI_FUZZ_SECONDS ?= 60
+test-flake: $(STAMP_SETUP) ## Flake check: the pytest suite N (10) times in a fresh clone beside LOAD (2) busy processes
+	$(Q)bash tests/flake/flake_check.sh $(or $(N),10) $(or $(LOAD),2) $(BUILD)/flake
+
 test: $(STAMP_SETUP) ## Set up if needed, run every test (Unity, pytest, sanitizers, analysers, coverage, 60 s fuzzing), print one summary line
 	@rm -rf $(BUILD)/results; mkdir -p $(BUILD)/results; rc=0; \
 	gate() { if $(MAKE) "$$@"; then echo "PASS $$1" >> $(BUILD)/results/gates.txt; \

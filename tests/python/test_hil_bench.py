@@ -104,7 +104,8 @@ def _cfg(tmp_path: Path, text: str) -> str:
 
 @pytest.mark.parametrize(("text", "want"), [
     ("[limits]\ntorque_limit = 5.0\n",
-     "[limits]: unknown key 'torque_limit' (known: torque_Nm, r_min_m, r_max_m, max_speed_m_s, approach_max_speed_m_s)"),
+     "[limits]: unknown key 'torque_limit' (known: torque_Nm, r_min_m, r_max_m, max_speed_m_s, "
+     "approach_max_speed_m_s)"),
     ("[limits]\nr_min_m = 'x'\n", "[limits] r_min_m = 'x': expected a non-negative number"),
     ("[limits]\nmax_speed_m_s = true\n", "[limits] max_speed_m_s = True: expected a non-negative number"),
     ("[limits]\ntorque_Nm = [1.0, 2.0, 3.0]\n", "expected a positive number or two ([joint 1, joint 2]), N m"),
@@ -181,7 +182,7 @@ def test_supervisor_interlocks() -> None:
     q_far = M.inverse_kinematics([[0.70, 0.0]])[0]
     # not armed: nothing trips
     s = _sup(r_max_m=0.65)
-    for m in _enc(*q_far) + [_msg("Axis1_Set_Input_Torque", Input_Torque=99.0)]:
+    for m in [*_enc(*q_far), _msg("Axis1_Set_Input_Torque", Input_Torque=99.0)]:
         s.on_frame(m, False)
     assert s.trip_reason is None
     cases = [
@@ -721,7 +722,8 @@ def test_refuses_to_arm_when_the_boards_law_is_not_the_scenarios(nsm_linux: Path
         r = script(["-i", "slcan", "-c", ch, *EMU, "--arm", "--log-frames", str(log)])
         row = next((ln for ln in r.stdout.splitlines() if "board law" in ln), "")
         ok = (r.returncode == 3 and row.strip().startswith("FAIL board law")
-              and "the board runs PD, the scenario tuned-90-minus asks for NSMC" in row and "refusing to arm" in r.stdout)
+              and "the board runs PD, the scenario tuned-90-minus asks for NSMC" in row
+              and "refusing to arm" in r.stdout)
         return ok, f"exit {r.returncode}\n{r.stdout}\n{r.stderr}"
 
     with_board({"law": 2}, run)  # the stand-in runs the Cartesian PD

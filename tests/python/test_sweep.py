@@ -68,7 +68,7 @@ def test_cells_are_the_product_and_monte_carlo_is_seeded() -> None:
 # --------------------------------------------------------------------------- soak metrics on known signals
 
 
-def _circle_run(err_fn, tau_fn, seconds: float = 20.0):  # noqa: ANN001, ANN202
+def _circle_run(err_fn, tau_fn, seconds: float = 20.0):
     """Arrays of a fake tracking run: the arm sits at X_d + err_fn(t) (radially) with torques tau_fn(t)."""
     from host import metrics as M
 
@@ -84,7 +84,8 @@ def test_soak_metrics_of_known_signals() -> None:
     lim = (50.0, 20.0)
     # a constant 0.3 mm error, smooth torques: tracking, flat laps, RMS 0.3 mm everywhere
     t, q, tau, xd, tr = _circle_run(lambda t: np.full(t.size, 3e-4),
-                                    lambda t: np.column_stack((np.sin(2 * np.pi * 0.4 * t), np.cos(2 * np.pi * 0.4 * t))))
+                                    lambda t: np.column_stack((np.sin(2 * np.pi * 0.4 * t),
+                                                               np.cos(2 * np.pi * 0.4 * t))))
     m = K.soak_metrics(t, q, tau, xd, tr, TABLE1, 1, lim)
     assert m["rms_last_mm"] == pytest.approx(0.3, rel=1e-3) and m["growth"] == pytest.approx(1.0, rel=1e-3)
     assert len(m["lap_rms_mm"]) == 8 and m["trend"] == "flat" and m["sat_duty"] == 0.0
@@ -97,7 +98,8 @@ def test_soak_metrics_of_known_signals() -> None:
     assert m["trend"] == "growing" and m["outcome"] == "growing" and not m["meets_targets"]
     # a 72 Hz oscillation on joint 2 at +-20 N m (its limit): limit cycle, the line found at 72 Hz
     t, q, tau, xd, tr = _circle_run(lambda t: np.full(t.size, 2e-4),
-                                    lambda t: np.column_stack((np.zeros(t.size), 20.0 * np.sign(np.sin(2 * np.pi * 72 * t)))))
+                                    lambda t: np.column_stack((np.zeros(t.size),
+                                                               20.0 * np.sign(np.sin(2 * np.pi * 72 * t)))))
     m = K.soak_metrics(t, q, tau, xd, tr, TABLE1, 1, lim)
     assert m["hf_peak_hz"] == pytest.approx(72.0, abs=0.2) and m["hf_frac"] > 0.9
     assert m["sat_duty"] > 0.9 and m["outcome"] == "limit-cycle" and m["tv_ratio"] > 100
@@ -240,7 +242,7 @@ def test_the_envelope_files_give_their_cells() -> None:
     assert len(cells) == 500
     starts = [json.loads(dict(c.labels)["arm.start_m"]) for c in cells]
     assert all(math.hypot(*s) <= 0.15 + 1e-9 for s in starts) and max(math.hypot(*s) for s in starts) > 0.14
-    assert {dict(c.labels)["case"] for c in cells} == set(W.load_spec(REPO / "sweeps" / "montecarlo.toml").random[2].cases)
+    assert {dict(c.labels)["case"] for c in cells} == set(mc.random[2].cases)
     ks = [float(dict(c.labels)["firmware.est_scale"]) for c in cells]
     assert 0.1 <= min(ks) < 0.2 and 1.8 < max(ks) <= 1.9
 

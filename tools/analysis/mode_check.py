@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import loop_margins as LM  # noqa: E402
-import sil_probe as SP  # noqa: E402
+import loop_margins as LM
+import sil_probe as SP
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -34,7 +34,6 @@ ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT))
 
 from host import lockstep as L  # noqa: E402
-from host import metrics as M  # noqa: E402
 from host import scenario as S  # noqa: E402
 from host.sil_lib import SilLib  # noqa: E402
 
