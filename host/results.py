@@ -1,0 +1,228 @@
+"""``make results``: the one generated results page (docs/results.md), from the JSON and CSV the runs wrote.
+
+Nothing here measures: it reads what ``make envelope``, ``make montecarlo``, ``make envelope-ci`` and
+``make sil`` (``nsm-sil compare``) left under ``out/`` and writes one Markdown page with every figure and
+the command that produced it; a section whose runs are missing says which command makes them. Prose
+documents cite this page instead of copying numbers. The README's headline block (between the markers
+``<!-- results:begin -->`` and ``<!-- results:end -->``) is rewritten from the same figures.
+
+    python -m host.results [--out docs/results.md] [--readme README.md] [--root out]
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import platform
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+from typing import Any
+
+from host.sil import COMPARE_SETS
+
+REPO = Path(__file__).resolve().parent.parent
+PROG = "nsm-results"
+BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
+
+
+def _num(v: Any) -> float | None:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def _cell_text(r: dict[str, str]) -> str:
+    """One envelope cell: the last-10-s RMS, or the fault / the outcome class that spoils it."""
+    o = r.get("outcome", "")
+    rms = _num(r.get("rms_last_mm"))
+    if o.startswith("fault:"):
+        return f"FAULT {o[6:]}"
+    if o.startswith("error:"):
+        return "error"
+    txt = f"{rms:.3f} mm" if rms is not None else "-"
+    if o != "tracking":
+        txt += f" ({o})"
+    elif r.get("meets_targets") != "True":
+        txt += " (misses a target)"
+    return ("**" + txt + "**") if r.get("meets_targets") == "True" else txt
+
+
+def _rel(path: Path) -> str:
+    """``path`` relative to the repository when it is inside it, for the page."""
+    try:
+        return str(path.resolve().relative_to(REPO))
+    except ValueError:
+        return str(path)
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with path.open(newline="", encoding="utf-8") as f:
+        return list(csv.DictReader(f))
+
+
+def envelope_section(root: Path) -> tuple[list[str], dict[str, Any]]:
+    """The envelope table (k x case, both presets, both builds) and its counts."""
+    path = root / "sweeps" / "envelope" / "sweep.csv"
+    out = ["## The envelope (`make envelope`)", ""]
+    if not path.exists():
+        return [*out, f"Not run yet: `make envelope` writes {_rel(path)}.", ""], {}
+    rows = read_csv(path)
+    by: dict[tuple[str, str], dict[tuple[str, str], dict[str, str]]] = defaultdict(dict)
+    presets = sorted({r["firmware.preset"] for r in rows}, key=lambda p: p != "envelope")
+    for r in rows:
+        by[(r["k"], r["case"])][(r["firmware.preset"], r["variant"])] = r
+    cols = [(p, v) for p in presets for v in ("float", "fixed")]
+    out += [
+        "Every case at its edge at each Jacobian scale k, 60 s lockstep runs against the pymunk arm through CAN; "
+        "figure: RMS Cartesian error over the last 10 s (**bold**: every target met: <= 0.5 mm, no growth over "
+        "1.2x the 5-15 s RMS, no torque saturation after convergence, torque TV <= 20x the perfect "
+        "tracker's); FAULT: the run ended in that fault (the loop monitor's TORQUE_SATURATION / OSCILLATION / "
+        "TRACKING_DIVERGED stop a loop that no longer tracks). `envelope` is this project's preset "
+        "(docs/design.md, \"The envelope preset\"), `tuned` the paper's law with the tuned gains.",
+        "",
+        "| k | case | " + " | ".join(f"{p} {v}" for p, v in cols) + " |",
+        "|---|---|" + "---|" * len(cols),
+    ]
+    order = list(dict.fromkeys((r["k"], r["case"]) for r in rows))
+    for key in sorted(order, key=lambda kc: (float(kc[0]), order.index(kc))):
+        cells = by[key]
+        out.append(f"| {key[0]} | {key[1]} | " + " | ".join(_cell_text(cells[c]) if c in cells else "-"
+                                                             for c in cols) + " |")
+    counts = {}
+    out.append("")
+    for p in presets:
+        pr = [r for r in rows if r["firmware.preset"] == p]
+        met = sum(r["meets_targets"] == "True" for r in pr)
+        faults = sum(r["outcome"].startswith("fault:") for r in pr)
+        silent = sum(r["outcome"] in ("limit-cycle", "growing") for r in pr)
+        worst = max((_num(r["rms_last_mm"]) or 0.0) for r in pr if not r["outcome"].startswith("fault:")) \
+            if any(not r["outcome"].startswith("fault:") for r in pr) else None
+        counts[p] = {"cells": len(pr), "met": met, "faults": faults, "silent": silent, "worst_mm": worst}
+        out.append(f"- `{p}`: {met} of {len(pr)} cells meet every target; {faults} end in a fault; {silent} "
+                   f"run on in a limit cycle or a growing error without one"
+                   + (f"; the worst tracking cell {worst:.3f} mm" if worst is not None else "") + ".")
+    out += ["", f"Table: {_rel(path)}; replay any cell with the `nsm-sil run` line in its `replay` "
+            "column. Heat maps: `make envelope` writes map-*.png beside it.", ""]
+    return out, counts
+
+
+def montecarlo_section(root: Path) -> tuple[list[str], dict[str, Any]]:
+    path = root / "sweeps" / "montecarlo" / "summary.json"
+    out = ["## Monte Carlo over the envelope (`make montecarlo`)", ""]
+    if not path.exists():
+        return [*out, f"Not run yet: `make montecarlo` writes {_rel(path)}.", ""], {}
+    s = json.loads(path.read_text(encoding="utf-8"))
+    n = s["cells"]
+    out += [
+        f"{n} runs of 60 s with the envelope preset (float), each a random Jacobian scale k in [0.1, 1.9], a "
+        "random case of the envelope (payload 1 / 2 kg, viscous + Coulomb friction 0.5, vertical plane, 2^16 "
+        "counts, 300 rad/s velocity estimate, or none) and a random start within 15 cm of the path's start "
+        "(sweeps/montecarlo.toml). Outcomes:",
+        "",
+        "| outcome | runs | share |",
+        "|---|---:|---:|",
+    ]
+    out += [f"| {k} | {v} | {100.0 * v / n:.1f} % |" for k, v in s["outcomes"].items()]
+    out += ["", f"Every target met in {s['meets_targets']} of {n} runs ({100.0 * s['meets_targets'] / n:.1f} %); "
+            f"limit cycles without a fault: {s['limit_cycles']}; faults: {s['faults']} "
+            f"({'complete' if s.get('complete') else 'INCOMPLETE: resume with the same command'}).", "",
+            "Worst runs (faults first, then the largest last-10-s RMS):", "", "| outcome | RMS last 10 s | replay |",
+            "|---|---:|---|"]
+    for w in s["worst"]:
+        rms = _num(w.get("rms_last_mm"))
+        out.append(f"| {w['outcome']} | {f'{rms:.3f} mm' if rms is not None else '-'} | `{w['replay']}` |")
+    out.append("")
+    return out, {"cells": n, "met": s["meets_targets"], "faults": s["faults"], "limit_cycles": s["limit_cycles"],
+                 "outcomes": s["outcomes"]}
+
+
+def sil_section(root: Path) -> tuple[list[str], dict[str, Any]]:
+    out = ["## The paper's 90% experiment (`make sil`)", ""]
+    rows = []
+    for label, name in COMPARE_SETS["90"]:
+        for v in ("float", "fixed"):
+            p = root / (name if v == "float" else f"{name}-{v}") / "metrics.json"
+            if p.exists():
+                doc = json.loads(p.read_text(encoding="utf-8"))
+                rows.append((label or name, name, v, doc))
+    if not rows:
+        return [*out, "Not run yet: `make sil` writes out/<scenario>/metrics.json.", ""], {}
+    out += ["6 s lockstep runs from 5 cm off the circle; RMS and max over t >= 1 s of tracking.", "",
+            "| controller | scenario | build | RMS | max | final |", "|---|---|---|---:|---:|---|"]
+    heads = {}
+    for label, name, v, doc in rows:
+        m = doc["metrics"]
+        rms, mx = _num(m.get("rms_window_mm")), _num(m.get("max_window_mm"))
+        fin = m.get("final_state", "?") + ("" if m.get("final_fault") in ("NONE", None) else f" {m['final_fault']}")
+        out.append(f"| {label} | {name} | {v} | {f'{rms:.3f} mm' if rms is not None else '-'} | "
+                   f"{f'{mx:.2f} mm' if mx is not None else '-'} | {fin} |")
+        heads[(name, v)] = rms
+    out.append("")
+    return out, {"rms": heads}
+
+
+def readme_block(env: dict[str, Any], mc: dict[str, Any]) -> list[str]:
+    lines = [BEGIN, "", "Generated by `make results` from [docs/results.md](docs/results.md) (do not edit here).", ""]
+    for p in ("envelope", "tuned"):
+        if p in env:
+            e = env[p]
+            lines.append(f"- Envelope, preset `{p}`: {e['met']} of {e['cells']} cells meet every target, "
+                         f"{e['faults']} end in a fault, {e['silent']} limit cycles without a fault.")
+    if mc:
+        lines.append(f"- Monte Carlo, envelope preset: {mc['met']} of {mc['cells']} runs meet every target; "
+                     f"{mc['limit_cycles']} silent limit cycles, {mc['faults']} faults.")
+    if len(lines) == 4:
+        lines.append("- No runs yet: `make envelope montecarlo results`.")
+    return [*lines, "", END]
+
+
+def machine() -> str:
+    return f"{platform.machine()}, {platform.system()} {platform.release()}, CPython {platform.python_version()}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog=PROG, description="Write the generated results page from out/.")
+    ap.add_argument("--out", default=str(REPO / "docs" / "results.md"), help="the page (default docs/results.md)")
+    ap.add_argument("--readme", default=str(REPO / "README.md"), help="README whose results block to rewrite "
+                    "('' : none)")
+    ap.add_argument("--root", default=str(REPO / "out"), help="where the runs wrote their outputs (default out/)")
+    a = ap.parse_args(argv)
+    root = Path(a.root)
+    if not root.is_dir():
+        print(f"{PROG}: error: --root {root}: no such folder (run make envelope / montecarlo / sil first)",
+              file=sys.stderr)
+        return 2
+    env_lines, env = envelope_section(root)
+    mc_lines, mc = montecarlo_section(root)
+    sil_lines, _sil = sil_section(root)
+    page = ["# Results (generated)", "",
+            f"Written by `make results` on {time.strftime('%Y-%m-%d')} from the runs under out/ "
+            f"(machine of the runs: {machine()}, 2 cores). Every figure below comes from a command named in its "
+            "section; rerun it and then `make results` to refresh the page.", "",
+            *env_lines, *mc_lines, *sil_lines]
+    out = Path(a.out)
+    tmp = out.with_suffix(".md.tmp")
+    tmp.write_text("\n".join(page) + "\n", encoding="utf-8")
+    tmp.replace(out)
+    print(f"{PROG}: wrote {out}")
+    if a.readme:
+        rp = Path(a.readme)
+        text = rp.read_text(encoding="utf-8")
+        if BEGIN in text and END in text:
+            head, rest = text.split(BEGIN, 1)
+            _, tail = rest.split(END, 1)
+            rp.write_text(head + "\n".join(readme_block(env, mc)) + tail, encoding="utf-8")
+            print(f"{PROG}: rewrote the results block of {rp}")
+        else:
+            print(f"{PROG}: {rp} has no {BEGIN} ... {END} block: left as it is", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

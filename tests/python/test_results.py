@@ -1,0 +1,56 @@
+"""host/results.py: the generated results page from the runs' CSV / JSON (a fake out/ tree with known rows)."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+from host import results as R
+
+
+def _envelope_csv(path: Path) -> None:
+    path.parent.mkdir(parents=True)
+    cols = ["cell", "k", "case", "firmware.preset", "variant", "outcome", "meets_targets", "rms_last_mm", "replay"]
+    rows = [
+        ["0", "0.1", "baseline", "envelope", "float", "tracking", "True", "0.0306", "nsm-sil run a"],
+        ["1", "0.1", "baseline", "envelope", "fixed", "tracking", "True", "0.0266", "nsm-sil run b"],
+        ["2", "0.1", "baseline", "tuned", "float", "fault:OSCILLATION", "False", "0.41", "nsm-sil run c"],
+        ["3", "0.1", "baseline", "tuned", "fixed", "limit-cycle", "False", "1.8", "nsm-sil run d"],
+        ["4", "1.9", "vertical", "envelope", "float", "chatter", "False", "0.7", "nsm-sil run e"],
+    ]
+    with path.open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        w.writerows(rows)
+
+
+def test_the_page_and_the_readme_block_come_from_the_runs(tmp_path: Path) -> None:
+    root = tmp_path / "out"
+    _envelope_csv(root / "sweeps" / "envelope" / "sweep.csv")
+    (root / "sweeps" / "montecarlo").mkdir(parents=True)
+    (root / "sweeps" / "montecarlo" / "summary.json").write_text(json.dumps({
+        "cells": 200, "outcomes": {"tracking": 190, "fault:TORQUE_SATURATION": 10}, "meets_targets": 185,
+        "limit_cycles": 0, "faults": 10, "complete": True,
+        "worst": [{"outcome": "fault:TORQUE_SATURATION", "rms_last_mm": None, "replay": "nsm-sil run x"}]}))
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# t\nbefore\n{R.BEGIN}\nold figures\n{R.END}\nafter\n")
+    page = tmp_path / "results.md"
+    assert R.main(["--root", str(root), "--out", str(page), "--readme", str(readme)]) == 0
+    text = page.read_text()
+    assert "| 0.1 | baseline | **0.031 mm** | **0.027 mm** | FAULT OSCILLATION | 1.800 mm (limit-cycle) |" in text
+    assert "| 1.9 | vertical | 0.700 mm (chatter) | - | - | - |" in text
+    assert "`envelope`: 2 of 3 cells meet every target; 0 end in a fault; 0 run on" in text
+    assert "`tuned`: 0 of 2 cells meet every target; 1 end in a fault; 1 run on in a limit cycle" in text
+    assert "| fault:TORQUE_SATURATION | 10 | 5.0 % |" in text and "185 of 200 runs (92.5 %)" in text
+    assert "Not run yet: `make sil`" in text  # a missing section names its command
+    r = readme.read_text()
+    assert r.startswith("# t\nbefore\n") and r.endswith("\nafter\n") and "old figures" not in r
+    assert "Envelope, preset `envelope`: 2 of 3 cells meet every target" in r
+    assert "Monte Carlo, envelope preset: 185 of 200 runs" in r
+
+
+def test_a_missing_root_is_a_clear_error(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+    assert R.main(["--root", str(tmp_path / "nope"), "--out", str(tmp_path / "r.md"), "--readme", ""]) == 2
+    assert "no such folder" in capsys.readouterr().err
+    assert not (tmp_path / "r.md").exists()
