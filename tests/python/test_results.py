@@ -50,7 +50,7 @@ def test_the_page_and_the_readme_block_come_from_the_runs(tmp_path: Path) -> Non
     assert "Monte Carlo, envelope preset: 185 of 200 runs" in r
 
 
-def test_a_missing_root_is_a_clear_error(tmp_path: Path, capsys) -> None:  # noqa: ANN001
+def test_a_missing_root_is_a_clear_error(tmp_path: Path, capsys) -> None:
     assert R.main(["--root", str(tmp_path / "nope"), "--out", str(tmp_path / "r.md"), "--readme", ""]) == 2
     assert "no such folder" in capsys.readouterr().err
     assert not (tmp_path / "r.md").exists()
