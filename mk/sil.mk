@@ -14,7 +14,7 @@ SIL_RT_SCENARIO ?= realtime-smoke
 SIL_RT_TRANSPORT ?= slcan-pty
 SIL_RT_DURATION ?= 10
 
-.PHONY: sil sil-realtime bench-sil test-sil sil-list envelope envelope-ci montecarlo results
+.PHONY: sil sil-realtime bench-sil test-sil sil-list envelope envelope-ci montecarlo results faults-matrix
 
 # Sweeps (host/sweep.py, sweeps/*.toml): cached under out/sweeps/<name>/cells, so a rerun only runs
 # what changed (a new firmware reruns everything). JOBS=N local processes (default: all cores).
@@ -50,6 +50,11 @@ montecarlo: $(STAMP_SETUP) ## Monte Carlo over the envelope: MC_SAMPLES (500) ra
 	@$(MAKE) BRIEF=1 ports-sil
 	$(Q)$(PY) -m host.sweep --spec sweeps/montecarlo.toml --set firmware.preset=envelope --samples $(MC_SAMPLES) \
 	  --jobs $(JOBS) --out out/sweeps/montecarlo
+
+faults-matrix: $(STAMP_SETUP) ## The fault matrix (every fault type in the 90% scenario, float) as Markdown in out/faults/matrix.md
+	@$(MAKE) BRIEF=1 ports-sil
+	@mkdir -p out/faults
+	$(Q)$(PY) -m host.sil faults matrix --quiet > out/faults/matrix.md.tmp && mv out/faults/matrix.md.tmp out/faults/matrix.md
 
 results: $(STAMP_SETUP) ## Write docs/results.md from the runs' JSON in out/ (run make envelope / montecarlo first)
 	$(Q)$(PY) -m host.results --out docs/results.md

@@ -34,7 +34,7 @@ test-vcan: $(STAMP_SETUP) ## Run the SocketCAN (vcan0) tests; they fail instead 
 
 CI_FUZZ_SECONDS ?= 60
 test-flake: $(STAMP_SETUP) ## Flake check: the pytest suite N (10) times in a fresh clone beside LOAD (2) busy processes
-	$(Q)bash tests/flake/flake_check.sh $(or $(N),10) $(or $(LOAD),2) $(BUILD)/flake
+	$(Q)FLAKE_TESTS="$(FLAKE_TESTS)" bash tests/flake/flake_check.sh $(or $(N),10) $(or $(LOAD),2) $(BUILD)/flake
 
 test: $(STAMP_SETUP) ## Set up if needed, run every test (Unity, pytest, sanitizers, analysers, coverage, 60 s fuzzing), print one summary line
 	@rm -rf $(BUILD)/results; mkdir -p $(BUILD)/results; rc=0; \
