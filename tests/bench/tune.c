@@ -14,7 +14,8 @@
 int main(int argc, char **argv)
 {
     cl_scenario s;
-    cl_default(&s, NSM_PRESET_TUNED);
+    /* PRESET=0..4 (nsm_preset; default 2, tuned); FROM=s: metrics over t >= FROM (default 1) */
+    cl_default(&s, getenv("PRESET") != NULL ? (nsm_preset)atoi(getenv("PRESET")) : NSM_PRESET_TUNED);
     if (argc != 1 && argc < 9) {
         fprintf(stderr, "usage: %s [kd1 kd2 alpha ki kappa gamma lambda sigma_smooth [cpr [law]]]\n", argv[0]);
         return 2;
@@ -52,8 +53,11 @@ int main(int argc, char **argv)
         }
     }
     s.duration_s = getenv("DUR") != NULL ? atof(getenv("DUR")) : 6.0;
-    printf("# variant %s, cpr %lu, pll %.0f rad/s, delay %d tick(s), %.0f s from 5 cm off, metrics over t >= 1 s\n",
-           NSM_VARIANT_NAME, s.cpr, s.pll_bw_rad_s, s.delay_ticks, s.duration_s);
+    if (getenv("FROM") != NULL) s.metric_from_s = atof(getenv("FROM"));
+    printf("# variant %s, preset %s, cpr %lu, pll %.0f rad/s, delay %d tick(s), %.0f s from 5 cm off, metrics over "
+           "t >= %g s\n",
+           NSM_VARIANT_NAME, nsm_ctrl_preset_name(s.cfg.law == NSM_LAW_NSMC ? (nsm_preset)(getenv("PRESET") ? atoi(getenv("PRESET")) : 2) : NSM_PRESET_TUNED),
+           s.cpr, s.pll_bw_rad_s, s.delay_ticks, s.duration_s, s.metric_from_s);
     for (int i = 0; i < nk; i++) {
         cl_scenario t = s;
         cl_result r;
@@ -62,7 +66,7 @@ int main(int argc, char **argv)
             printf("k=%.3f rejected\n", ks[i]);
             continue;
         }
-        printf("k=%.3f rms_all=%.4fmm rms>1s=%.4fmm max>1s=%.4fmm tv=%.1f %.1f Nm/s peak=%.1f %.1f sat=%d err=%d\n",
+        printf("k=%.3f rms_all=%.4fmm rms>from=%.4fmm max>from=%.4fmm tv=%.1f %.1f Nm/s peak=%.1f %.1f sat=%d err=%d\n",
                ks[i], r.rms_all_m * 1e3, r.rms_after_m * 1e3, r.max_after_m * 1e3, r.tv_Nm_s[0], r.tv_Nm_s[1],
                r.peak_tau_Nm[0], r.peak_tau_Nm[1], r.saturated_steps, r.ctrl_errors);
     }
