@@ -66,8 +66,9 @@ int main(int argc, char **argv)
             printf("k=%.3f rejected\n", ks[i]);
             continue;
         }
-        printf("k=%.3f rms_all=%.4fmm rms>from=%.4fmm max>from=%.4fmm tv=%.1f %.1f Nm/s peak=%.1f %.1f sat=%d err=%d\n",
-               ks[i], r.rms_all_m * 1e3, r.rms_after_m * 1e3, r.max_after_m * 1e3, r.tv_Nm_s[0], r.tv_Nm_s[1],
+        printf("k=%.3f rms_all=%.4fmm rms>%gs=%.4fmm max>%gs=%.4fmm tv=%.1f %.1f Nm/s peak=%.1f %.1f sat=%d err=%d\n",
+               ks[i], r.rms_all_m * 1e3, s.metric_from_s, r.rms_after_m * 1e3, s.metric_from_s, r.max_after_m * 1e3,
+               r.tv_Nm_s[0], r.tv_Nm_s[1],
                r.peak_tau_Nm[0], r.peak_tau_Nm[1], r.saturated_steps, r.ctrl_errors);
     }
     return 0;

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
 import uuid
@@ -14,6 +15,13 @@ import pytest
 REPO_ROOT = Path(__file__).resolve().parents[2]
 if str(REPO_ROOT) not in sys.path:
     sys.path.insert(0, str(REPO_ROOT))
+
+# A suite started as a background job of a non-interactive shell (`make test &`, nohup, some CI runners)
+# inherits SIGINT ignored, and so would every child it starts: the tests that stop a script or a sweep with
+# Ctrl-C would then wait for nothing. Give this process Python's own handler; exec resets it to the
+# default in the children, which then take Ctrl-C as a user's terminal would deliver it.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_sessionstart(session: pytest.Session) -> None:

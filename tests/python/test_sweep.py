@@ -193,7 +193,8 @@ def test_usage_errors_are_clear_and_exit_2(capsys: pytest.CaptureFixture[str], t
 @pytest.mark.usefixtures("sil_libraries")
 def test_ctrl_c_keeps_the_finished_cells_and_the_same_command_resumes(tmp_path: Path) -> None:
     out = tmp_path / "sw"
-    args = [sys.executable, "-m", "host.sweep", "tuned-90-minus", "--grid", "arm.payload_kg=0:1:6",
+    # 12 cells: the Ctrl-C lands while most are still to run, however slowly a loaded machine runs them
+    args = [sys.executable, "-m", "host.sweep", "tuned-90-minus", "--grid", "arm.payload_kg=0:1:12",
             "--set", "run.duration_s=1.5", "--jobs", "1", "--quiet", "--out", str(out)]
     p = subprocess.Popen(args, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 120
@@ -203,11 +204,11 @@ def test_ctrl_c_keeps_the_finished_cells_and_the_same_command_resumes(tmp_path: 
     stdout, stderr = p.communicate(timeout=120)
     kept = len(list((out / "cells").glob("*.json")))
     assert p.returncode == 1 and "interrupted: run the same command to resume" in stderr, stdout + stderr
-    assert "Traceback" not in stderr and 1 <= kept < 6
+    assert "Traceback" not in stderr and 1 <= kept < 12
     assert len(_rows(out)) == kept  # the table holds what finished
     r = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=300, check=False)
-    assert r.returncode == 0 and f"({kept} from the cache, {6 - kept} run)" in r.stdout, r.stdout + r.stderr
-    assert len(_rows(out)) == 6
+    assert r.returncode == 0 and f"({kept} from the cache, {12 - kept} run)" in r.stdout, r.stdout + r.stderr
+    assert len(_rows(out)) == 12
 
 
 @pytest.mark.usefixtures("sil_libraries")
