@@ -50,7 +50,7 @@ def _cell_text(r: dict[str, str]) -> str:
         txt += f" ({o})"
     elif r.get("meets_targets") != "True":
         txt += " (misses a target)"
-    return ("**" + txt + "**") if r.get("meets_targets") == "True" else txt
+    return ("**" + txt + "**") if r.get("meets_targets") == "True" and o == "tracking" else txt
 
 
 def _rel(path: Path) -> str:
@@ -98,7 +98,7 @@ def envelope_section(root: Path) -> tuple[list[str], dict[str, Any]]:
     out.append("")
     for p in presets:
         pr = [r for r in rows if r["firmware.preset"] == p]
-        met = sum(r["meets_targets"] == "True" for r in pr)
+        met = sum(r["meets_targets"] == "True" and r["outcome"] == "tracking" for r in pr)
         faults = sum(r["outcome"].startswith("fault:") for r in pr)
         silent = sum(r["outcome"] in ("limit-cycle", "growing") for r in pr)
         worst = max((_num(r["rms_last_mm"]) or 0.0) for r in pr if not r["outcome"].startswith("fault:")) \

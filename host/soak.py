@@ -155,7 +155,7 @@ def soak_metrics(
             out["hf_frac"] = frac
             out["hf_peak_hz"] = peak
     out["outcome"] = outcome(out, final_fault, reached=bool(idx.size))
-    out["meets_targets"] = meets_targets(out)
+    out["meets_targets"] = out["outcome"] == "tracking" and meets_targets(out)
     return out
 
 

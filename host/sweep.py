@@ -541,7 +541,7 @@ def summarise(rows: Sequence[dict[str, Any]], worst: int = 5) -> dict[str, Any]:
     return {
         "cells": len(rows),
         "outcomes": dict(sorted(counts.items())),
-        "meets_targets": sum(bool(r.get("meets_targets")) for r in rows),
+        "meets_targets": sum(bool(r.get("meets_targets")) and r.get("outcome") == "tracking" for r in rows),
         "limit_cycles": counts.get("limit-cycle", 0),
         "faults": sum(v for k, v in counts.items() if k.startswith("fault:")),
         "worst": [{"outcome": r.get("outcome"), "rms_last_mm": r.get("rms_last_mm"), "tv_ratio": r.get("tv_ratio"),
