@@ -27,6 +27,8 @@ from host.sil import COMPARE_SETS
 REPO = Path(__file__).resolve().parent.parent
 PROG = "nsm-results"
 BEGIN, END = "<!-- results:begin -->", "<!-- results:end -->"
+#: the Monte Carlo of sweeps/montecarlo.toml (samples)
+SPEC_SAMPLES = 500
 
 
 def _num(v: Any) -> float | None:
@@ -123,7 +125,9 @@ def montecarlo_section(root: Path) -> tuple[list[str], dict[str, Any]]:
         f"{n} runs of 60 s with the envelope preset (float), each a random Jacobian scale k in [0.1, 1.9], a "
         "random case of the envelope (payload 1 / 2 kg, viscous + Coulomb friction 0.5, vertical plane, 2^16 "
         "counts, 300 rad/s velocity estimate, or none) and a random start within 15 cm of the path's start "
-        "(sweeps/montecarlo.toml). Outcomes:",
+        "(sweeps/montecarlo.toml"
+        + (f"; the file asks for {SPEC_SAMPLES}: `make montecarlo` runs the rest, the first {n} from the cache"
+           if n < SPEC_SAMPLES else "") + "). Outcomes:",
         "",
         "| outcome | runs | share |",
         "|---|---:|---:|",
