@@ -274,15 +274,33 @@ static void enter_tracking(nsm_app *app)
     set_state(app, NSM_APP_TRACKING);
 }
 
+/* A one-shot move (LINE, P2P) needs a settled start (NSM_APP_SETTLE_M). */
+static int one_shot(const nsm_app *app)
+{
+    return app->cfg.path.kind == NSM_TRAJ_LINE || app->cfg.path.kind == NSM_TRAJ_MOVE;
+}
+
 static void enter_hold_or_tracking(nsm_app *app)
 {
-    if (app->cfg.hold_us == 0u) {
+    if (app->cfg.hold_us == 0u && !one_shot(app)) {
         enter_tracking(app);
         return;
     }
     nsm_traj_hold(&app->seg, &app->target_m);
-    start_segment(app, app->hold_ticks);
+    app->settled_ticks = 0u;
+    start_segment(app, app->hold_ticks > 0u ? app->hold_ticks : 1u);
     set_state(app, NSM_APP_HOLD);
+}
+
+/* HOLD's end: tracking, unless a one-shot move waits for a settled hold (NSM_APP_SETTLE_*; the segment is extended
+ * by one tick at a time, bounded by NSM_APP_SETTLE_MAX_US). */
+static void hold_done(nsm_app *app)
+{
+    uint64_t max_ticks = app->hold_ticks + NSM_APP_SETTLE_MAX_US / (app->cfg.tick_us > 0u ? app->cfg.tick_us : 1u);
+    if (!one_shot(app) || app->settled_ticks >= NSM_APP_SETTLE_TICKS || app->seg_ticks >= max_ticks)
+        enter_tracking(app);
+    else
+        app->seg_end_ticks = app->seg_ticks + 1u;
 }
 
 static void enter_stopped(nsm_app *app)
@@ -304,7 +322,7 @@ static void advance_segment(nsm_app *app)
     if (app->seg_end_ticks == 0u || app->seg_ticks < app->seg_end_ticks) return;
     switch (app->state) {
     case NSM_APP_APPROACH: enter_hold_or_tracking(app); break;
-    case NSM_APP_HOLD: enter_tracking(app); break;
+    case NSM_APP_HOLD: hold_done(app); break;
     case NSM_APP_TRACKING: enter_stopped(app); break;
     default: break;
     }
@@ -387,6 +405,11 @@ static void controlled_step(nsm_app *app)
     (void)nsm_tx_send(&app->tx, &app->cnt, &f[0]);
     (void)nsm_tx_send(&app->tx, &app->cnt, &f[1]);
     app->tau_cmd_Nm = out->tau_Nm;
+    if (app->state == NSM_APP_HOLD) {
+        int still = nsm_abs(out->dx_m.v[0]) < NSM_R(NSM_APP_SETTLE_M) &&
+                    nsm_abs(out->dx_m.v[1]) < NSM_R(NSM_APP_SETTLE_M);
+        app->settled_ticks = still ? app->settled_ticks + (app->settled_ticks < NSM_APP_SETTLE_TICKS ? 1u : 0u) : 0u;
+    }
     advance_segment(app);
 }
 

@@ -89,6 +89,7 @@ typedef struct nsm_app_s {
     nsm_vec2 gravity_peak_Nm;  /**< peak |tau| of the learned gravity plus the path's dynamics so far, N*m */
     nsm_path_limits path_lim;  /**< cfg's path limits (nsm_app_path_limits at the approach's start) */
     nsm_vec2 target_m;         /**< approach target */
+    uint32_t settled_ticks;    /**< HOLD: ticks since every |Delta X_i| was last above NSM_APP_SETTLE_M */
     nsm_vec2 path_start_m;     /**< start point of cfg.path (computed once by nsm_app_init), m */
     uint32_t state_ticks;      /**< ticks in the current state */
     uint32_t ticks_since_step; /**< ticks since the last controller step */
@@ -117,6 +118,14 @@ void nsm_app_report_overrun(nsm_app *app);
 /** Share of a joint's torque limit the learned gravity plus the path's nominal dynamics may need after the gravity
  * settle (nsm_path_torque_peak along cfg.path); more latches GRAVITY_LIMIT before the move starts. */
 #define NSM_APP_GRAVITY_SHARE 0.9
+
+/** A one-shot move (a LINE or P2P path) starts only from a settled hold (docs/design.md, "The speed envelope of a
+ * path"): after hold_us, HOLD lasts until every |Delta X_i| has stayed below NSM_APP_SETTLE_M (m) for
+ * NSM_APP_SETTLE_TICKS ticks, at most NSM_APP_SETTLE_MAX_US (us) past hold_us (then the move starts: a slow
+ * residual, e.g. at k >= 1, is not a fault; the tracking's monitors watch it). */
+#define NSM_APP_SETTLE_M 0.00005
+#define NSM_APP_SETTLE_TICKS 100u
+#define NSM_APP_SETTLE_MAX_US 3000000u
 
 /** A port reports a condition the board cannot run with (e.g. NSM_FAULT_HSE_NOT_READY): the next tick latches
  *  code, and every later tick again, so it is never cleared (until re-init). */

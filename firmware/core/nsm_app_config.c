@@ -130,10 +130,12 @@ void nsm_app_path_limits(const nsm_app_config *cfg, nsm_path_limits *lim)
          * NSM_PATH_E_MAX_M only while |1 - k| a_i < K_i tanh(lambda alpha_i e_max); with the online scale estimate
          * k^ the mismatch is learned away and K_i need only cover it until then (docs/design.md, "The speed
          * envelope of a path") */
-        lim->ki_m_s2[i] = cfg->ctrl.khat_rate > 0
-                              ? cfg->ctrl.ki[i]
-                              : nsm_mul(cfg->ctrl.ki[i], nsm_tanh(nsm_mul(nsm_mul(cfg->ctrl.lambda, cfg->ctrl.alpha[i]),
-                                                                          NSM_R(NSM_PATH_E_MAX_M))));
+        lim->ki_full_m_s2[i] = cfg->ctrl.ki[i];
+        lim->e_max_gain[i] = cfg->ctrl.khat_rate > 0
+                                 ? 0
+                                 : nsm_mul(nsm_mul(cfg->ctrl.lambda, cfg->ctrl.alpha[i]), NSM_R(NSM_PATH_E_MAX_M));
+        lim->ki_m_s2[i] = cfg->ctrl.khat_rate > 0 ? cfg->ctrl.ki[i]
+                                                  : nsm_mul(cfg->ctrl.ki[i], nsm_tanh(lim->e_max_gain[i]));
         lim->tau_max_Nm[i] = cfg->ctrl.tau_max_Nm[i];
     }
     lim->inertia_kgm2[0] = NSM_R(NSM_PATH_INERTIA_A);

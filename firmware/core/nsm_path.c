@@ -252,10 +252,17 @@ nsm_path_reason nsm_path_check(const nsm_traj *tr, const nsm_path_limits *lim)
     }
     if (!((ok[0] && !fast[0]) || (ok[1] && !fast[1]))) return NSM_PATH_TOO_FAST;
     if (lim->envelope) {
+        nsm_real a_norm;
+        int straight = tr->kind == NSM_TRAJ_LINE || tr->kind == NSM_TRAJ_MOVE;
         nsm_traj_peak_accel(tr, &acc);
+        a_norm = norm2(acc.v[0], acc.v[1]);
         for (unsigned i = 0; i < 2u; i++) {
-            nsm_real need = nsm_mul(lim->k_dev, acc.v[i]);
-            if (need > 0 && need >= lim->ki_m_s2[i]) return NSM_PATH_ENVELOPE;
+            nsm_real need = nsm_mul(lim->k_dev, acc.v[i]), avail = lim->ki_m_s2[i];
+            /* a straight move: both axes peak together along u = acc / |acc| (a circle's axes peak a quarter lap
+             * apart, and the per-axis bound is already the norm's: tanh(x u) / u >= tanh(x) for u <= 1) */
+            if (straight && a_norm > 0 && lim->e_max_gain[i] > 0)
+                avail = nsm_mul(lim->ki_full_m_s2[i], nsm_tanh(nsm_mul(lim->e_max_gain[i], nsm_div(acc.v[i], a_norm))));
+            if (need > 0 && need >= avail) return NSM_PATH_ENVELOPE;
         }
     }
     return NSM_PATH_OK;

@@ -19,7 +19,10 @@
  *  - ENVELOPE (sliding-mode laws: NSMC): ki_m_s2[i] > |1 - k| a_i for each axis i, a_i the path's peak
  *    |Xddot_d| along it and k the estimated/nominal link-length ratio furthest from 1 (docs/design.md,
  *    "The speed envelope of a path": K_i sigma must follow (1 - k) Xdot_d; ki_m_s2 is K_i, or the part of
- *    it that keeps the paper's law within NSM_PATH_E_MAX_M).
+ *    it that keeps the paper's law within NSM_PATH_E_MAX_M). A straight move (LINE, P2P) accelerates both axes
+ *    at once along its unit vector u, so the error vector's norm, not each axis, must stay within e_max: each
+ *    axis gets the share |u_i| of it, K_i tanh(lambda alpha_i e_max |u_i|) (e_max_gain[i] = lambda alpha_i
+ *    e_max; 0: no error bound, all of K_i).
  *
  * No heap, no recursion, bounded loops; both builds (float and fixed).
  */
@@ -89,6 +92,9 @@ typedef struct {
     nsm_real qd_max_rad_s; /**< the OVERSPEED limit, rad/s (the path may use half) */
     nsm_real ki_m_s2[2];   /**< the part of K_i a path may use, m/s^2 (nsm_app_path_limits: K_i with the online scale
                                 estimate k^, else K_i tanh(lambda alpha_i NSM_PATH_E_MAX_M)); checked only if envelope */
+    nsm_real ki_full_m_s2[2]; /**< K_i, m/s^2 (a straight move's share of the error needs it whole) */
+    nsm_real e_max_gain[2];   /**< lambda alpha_i NSM_PATH_E_MAX_M, dimensionless: the paper's law's error bound
+                                   (0 with k^: no bound, ki_m_s2 = K_i) */
     nsm_real k_dev;        /**< max |1 - estimated/nominal link length| */
     nsm_real tau_max_Nm[2];   /**< joint torque limits, N*m (the path may use half) */
     nsm_real inertia_kgm2[3]; /**< the inertia the torque check assumes, H = [[a + 2 b c2, d + b c2], [d + b c2,

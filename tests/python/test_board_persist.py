@@ -27,7 +27,7 @@ from host.sil_lib import SilLib
 TIMEOUT = "30"  # s per reply, wall clock: only to catch a hang (the board answers in simulated ticks)
 
 LINE = {"path_ax": 0.55, "path_ay": -0.05, "path_bx": 0.45, "path_by": 0.08, "path_v_max": 0.2,
-        "path_a_max": 0.8}  # scenarios/tuned-90-line.toml
+        "path_a_max": 0.7}  # scenarios/tuned-90-line.toml
 
 
 class LockstepBus(can.BusABC):

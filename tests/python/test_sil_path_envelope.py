@@ -12,16 +12,20 @@ statement (not from the SIL):
   1.93 s is ENVELOPE;
 - the same circle at k = 1 (no K_i condition): the nominal arm with 2 kg needs half of a torque limit at T = 0.886 s:
   0.92 s tracks, 0.86 s is TOO_FAST;
-- line / p2p (0.55, -0.05) -> (0.45, 0.08) m at k = 0.1, tuned: the y axis carries 0.793 of the acceleration,
-  0.9 x 0.793 a < 0.650: a < 0.911 m/s^2: 0.88 tracks, 0.95 is ENVELOPE;
+- line / p2p (0.55, -0.05) -> (0.45, 0.08) m at k = 0.1, tuned: both axes accelerate at once along u = (-0.610,
+  0.793), so each axis gets the share |u_i| of e_max: 0.9 x 0.793 a < K_i tanh(lambda alpha e_max 0.793) = 0.555
+  m/s^2: a < 0.778 m/s^2 (the per-axis bound allowed 0.911, where the error's norm is 0.58 mm): 0.75 tracks, 0.80 is
+  ENVELOPE;
 - hold: the workspace less its margin, r_max - 0.06 = 0.76 m: 0.76 m holds, 0.77 m is WORKSPACE (accepted before: a
   hold at 0.78 - 0.81 m at k = 0.1 ended in a limit cycle near the torque limits, at 0.81 m in WORKSPACE_LIMIT).
 
 The tracking figures (lockstep, so the same on any machine; float / fixed): circle tuned 0.459 / 0.454 mm RMS, 0.487 /
 0.480 mm max over the last 2 laps (the statement's e_max is 0.5 mm at the edge); envelope 0.078 / 0.076 mm RMS; k = 1
-0.363 / 0.360 mm RMS, 0.59 / 0.58 mm max over the last 2 laps (its first laps have a start transient); line 0.634 /
-0.602 mm RMS, 1.56 / 1.49 mm max, p2p 0.658 / 0.626 mm RMS, 1.36 / 1.29 mm max over the whole 1-s move (a one-shot
-segment never reaches the circle's converged error: docs/design.md). The circles are held to the 0.5 mm target.
+0.363 / 0.360 mm RMS, 0.59 / 0.58 mm max over the last 2 laps (its first laps have a start transient); line 0.291 /
+0.291 mm RMS, 0.507 / 0.501 mm max, p2p 0.327 / 0.327 mm RMS, 0.472 / 0.472 mm max over the whole move (a one-shot
+move's metric, docs/design.md: RMS over the move <= 0.5 mm, largest error <= 0.55 mm; before the settled start and
+the norm condition: line at 0.88 m/s^2 0.634 / 0.602 mm RMS, 1.56 / 1.49 mm max). The circles are held to the 0.5 mm
+target over their last laps.
 """
 
 from __future__ import annotations
@@ -75,21 +79,21 @@ EDGES: dict[str, tuple[str, list[str], list[str], str, float, float, float | Non
     ),
     "line-tuned-k0.1": (
         "tuned-90-line",
-        ["path.a_max_m_s2=0.88", "run.duration_s=2.4"],
-        ["path.a_max_m_s2=0.95"],
+        ["path.a_max_m_s2=0.75", "run.duration_s=3.6"],
+        ["path.a_max_m_s2=0.80"],
         "ENVELOPE",
         0.0,
-        0.8,
-        2.0,
+        0.5,
+        0.55,
     ),
     "p2p-tuned-k0.1": (
         "tuned-90-p2p",
-        ["path.a_max_m_s2=0.88", "path.v_max_m_s=1.0", "run.duration_s=2.4"],
-        ["path.a_max_m_s2=0.95", "path.v_max_m_s=1.0"],
+        ["path.a_max_m_s2=0.75", "path.v_max_m_s=1.0", "run.duration_s=3.6"],
+        ["path.a_max_m_s2=0.80", "path.v_max_m_s=1.0"],
         "ENVELOPE",
         0.0,
-        0.8,
-        1.7,
+        0.5,
+        0.55,
     ),
     "hold-tuned-k0.1": (
         "tuned-90-line",

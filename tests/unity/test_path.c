@@ -256,6 +256,26 @@ static void test_path_envelope_is_the_k_i_condition(void)
     TEST_ASSERT_EQUAL_INT(NSM_PATH_ENVELOPE, check(&p, &lim));
     p = segment(NSM_PATH_LINE, 0.4, 0.0, 0.6, 0.0, 0.2, ki / 0.9 * 0.95);
     TEST_ASSERT_EQUAL_INT(NSM_PATH_OK, check(&p, &lim));
+    /* a diagonal line accelerates both axes at once: each axis gets the share |u_i| of e_max, 0.9 a |u_i| < K_i
+     * tanh(lambda alpha e_max |u_i|); for (0.55, -0.05) -> (0.45, 0.08) the y axis binds at 0.778 m/s^2, where the
+     * error vector's norm is within e_max (0.488 mm; the per-axis bound let 0.911 m/s^2 pass: 0.61 mm) */
+    {
+        double ux = 0.1 / hypot(0.1, 0.13), uy = 0.13 / hypot(0.1, 0.13),
+               g = tu_d(cfg.ctrl.lambda) * tu_d(cfg.ctrl.alpha[0]);
+        double a_x = tu_d(cfg.ctrl.ki[0]) * tanh(g * 0.0005 * ux) / (0.9 * ux);
+        double a_y = tu_d(cfg.ctrl.ki[1]) * tanh(g * 0.0005 * uy) / (0.9 * uy);
+        double a_edge = fmin(a_x, a_y);
+        double ex = atanh(0.9 * a_edge * ux / tu_d(cfg.ctrl.ki[0])) / g,
+               ey = atanh(0.9 * a_edge * uy / tu_d(cfg.ctrl.ki[1])) / g;
+        TEST_ASSERT_DOUBLE_WITHIN(0.003, 0.778, a_edge);
+        TEST_ASSERT_TRUE(hypot(ex, ey) <= 0.0005);
+        for (uint32_t type = NSM_PATH_LINE; type <= NSM_PATH_P2P; type++) {
+            p = segment(type, 0.55, -0.05, 0.45, 0.08, 1.0, a_edge * 0.98);
+            TEST_ASSERT_EQUAL_INT(NSM_PATH_OK, check(&p, &lim));
+            p = segment(type, 0.55, -0.05, 0.45, 0.08, 1.0, a_edge * 1.02);
+            TEST_ASSERT_EQUAL_INT(NSM_PATH_ENVELOPE, check(&p, &lim));
+        }
+    }
     /* the envelope preset (online scale estimate k^): all of K_i, 0.9 r w^2 < 0.92, T > 1.965 s */
     nsm_app_config ce = cfg;
     TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_preset(NSM_PRESET_ENVELOPE, &ce.ctrl));
