@@ -249,6 +249,21 @@ class Arm:
                 space_step(space, h)
         self.t_s += dt
 
+    @property
+    def checked(self) -> bool:
+        """True after the first :meth:`step` (pymunk's checks): the substeps may run natively from now on."""
+        return self._checked
+
+    @property
+    def native_io(self) -> N.ArmIO | None:
+        """The structure of the native substeps (``sim_arm_step``), or ``None`` without sim/native's library."""
+        return self._io
+
+    def stepped_natively(self, tau_Nm: tuple[float, float], dt: float) -> None:
+        """Book a step of ``dt`` with the clamped torques ``tau_Nm`` made by ``sim_plant_step`` on :attr:`native_io`."""
+        self._tau_applied = tau_Nm
+        self.t_s += dt
+
     def _friction_torque(self, t1: float, t2: float) -> tuple[float, float]:
         """Body torques of links 1 and 2 for joint torques ``t1, t2`` plus joint friction now [N m]."""
         b1, b2, fc1, fc2, eps = self._friction

@@ -66,6 +66,7 @@ import struct
 from collections import Counter
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import can
 
@@ -355,13 +356,14 @@ class Drive:
 
     # --- periodic update ----------------------------------------------------------
 
+    def watchdog_expires(self, now_s: float) -> bool:
+        """True if the command watchdog expires at ``now_s`` (:meth:`update` then faults the drive)."""
+        wd = self._wd_s
+        return wd is not None and self.axis_state == _CLOSED_LOOP and now_s - self.last_torque_cmd_s > wd + _EPS_S
+
     def update(self, q_rad: float, qd_rad_s: float, now_s: float) -> None:
         """Run the watchdog and the encoder/PLL for the joint state at ``now_s``."""
-        if (
-            self._wd_s is not None
-            and self.axis_state == _CLOSED_LOOP
-            and now_s - self.last_torque_cmd_s > self._wd_s + _EPS_S
-        ):
+        if self.watchdog_expires(now_s):
             self.counters["watchdog_expired"] += 1
             self._fault(P.WATCHDOG_TIMER_EXPIRED)
         held = (self.pos_estimate_turns, self.vel_estimate_turns_s, self.count)
@@ -511,6 +513,78 @@ class Drive:
         return self.torque_Nm
 
 
+class _IOField:
+    """An attribute of :class:`NativeDrive` kept in the field ``name`` of its :class:`sim.native.DriveIO`.
+
+    ``flag``: the field that says the value is set (unset reads ``None``, ``None`` unsets it); ``frame``:
+    setting it makes the encoder frame's packed data stale (``enc_valid = 0``).
+    """
+
+    def __init__(self, name: str, flag: str | None = None, frame: bool = False) -> None:
+        self.name, self.flag, self.frame = name, flag, frame
+
+    def __get__(self, obj: NativeDrive | None, owner: type | None = None) -> Any:
+        if obj is None:
+            return self
+        io = obj._nio
+        if self.flag is not None and not getattr(io, self.flag):
+            return None
+        return getattr(io, self.name)
+
+    def __set__(self, obj: NativeDrive, value: Any) -> None:
+        io = obj._nio
+        if self.frame:
+            io.enc_valid = 0
+        if self.flag is not None:
+            setattr(io, self.flag, 0 if value is None else 1)
+            if value is None:
+                return
+        setattr(io, self.name, value)
+
+
+class NativeDrive(Drive):
+    """A :class:`Drive` whose encoder state is a :class:`sim.native.DriveIO` of its pair's native buffer.
+
+    :meth:`sim.plant.Plant.step_1ms` updates both drives' encoders and steps the arm in one C call
+    (``sim_plant_step``) on that buffer; every step the C code declines (a first step of the arm, a
+    watchdog that expires, a joint state it cannot represent...) runs :meth:`Drive.update`, which reads
+    and writes the same state through the attributes below. The Get_Encoder_Estimates data is the packed
+    copy the C code made while it is current (the same bytes as :meth:`Drive._encoder_msg` packs).
+
+    :param io: the structure (one of :attr:`DrivePair.native_io`'s drives).
+    :param buf: the buffer it lives in; ``frame_offset``: where its ``enc_data`` is in ``buf``.
+    """
+
+    count = _IOField("count", "has_count")
+    pos_estimate_turns = _IOField("pos_est_turns", frame=True)
+    vel_estimate_turns_s = _IOField("vel_est_turns_s", frame=True)
+    _pll_pos = _IOField("pll_pos")
+    _pll_vel = _IOField("pll_vel")
+    _last_turns = _IOField("last_turns", "has_last_turns")
+    _last_update_s = _IOField("last_s", "has_last_s")
+
+    def __init__(
+        self, axis_id: int, bus: can.BusABC | None, config: DriveConfig, io: N.DriveIO, buf: bytearray,
+        frame_offset: int,
+    ) -> None:
+        self._nio = io
+        self._frame_buf, self._frame_at = buf, frame_offset
+        super().__init__(axis_id, bus, config)
+        io.cpr = float(config.cpr) if config.cpr is not None else 0.0  # 0: the ideal encoder (cpr >= 1 otherwise)
+        io.scale = self._scale
+        io.pll_rate_hz = config.pll_rate_hz
+        io.enabled = 1 if self._pll_on else 0  # the PLL bypass stays in Python
+        if self._pll_on:
+            io.kp_1_s, io.ki_1_s2 = self._kp, self._ki
+
+    def _encoder_msg(self, now_s: float) -> can.Message:
+        if not self._nio.enc_valid:
+            return super()._encoder_msg(now_s)
+        at = self._frame_at
+        data = self._frame_buf[at:at + 8]  # a new bytearray: the Message keeps it as is
+        return can.Message(now_s + self.timestamp_offset_s, self.id_encoder, False, False, False, None, None, data)
+
+
 def _advance(due_s: float, period_s: float, now_s: float) -> float:
     """Next due time: keep the grid, but re-anchor after a gap longer than a period."""
     nxt = due_s + period_s
@@ -554,7 +628,20 @@ class DrivePair:
         if len(configs) != 2:
             raise ValueError("need two DriveConfig")
         self.bus = bus
-        self.drives = (Drive(1, bus, configs[0]), Drive(2, bus, configs[1]))
+        #: with sim/native's library: both drives' encoder state and one plant step's inputs, for
+        #: ``sim_plant_step`` (:meth:`sim.plant.Plant.step_1ms`); the drives are :class:`NativeDrive`
+        self.native_buf: bytearray | None = None
+        self.native_io: N.PlantIO | None = None
+        if N.LIB is not None:
+            buf = self.native_buf = bytearray(ctypes.sizeof(N.PlantIO))
+            io = self.native_io = N.PlantIO.from_buffer(buf)
+            at = [N.PlantIO.drive.offset + j * ctypes.sizeof(N.DriveIO) + N.DriveIO.enc_data.offset for j in (0, 1)]
+            self.drives: tuple[Drive, Drive] = (
+                NativeDrive(1, bus, configs[0], io.drive[0], buf, at[0]),
+                NativeDrive(2, bus, configs[1], io.drive[1], buf, at[1]),
+            )
+        else:
+            self.drives = (Drive(1, bus, configs[0]), Drive(2, bus, configs[1]))
         #: Frames no drive owns, by reason (foreign_id, extended_id, error_frame, fd_frame).
         self.counters: Counter[str] = Counter()
         self.max_rx_per_step = 256

@@ -17,6 +17,8 @@ controller; deterministic). Real time: :func:`run_realtime`.
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import gc
 import math
 import statistics
@@ -26,9 +28,12 @@ from dataclasses import dataclass, field
 
 import can
 
+from sim import native as N
 from sim.arm import Arm
 from sim.drive import DriveConfig, DrivePair
 from sim.model import TABLE1, ArmParams
+
+_PLANT_IN = N.PLANT_IN.pack_into
 
 
 class Plant:
@@ -57,6 +62,14 @@ class Plant:
         self.dt_s = dt_s
         self.steps = 0
         self.tau_Nm: tuple[float, float] = (0.0, 0.0)
+        #: steps made in one native call (sim_plant_step: both drives' encoders and the arm)
+        self.native_steps = 0
+        # the native step (sim.native): both drives' encoders and the arm's substeps in one C call
+        self._native: functools.partial[int] | None = None
+        pio, arm_io = self.drives.native_io, self.arm.native_io
+        if N.LIB is not None and pio is not None and arm_io is not None:
+            pio.arm = ctypes.addressof(arm_io)
+            self._native = functools.partial(N.LIB.sim_plant_step, ctypes.addressof(pio))
 
     @property
     def t_s(self) -> float:
@@ -69,8 +82,38 @@ class Plant:
         :param state: the arm's :meth:`~sim.arm.Arm.state` now, if the caller has just read it.
         """
         q1, q2, w1, w2 = self.arm.state() if state is None else state
-        self.tau_Nm = self.drives.step((q1, q2), (w1, w2), self.t_s)
-        self.arm.step(self.tau_Nm, self.dt_s)
+        now = self.t_s
+        native, buf = self._native, self.drives.native_buf
+        arm = self.arm
+        if native is None or buf is None or not arm.checked:
+            self.tau_Nm = self.drives.step((q1, q2), (w1, w2), now)
+            arm.step(self.tau_Nm, self.dt_s)
+            self.steps += 1
+            return
+        # native: DrivePair.step and Arm.step with the encoders' update and the substeps in one C call;
+        # a drive whose update the C code declines (or whose watchdog expires) runs Drive.update
+        drives = self.drives
+        d1, d2 = drives.drives
+        drives.poll(now)
+        declined = 3
+        tau = (d1.torque_Nm, d2.torque_Nm)  # Drive.update changes them only when it declines or faults
+        if not (d1.watchdog_expires(now) or d2.watchdog_expires(now)):
+            t1, t2 = arm.clamp_torque(tau)
+            _PLANT_IN(buf, 0, q1, q2, w1, w2, now, t1, t2, self.dt_s / arm.substeps, 1, arm.substeps)
+            declined = native()
+        if declined & 1:
+            d1.update(q1, w1, now)
+        if declined & 2:
+            d2.update(q2, w2, now)
+        d1.emit(now)
+        d2.emit(now)
+        if declined:
+            self.tau_Nm = (d1.torque_Nm, d2.torque_Nm)
+            arm.step(self.tau_Nm, self.dt_s)
+        else:
+            self.tau_Nm = tau
+            arm.stepped_natively((t1, t2), self.dt_s)
+            self.native_steps += 1
         self.steps += 1
 
     def run(self, duration_s: float, on_step: Callable[[Plant], None] | None = None) -> None:

@@ -14,13 +14,18 @@ import os
 import random
 from pathlib import Path
 
+import can
 import numpy as np
 import pytest
 
 import sim.native as N
 from host import lockstep as L
 from host import scenario as S
+from host.bus import LockstepBus
+from sim import protocol as P
 from sim.drive import Drive, DriveConfig
+from sim.model import ArmParams
+from sim.plant import Plant
 
 SHORT = ("run.duration_s=1.2", "path.approach_s=0.3", "path.hold_s=0.1")
 
@@ -89,3 +94,56 @@ def test_a_lockstep_run_is_bit_identical_native_and_python(
     assert (fast.final_state, fast.final_fault) == (slow.final_state, slow.final_fault)
     assert fast.drive_counters == slow.drive_counters
     assert np.ptp(fast.q_rad[:, 0]) > 0.03  # the arm moved: the comparison saw real dynamics
+
+
+def _scripted_plant_run(cfgs: tuple[DriveConfig, DriveConfig]) -> tuple[list[tuple[object, ...]], Plant]:
+    """A plant driven by scripted frames through each path its native step declines: the first step, a
+    watchdog that expires, a joint state that is not finite; a re-enable, a remote frame; every frame and state."""
+    dev, host = LockstepBus.pair("native-test")
+    plant = Plant(dev, ArmParams(gravity=True, viscous_Nm_s_rad=(0.2, 0.1)), q0_rad=(0.3, 1.2), drive_configs=cfgs)
+    log: list[tuple[object, ...]] = []
+
+    def enable() -> None:
+        for a in P.AXES:
+            host.send(P.axis_frame(a, "Clear_Errors", Identify=0))
+            host.send(P.axis_frame(a, "Set_Controller_Mode", Control_Mode=P.TORQUE_CONTROL, Input_Mode=1))
+            host.send(P.axis_frame(a, "Set_Axis_State", Axis_Requested_State=P.CLOSED_LOOP_CONTROL))
+
+    enable()
+    for k in range(400):
+        if k == 140:
+            enable()  # after the watchdogs' faults
+        if k == 380:
+            plant.arm.link1.angular_velocity = math.nan  # both drives: MISSING_ESTIMATE (for good)
+        if not 100 <= k < 130:  # 30 ms without a torque command: the watchdogs expire
+            for a, t in zip(P.AXES, (3.0 * math.sin(k * 0.01), -1.5), strict=True):
+                host.send(P.axis_frame(a, "Set_Input_Torque", Input_Torque=t))
+        if k == 300:
+            host.send(can.Message(arbitration_id=(1 << 5) | 9, is_extended_id=False, is_remote_frame=True, dlc=8))
+        plant.step_1ms()
+        frames = host.recv_all()
+        sent = [(m.timestamp, m.arbitration_id, bytes(m.data)) for m in frames]
+        states = [(d.axis_state, d.axis_error, d.count, d.pos_estimate_turns, d.vel_estimate_turns_s)
+                  for d in plant.drives.drives]
+        log.append((k, plant.tau_Nm, plant.arm.state(), sent, states))
+    log.append(tuple(dict(d.counters) for d in plant.drives.drives))
+    dev.shutdown()
+    host.shutdown()
+    return log, plant
+
+
+@pytest.mark.parametrize("cpr", [2**16, None])
+def test_the_native_plant_step_gives_the_python_plant_through_every_declined_step(
+    monkeypatch: pytest.MonkeyPatch, cpr: int | None
+) -> None:
+    cfgs = (DriveConfig(torque_limit_Nm=60.0, cpr=cpr), DriveConfig(torque_limit_Nm=1.0, cpr=cpr))
+    fast, plant = _scripted_plant_run(cfgs)
+    assert plant._native is not None and 300 < plant.native_steps < 390  # the fast path ran, and declined some
+    with monkeypatch.context() as m:
+        m.setattr(N, "LIB", None)
+        slow, splant = _scripted_plant_run(cfgs)
+    assert splant._native is None and splant.native_steps == 0
+    for a, b in zip(fast, slow, strict=True):  # repr: the same bits (NaN too: the state is NaN for a while)
+        assert repr(a) == repr(b)
+    counters = fast[-1]
+    assert all(c["watchdog_expired"] == 1 and c["plant_fault"] >= 1 for c in counters), counters  # type: ignore[index]
