@@ -69,11 +69,21 @@ class LockstepBus(can.BusABC):
                 return msg
         return None
 
-    def recv_all(self) -> list[can.Message]:
-        """Every queued frame that passes the filters, oldest first (:meth:`recv` until ``None``, in one call)."""
+    def recv_all(self, limit: int | None = None) -> list[can.Message]:
+        """Every queued frame that passes the filters, oldest first (:meth:`recv` until ``None``, in one call).
+
+        ``limit``: at most that many (:meth:`recv` ``limit`` times at most; the rest stay queued).
+        """
         rx = self._rx
-        out = list(rx) if self._filters is None else [m for m in rx if self._matches_filters(m)]
-        rx.clear()
+        if self._filters is None and (limit is None or len(rx) <= limit):
+            out = list(rx)
+            rx.clear()
+            return out
+        out = []
+        while rx and (limit is None or len(out) < limit):
+            msg = rx.popleft()
+            if self._filters is None or self._matches_filters(msg):
+                out.append(msg)
         return out
 
     def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:

@@ -46,6 +46,7 @@ from host.plant_config import arm_params, configure_library, drive_configs, elbo
 from host.scenario import Scenario
 from host.sil_lib import (
     STEP_FRAME,
+    STEP_FRAME_HEAD,
     STEP_FRAMES,
     STEP_IN,
     STEP_OUT,
@@ -306,6 +307,7 @@ def _loop(
     injector: FrameInjector | None = None,
 ) -> LoopData:
     arm_state = plant.arm.state
+    after_step = plant.arm.state_after_step
     step = plant.step_1ms
     split = delay_s < 1e-3 - 1e-12
     drives, arm = plant.drives, plant.arm
@@ -321,7 +323,8 @@ def _loop(
     pack_in = STEP_IN.pack_into
     pack_frame = STEP_FRAME.pack_into
     unpack_out = STEP_OUT.unpack_from
-    unpack_frame = STEP_FRAME.unpack_from
+    unpack_head = STEP_FRAME_HEAD.unpack_from
+    data_at = STEP_FRAME_HEAD.size + 3  # STEP_FRAME: id, dlc, 3 pad bytes, the data
     fsize = STEP_FRAME.size
     fid, fdlc, fbuf = ctypes.c_uint32(), ctypes.c_uint8(), (ctypes.c_uint8 * 8)()
     # pointers (not byref): the PIL target (host.pil_target) fills them from Python too
@@ -353,7 +356,9 @@ def _loop(
             a = pc()
         if injector is not None:
             injector.before_plant(i)
-        st = arm_state()
+            st = arm_state()
+        else:  # nothing but the plant's step moves the arm: the state it left (cheaper to read), if native
+            st = after_step() or arm_state() if i else arm_state()
         q_add(st)
         if split:
             # diagnostic: drives at t (encoders out), arm to t + delay on the old torque; the new
@@ -395,10 +400,11 @@ def _loop(
         out: list[can.Message] = []
         off = STEP_TX_OFFSET
         for _ in range(n_tx):
-            fi, d, data = unpack_frame(io, off)
+            fi, d = unpack_head(io, off)
+            # positional (cheaper): timestamp, id, extended, remote, error, channel, dlc, data, fd, rx; the
+            # data a new bytearray sliced from the step buffer (the Message keeps it without a copy)
+            out.append(Message(t, fi, False, False, False, chan, d, io[off + data_at:off + data_at + d], False, False))
             off += fsize
-            # positional (cheaper): timestamp, id, extended, remote, error, channel, dlc, data, fd, rx
-            out.append(Message(t, fi, False, False, False, chan, d, data[:d], False, False))
         if n_tx == STEP_FRAMES:  # more than the step buffer holds: the rest one by one
             while tx_pop(fid_ref, fdlc_ref, fbuf) == 1:
                 d = fdlc.value

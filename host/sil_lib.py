@@ -43,8 +43,8 @@ STATES: dict[int, str] = STATE_NAMES
 FAULTS: dict[int, str] = FAULT_NAMES
 __all__ = [
     "FAULTS", "LAWS", "PRESETS", "STATES", "STATE_FAULT", "STATE_STOPPED", "STATE_TRACKING",
-    "STATUS_VERSION", "STEP_FRAME", "STEP_FRAMES", "STEP_IN", "STEP_IO_SIZE", "STEP_OUT", "STEP_OUT_OFFSET",
-    "STEP_RX_OFFSET", "STEP_TX_OFFSET", "VARIANTS", "SilLib", "SilLibraryError", "library_path",
+    "STATUS_VERSION", "STEP_FRAME", "STEP_FRAMES", "STEP_FRAME_HEAD", "STEP_IN", "STEP_IO_SIZE", "STEP_OUT",
+    "STEP_OUT_OFFSET", "STEP_RX_OFFSET", "STEP_TX_OFFSET", "VARIANTS", "SilLib", "SilLibraryError", "library_path",
 ]
 
 
@@ -146,6 +146,8 @@ STEP_OUT = struct.Struct("<Iiiidd")
 STEP_OUT_OFFSET = 16
 #: One nsm_sil_frame: (id, dlc, 8 data bytes).
 STEP_FRAME = struct.Struct("<IB3x8s")
+#: The id and dlc of a :data:`STEP_FRAME` (its data follows 3 pad bytes later).
+STEP_FRAME_HEAD = struct.Struct("<IB")
 STEP_RX_OFFSET = 48
 STEP_TX_OFFSET = STEP_RX_OFFSET + STEP_FRAMES * STEP_FRAME.size
 STEP_IO_SIZE = STEP_TX_OFFSET + STEP_FRAMES * STEP_FRAME.size

@@ -24,6 +24,7 @@ from __future__ import annotations
 import ctypes
 import functools
 import math
+import struct
 from collections.abc import Sequence
 
 import numpy as np
@@ -33,6 +34,9 @@ from pymunk._chipmunk import ffi
 
 from sim import native as N
 from sim.model import TABLE1, ArmParams, FloatArray, H
+
+_STATE4 = struct.Struct("<4d").unpack_from
+_STATE_OFFSET = N.ArmIO.state.offset
 
 #: Substeps per :meth:`Arm.step` and solver iterations chosen by the chirp
 #: validation (``python -m sim.bench``, ``docs/plant.md``).
@@ -100,9 +104,11 @@ class Arm:
         self.set_state(q0_rad, (0.0, 0.0))
         # the substeps in C when sim/native's library is loaded (the same calls, the same doubles)
         self._io: N.ArmIO | None = None
+        self._io_buf: bytearray | None = None
         self._native_step: functools.partial[None] | None = None
         if N.LIB is not None:
-            self._io = _arm_io(self)
+            self._io_buf = bytearray(ctypes.sizeof(N.ArmIO))  # state_after_step unpacks the state from it
+            self._io = _arm_io(self, self._io_buf)
             self._native_step = functools.partial(N.LIB.sim_arm_step, ctypes.addressof(self._io))
 
     # --- state ------------------------------------------------------------------
@@ -259,6 +265,12 @@ class Arm:
         """The structure of the native substeps (``sim_arm_step``), or ``None`` without sim/native's library."""
         return self._io
 
+    def state_after_step(self) -> tuple[float, float, float, float] | None:
+        """:meth:`state` as the last :meth:`step` left it (sim_arm_step writes it there; cheaper than :meth:`state`),
+        or ``None`` without the native substeps. Valid only while nothing else moved the bodies (:meth:`set_state`)."""
+        buf = self._io_buf
+        return None if buf is None else _STATE4(buf, _STATE_OFFSET)
+
     def stepped_natively(self, tau_Nm: tuple[float, float], dt: float) -> None:
         """Book a step of ``dt`` with the clamped torques ``tau_Nm`` made by ``sim_plant_step`` on :attr:`native_io`."""
         self._tau_applied = tau_Nm
@@ -275,14 +287,14 @@ class Arm:
         return t1 + f1 - t2 - f2, t2 + f2
 
 
-def _arm_io(arm: Arm) -> N.ArmIO:
-    """The :class:`sim.native.ArmIO` of ``arm``: chipmunk's functions and objects (pymunk's cffi binding), friction."""
+def _arm_io(arm: Arm, buf: bytearray) -> N.ArmIO:
+    """``arm``'s :class:`sim.native.ArmIO` in ``buf``: chipmunk's functions and objects (pymunk's cffi), friction."""
     cp = arm._cp
 
     def addr(x: object) -> int:
         return int(ffi.cast("uintptr_t", x))
 
-    io = N.ArmIO()
+    io = N.ArmIO.from_buffer(buf)
     io.space_step = addr(ffi.addressof(cp, "cpSpaceStep"))
     io.set_torque = addr(ffi.addressof(cp, "cpBodySetTorque"))
     io.get_angle = addr(ffi.addressof(cp, "cpBodyGetAngle"))

@@ -674,13 +674,20 @@ class DrivePair:
     def poll(self, now_s: float) -> int:
         """Drain the bus and dispatch frames; returns the number of frames read."""
         d1, d2 = self.drives
-        recv = self.bus.recv
         counters = self.counters
-        n = 0
-        for n in range(1, self.max_rx_per_step + 1):
-            msg = recv(0.0)
-            if msg is None:
-                return n - 1
+        limit = self.max_rx_per_step
+        recv_all: Callable[[int], list[can.Message]] | None = getattr(self.bus, "recv_all", None)
+        if recv_all is not None:  # host.bus.LockstepBus: what recv(0.0) would give, in one call
+            frames = recv_all(limit)
+        else:
+            frames = []
+            recv = self.bus.recv
+            for _ in range(limit):
+                msg = recv(0.0)
+                if msg is None:
+                    break
+                frames.append(msg)
+        for msg in frames:
             if (msg.is_error_frame or msg.is_extended_id or msg.is_fd) and not _is_plain_std_frame(msg, counters):
                 continue
             node = msg.arbitration_id >> _CMD_BITS
@@ -690,7 +697,9 @@ class DrivePair:
                 d2.handle_frame(msg, now_s)
             else:
                 counters["foreign_id"] += 1
-        counters["rx_backlog"] += 1
+        n = len(frames)
+        if n == limit:  # maybe more queued: the next poll reads them
+            counters["rx_backlog"] += 1
         return n
 
     def step(self, q_rad: Sequence[float], qd_rad_s: Sequence[float], now_s: float) -> tuple[float, float]:

@@ -56,6 +56,15 @@ def test_lockstep_bus_filters_and_shutdown() -> None:
         a.send(can.Message(arbitration_id=i, is_extended_id=False))
     assert [b.recv(0.0).arbitration_id, b.recv(0.0).arbitration_id] == [0x21, 0x21]  # type: ignore[union-attr]
     assert b.recv(0.0) is None
+    for i in (0x21, 0x20, 0x21, 0x22, 0x21, 0x21):  # recv_all(limit): what limit recv() calls would give
+        a.send(can.Message(arbitration_id=i, data=bytes([len(b._rx)]), is_extended_id=False))
+    assert [m.data[0] for m in b.recv_all(2)] == [0, 2] and [m.data[0] for m in b.recv_all()] == [4, 5]
+    b.set_filters(None)
+    for i in range(5):
+        a.send(can.Message(arbitration_id=i, is_extended_id=False))
+    assert [m.arbitration_id for m in b.recv_all(3)] == [0, 1, 2]
+    assert [m.arbitration_id for m in b.recv_all(9)] == [3, 4]
+    assert b.recv_all() == []
     b.shutdown()
     a.send(can.Message(arbitration_id=1, is_extended_id=False))  # the other end has left: dropped
     a.shutdown()

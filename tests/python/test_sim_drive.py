@@ -455,3 +455,24 @@ def test_deterministic(can_bus_pair: tuple[can.BusABC, can.BusABC]) -> None:
     dev, host = can_bus_pair
     b = run(Rig((dev, host)))
     assert a == b and len(a) > 100
+
+
+@pytest.mark.parametrize("lockstep", [False, True], ids=["virtual", "lockstep"])
+def test_poll_reads_at_most_max_rx_per_step_frames_and_counts_the_backlog(
+    can_bus_pair: tuple[can.BusABC, can.BusABC], lockstep: bool
+) -> None:
+    """recv(0.0) one by one (python-can's virtual bus) and recv_all(limit) (host.bus.LockstepBus) read alike."""
+    from host.bus import LockstepBus
+
+    pair = LockstepBus.pair("poll-test") if lockstep else can_bus_pair
+    rig = Rig(pair, (TORQUE_MODE, TORQUE_MODE))
+    rig.pair.max_rx_per_step = 5
+    for k in range(7):
+        rig.send(1, "Set_Input_Torque", Input_Torque=float(k))
+    assert rig.pair.poll(0.0) == 5 and rig.pair.counters["rx_backlog"] == 1
+    assert rig.pair[1].input_torque_Nm == 4.0 and rig.pair[1].counters["rx_ok"] == 5
+    assert rig.pair.poll(0.0) == 2 and rig.pair.counters["rx_backlog"] == 1
+    assert rig.pair[1].input_torque_Nm == 6.0 and rig.pair.poll(0.0) == 0
+    if lockstep:
+        for b in pair:
+            b.shutdown()
