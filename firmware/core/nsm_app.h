@@ -122,10 +122,11 @@ void nsm_app_report_overrun(nsm_app *app);
 /** A one-shot move (a LINE or P2P path) starts only from a settled hold (docs/design.md, "The speed envelope of a
  * path"): after hold_us, HOLD lasts until every |Delta X_i| has stayed below NSM_APP_SETTLE_M (m) for
  * NSM_APP_SETTLE_TICKS ticks, at most NSM_APP_SETTLE_MAX_US (us) past hold_us (then the move starts: a slow
- * residual, e.g. at k >= 1, is not a fault; the tracking's monitors watch it). */
+ * residual is not a fault; the tracking's monitors watch it: at k = 1.9 with 2 kg the tuned preset's hold is still
+ * 0.13 mm off after 10 s). */
 #define NSM_APP_SETTLE_M 0.00005
 #define NSM_APP_SETTLE_TICKS 100u
-#define NSM_APP_SETTLE_MAX_US 3000000u
+#define NSM_APP_SETTLE_MAX_US 10000000u
 
 /** A port reports a condition the board cannot run with (e.g. NSM_FAULT_HSE_NOT_READY): the next tick latches
  *  code, and every later tick again, so it is never cleared (until re-init). */

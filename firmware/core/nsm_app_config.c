@@ -142,6 +142,11 @@ void nsm_app_path_limits(const nsm_app_config *cfg, nsm_path_limits *lim)
     lim->inertia_kgm2[1] = NSM_R(NSM_PATH_INERTIA_B);
     lim->inertia_kgm2[2] = NSM_R(NSM_PATH_INERTIA_D);
     lim->qd_max_rad_s = cfg->qd_max_rad_s;
+    lim->k_max = nsm_max(nsm_div(cfg->ctrl.geom_est.l1_m, cfg->ctrl.geom_nominal.l1_m),
+                         nsm_div(cfg->ctrl.geom_est.l2_m, cfg->ctrl.geom_nominal.l2_m));
+    lim->kd_Nms_rad[0] = cfg->ctrl.kd[0];
+    lim->kd_Nms_rad[1] = cfg->ctrl.kd[1];
+    lim->sqrt_ab_1_s = nsm_sqrt(nsm_mul(cfg->ctrl.alpha[0], nsm_mul(cfg->ctrl.ki[0], cfg->ctrl.lambda)));
     lim->k_dev = nsm_max(ratio_dev(cfg->ctrl.geom_est.l1_m, cfg->ctrl.geom_nominal.l1_m),
                          ratio_dev(cfg->ctrl.geom_est.l2_m, cfg->ctrl.geom_nominal.l2_m));
     lim->envelope = cfg->ctrl.law == NSM_LAW_NSMC;

@@ -159,9 +159,59 @@ static int torque_at(const nsm_path_limits *lim, const path_pose *p, const nsm_t
     return 1;
 }
 
+/* |J K_d^-1 H J^-1 u| at one pose, s (m/s of Cartesian velocity disturbance per m/s^2 of acceleration along u): the
+ * un-learned inertia torque of an acceleration along u through K_d, back in Cartesian space; 0 if singular. */
+static nsm_real inertia_gain(const nsm_path_limits *lim, const path_pose *p, const nsm_vec2 *u)
+{
+    nsm_real l1 = lim->geom.l1_m, l2 = lim->geom.l2_m;
+    nsm_real ha = lim->inertia_kgm2[0], hb = lim->inertia_kgm2[1], hd = lim->inertia_kgm2[2];
+    nsm_real det, qa1, qa2, h11, h12, t1, t2, s1, s2;
+    if (nsm_abs(p->s2) < PATH_SIN_Q2_MIN || !(lim->kd_Nms_rad[0] > 0) || !(lim->kd_Nms_rad[1] > 0)) return 0;
+    det = nsm_mul(nsm_mul(l1, l2), p->s2);
+    /* qdd = J^-1 u */
+    qa1 = nsm_div(nsm_add(nsm_mul(nsm_mul(l2, p->c12), u->v[0]), nsm_mul(nsm_mul(l2, p->s12), u->v[1])), det);
+    qa2 = nsm_neg(nsm_div(nsm_add(nsm_mul(nsm_add(nsm_mul(l1, p->c1), nsm_mul(l2, p->c12)), u->v[0]),
+                                  nsm_mul(nsm_add(nsm_mul(l1, p->s1), nsm_mul(l2, p->s12)), u->v[1])),
+                          det));
+    h11 = nsm_add(ha, nsm_mul(NSM_R(2), nsm_mul(hb, p->c2)));
+    h12 = nsm_add(hd, nsm_mul(hb, p->c2));
+    /* S_q = K_d^-1 H qdd */
+    t1 = nsm_div(nsm_add(nsm_mul(h11, qa1), nsm_mul(h12, qa2)), lim->kd_Nms_rad[0]);
+    t2 = nsm_div(nsm_add(nsm_mul(h12, qa1), nsm_mul(hd, qa2)), lim->kd_Nms_rad[1]);
+    /* J S_q, J = [-l1 s1 - l2 s12, -l2 s12; l1 c1 + l2 c12, l2 c12] */
+    s1 = nsm_sub(nsm_neg(nsm_mul(nsm_add(nsm_mul(l1, p->s1), nsm_mul(l2, p->s12)), t1)),
+                 nsm_mul(nsm_mul(l2, p->s12), t2));
+    s2 = nsm_add(nsm_mul(nsm_add(nsm_mul(l1, p->c1), nsm_mul(l2, p->c12)), t1), nsm_mul(nsm_mul(l2, p->c12), t2));
+    return norm2(s1, s2);
+}
+
+/* The peak error of a straight move's un-learned inertia torque, m (see nsm_path.h): gain_s = max |J K_d^-1 H J^-1 u|
+ * over its points. */
+static nsm_real inertia_error(const nsm_traj *tr, const nsm_path_limits *lim, nsm_real gain_s)
+{
+    nsm_real sab = lim->sqrt_ab_1_s, g_step, d;
+    if (!(sab > 0)) return 0;
+    g_step = nsm_div(NSM_R(0.36787944117144233), sab); /* 1 / (e sqrt(alpha beta)), s */
+    if (tr->kind == NSM_TRAJ_LINE) {
+        /* the acceleration steps by a at the ends, by 2 a at a triangle's apex (no cruise) */
+        nsm_real jump = tr->duration_us > 2u * tr->ramp_us ? tr->accel_m_s2 : nsm_ldexp(tr->accel_m_s2, 1);
+        return nsm_mul(g_step, nsm_mul(nsm_mul(lim->k_max, jump), gain_s));
+    }
+    {
+        /* the quintic: peak |acceleration| 5.7735 D / T^2, peak |jerk| 60 D / T^3 (at its ends) */
+        nsm_real dist = norm2(nsm_sub(tr->p1_m.v[0], tr->p0_m.v[0]), nsm_sub(tr->p1_m.v[1], tr->p0_m.v[1]));
+        nsm_real t_s = nsm_div(nsm_from_int((int32_t)(tr->duration_us / 1000u)), NSM_R(1000));
+        nsm_real a_pk = nsm_div(nsm_mul(NSM_R(5.773502691896258), dist), nsm_mul(t_s, t_s));
+        nsm_real j_pk = nsm_div(nsm_mul(NSM_R(10.392304845413264), a_pk), t_s); /* 60 / 5.7735 = 10.39 */
+        d = nsm_mul(nsm_mul(lim->k_max, gain_s), a_pk);
+        return nsm_min(nsm_mul(g_step, d), nsm_div(nsm_div(nsm_mul(nsm_mul(lim->k_max, gain_s), j_pk), sab), sab));
+    }
+}
+
 /* One point on one elbow branch: 0 outside the joint limits, else 1, and *fast = 1 if a joint speed exceeds half
  * the speed limit or the torque bound half a torque limit. */
-static int point_ok(const nsm_path_limits *lim, const nsm_traj_sample *smp, int branch, int *fast)
+static int point_ok(const nsm_path_limits *lim, const nsm_traj_sample *smp, int branch, const nsm_vec2 *u, int *fast,
+                    nsm_real *gain_s)
 {
     nsm_real l1 = lim->geom.l1_m, l2 = lim->geom.l2_m;
     path_pose p;
@@ -174,6 +224,7 @@ static int point_ok(const nsm_path_limits *lim, const nsm_traj_sample *smp, int 
         *fast = 1;
         return 1;
     }
+    if (u != NULL) *gain_s = nsm_max(*gain_s, inertia_gain(lim, &p, u));
     /* qd = J^-1 Xdot_d, J = [-l1 s1 - l2 s12, -l2 s12; l1 c1 + l2 c12, l2 c12], det = l1 l2 s2 */
     det = nsm_mul(nsm_mul(l1, l2), p.s2);
     qd1 = nsm_div(nsm_add(nsm_mul(nsm_mul(l2, p.c12), smp->xd_m_s.v[0]), nsm_mul(nsm_mul(l2, p.s12), smp->xd_m_s.v[1])),
@@ -236,26 +287,45 @@ int nsm_path_torque_peak(const nsm_traj *tr, const nsm_path_limits *lim, int bra
 nsm_path_reason nsm_path_check(const nsm_traj *tr, const nsm_path_limits *lim)
 {
     int ok[2] = {1, 1}, fast[2] = {0, 0};
+    nsm_real gain_s[2] = {0, 0};
     unsigned k, n;
-    nsm_vec2 acc;
+    nsm_vec2 acc, u;
+    nsm_real a_norm;
+    int straight;
     if (tr == NULL || lim == NULL) return NSM_PATH_BAD_ARG;
     if (!in_workspace(tr, lim)) return NSM_PATH_WORKSPACE;
+    straight = tr->kind == NSM_TRAJ_LINE || tr->kind == NSM_TRAJ_MOVE;
+    /* a straight move's direction u (the sign does not change |J K_d^-1 H J^-1 u|) */
+    u.v[0] = nsm_sub(tr->p1_m.v[0], tr->p0_m.v[0]);
+    u.v[1] = nsm_sub(tr->p1_m.v[1], tr->p0_m.v[1]);
+    a_norm = norm2(u.v[0], u.v[1]);
+    if (straight && a_norm > 0) {
+        u.v[0] = nsm_div(u.v[0], a_norm);
+        u.v[1] = nsm_div(u.v[1], a_norm);
+    } else {
+        straight = 0;
+    }
     n = path_points(tr);
     for (k = 0; k < n; k++) {
         nsm_traj_sample smp;
         int b;
         nsm_traj_eval(tr, point_time_us(tr, k), &smp);
         for (b = 0; b < 2; b++) {
-            if (ok[b] && !point_ok(lim, &smp, b, &fast[b])) ok[b] = 0;
+            if (ok[b] && !point_ok(lim, &smp, b, straight ? &u : NULL, &fast[b], &gain_s[b])) ok[b] = 0;
         }
         if (!ok[0] && !ok[1]) return NSM_PATH_JOINT_LIMIT;
     }
     if (!((ok[0] && !fast[0]) || (ok[1] && !fast[1]))) return NSM_PATH_TOO_FAST;
     if (lim->envelope) {
-        nsm_real a_norm;
-        int straight = tr->kind == NSM_TRAJ_LINE || tr->kind == NSM_TRAJ_MOVE;
         nsm_traj_peak_accel(tr, &acc);
         a_norm = norm2(acc.v[0], acc.v[1]);
+        if (straight) {
+            /* the un-learned inertia torque's error on a branch that passed (the larger if both did: the check does
+             * not know which one the arm is on) */
+            int b = (ok[0] && !fast[0]) ? 0 : 1;
+            nsm_real g = (ok[0] && !fast[0] && ok[1] && !fast[1]) ? nsm_max(gain_s[0], gain_s[1]) : gain_s[b];
+            if (inertia_error(tr, lim, g) >= NSM_R(NSM_PATH_E_MAX_M)) return NSM_PATH_ENVELOPE;
+        }
         for (unsigned i = 0; i < 2u; i++) {
             nsm_real need = nsm_mul(lim->k_dev, acc.v[i]), avail = lim->ki_m_s2[i];
             /* a straight move: both axes peak together along u = acc / |acc| (a circle's axes peak a quarter lap

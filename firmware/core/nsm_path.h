@@ -22,7 +22,12 @@
  *    it that keeps the paper's law within NSM_PATH_E_MAX_M). A straight move (LINE, P2P) accelerates both axes
  *    at once along its unit vector u, so the error vector's norm, not each axis, must stay within e_max: each
  *    axis gets the share |u_i| of it, K_i tanh(lambda alpha_i e_max |u_i|) (e_max_gain[i] = lambda alpha_i
- *    e_max; 0: no error bound, all of K_i).
+ *    e_max; 0: no error bound, all of K_i). A straight move also has no lap to learn its inertia torque: that
+ *    torque, tau = H J^-1 Xddot_d (the 2 kg inertia), comes from K_d S_q, a Cartesian velocity disturbance
+ *    d = k J K_d^-1 tau that the loop (alpha) and the sliding integral (K_i lambda) reject as s / ((s + alpha)
+ *    (s + K_i lambda)): the error's peak is at most G |jump of d| for the line's acceleration steps (G =
+ *    1 / (e sqrt(alpha K_i lambda)), the step response's peak) and at most min(G |d|, |d'| / (alpha K_i lambda)) for
+ *    the p2p's smooth quintic; it must stay below e_max (docs/design.md).
  *
  * No heap, no recursion, bounded loops; both builds (float and fixed).
  */
@@ -96,6 +101,10 @@ typedef struct {
     nsm_real e_max_gain[2];   /**< lambda alpha_i NSM_PATH_E_MAX_M, dimensionless: the paper's law's error bound
                                    (0 with k^: no bound, ki_m_s2 = K_i) */
     nsm_real k_dev;        /**< max |1 - estimated/nominal link length| */
+    nsm_real k_max;        /**< max estimated/nominal link length (the loop's 1/k gain at its lowest) */
+    nsm_real kd_Nms_rad[2]; /**< K_d per joint, N*m*s/rad (a straight move's un-learned inertia torque goes through it) */
+    nsm_real
+        sqrt_ab_1_s; /**< sqrt(alpha_1 K_i,1 lambda), 1/s: the rates of the Cartesian loop and its sliding integral */
     nsm_real tau_max_Nm[2];   /**< joint torque limits, N*m (the path may use half) */
     nsm_real inertia_kgm2[3]; /**< the inertia the torque check assumes, H = [[a + 2 b c2, d + b c2], [d + b c2,
                                     d]]: a, b, d, kg*m^2 (NSM_PATH_INERTIA_*: Table 1 with a 2 kg payload) */

@@ -16,6 +16,11 @@ statement (not from the SIL):
   0.793), so each axis gets the share |u_i| of e_max: 0.9 x 0.793 a < K_i tanh(lambda alpha e_max 0.793) = 0.555
   m/s^2: a < 0.778 m/s^2 (the per-axis bound allowed 0.911, where the error's norm is 0.58 mm): 0.75 tracks, 0.80 is
   ENVELOPE;
+- line / p2p, the same segment at k = 1.9 with 2 kg, tuned: the move's inertia torque is not learned in one go; through
+  K_d it is a velocity disturbance d = k J K_d^-1 H J^-1 Xddot_d that the loop bounds by G |jump of d| (the line's
+  acceleration steps) or |d'| / (alpha K_i lambda) (the p2p's quintic), below e_max: line a < 0.050 m/s^2 (0.048
+  tracks, 0.052 is ENVELOPE), p2p a < 0.268 (0.26 tracks, 0.28 is ENVELOPE); at k = 1 the bound is 2 - 4x
+  conservative (the SIL tracks the line at 0.4, the p2p at 0.8 m/s^2 within 0.5 mm, 2 kg), at 1.9 it is tight;
 - hold: the workspace less its margin, r_max - 0.06 = 0.76 m: 0.76 m holds, 0.77 m is WORKSPACE (accepted before: a
   hold at 0.78 - 0.81 m at k = 0.1 ended in a limit cycle near the torque limits, at 0.81 m in WORKSPACE_LIMIT).
 
@@ -23,7 +28,8 @@ The tracking figures (lockstep, so the same on any machine; float / fixed): circ
 0.480 mm max over the last 2 laps (the statement's e_max is 0.5 mm at the edge); envelope 0.078 / 0.076 mm RMS; k = 1
 0.363 / 0.360 mm RMS, 0.59 / 0.58 mm max over the last 2 laps (its first laps have a start transient); line 0.291 /
 0.291 mm RMS, 0.507 / 0.501 mm max, p2p 0.327 / 0.327 mm RMS, 0.472 / 0.472 mm max over the whole move (a one-shot
-move's metric, docs/design.md: RMS over the move <= 0.5 mm, largest error <= 0.55 mm; before the settled start and
+move's metric, docs/design.md: RMS over the move <= 0.5 mm, largest error <= 0.55 mm; k = 1.9, 2 kg: line 0.237 /
+0.241 mm RMS, 0.439 / 0.471 mm max, p2p 0.226 / 0.233 mm RMS, 0.482 / 0.502 mm max; before the settled start and
 the norm condition: line at 0.88 m/s^2 0.634 / 0.602 mm RMS, 1.56 / 1.49 mm max). The circles are held to the 0.5 mm
 target over their last laps.
 """
@@ -47,6 +53,9 @@ from host.sil_lib import SilLib, SilLibraryError
 pytestmark = pytest.mark.usefixtures("sil_libraries")
 
 CIRCLE = ["path.type=circle", "path.centre_m=[0.5, 0.0]", "path.radius_m=0.1"]
+#: k = 1.9 with the envelope's largest payload: the straight moves' un-learned inertia binds (the hold before them
+#: settles slowly there: the move starts after the hold's 10 s bound, about 10.7 s in)
+K19_2KG = ["jacobian.direction=plus", "arm.payload_kg=2.0"]
 
 #: name -> (scenario, overrides inside, overrides outside, reason outside, window s, RMS max mm, max max mm or None)
 EDGES: dict[str, tuple[str, list[str], list[str], str, float, float, float | None]] = {
@@ -90,6 +99,24 @@ EDGES: dict[str, tuple[str, list[str], list[str], str, float, float, float | Non
         "tuned-90-p2p",
         ["path.a_max_m_s2=0.75", "path.v_max_m_s=1.0", "run.duration_s=3.6"],
         ["path.a_max_m_s2=0.80", "path.v_max_m_s=1.0"],
+        "ENVELOPE",
+        0.0,
+        0.5,
+        0.55,
+    ),
+    "line-tuned-k1.9-2kg": (
+        "tuned-90-line",
+        [*K19_2KG, "path.a_max_m_s2=0.048", "run.duration_s=15"],
+        [*K19_2KG, "path.a_max_m_s2=0.052"],
+        "ENVELOPE",
+        0.0,
+        0.5,
+        0.55,
+    ),
+    "p2p-tuned-k1.9-2kg": (
+        "tuned-90-p2p",
+        [*K19_2KG, "path.a_max_m_s2=0.26", "path.v_max_m_s=1.0", "run.duration_s=13.5"],
+        [*K19_2KG, "path.a_max_m_s2=0.28", "path.v_max_m_s=1.0"],
         "ENVELOPE",
         0.0,
         0.5,

@@ -72,7 +72,7 @@ def test_a_one_shot_move_starts_from_a_settled_hold(variant: str) -> None:
     names = np.array([V.state_name(int(s)) for s in res.state])
     hold = np.nonzero(names == "HOLD")[0]
     assert hold.size > 0 and names[hold[-1] + 1] == "TRACKING", "the move follows the hold"
-    assert 1000 <= hold.size <= 3200, hold.size  # longer than hold_s, shorter than hold_s + the 3 s bound
+    assert 1000 <= hold.size <= 3200, hold.size  # longer than hold_s, well inside hold_s + the 10 s bound
     dx = np.abs(res.fw_dx_m[hold])
     assert float(dx[-90:].max()) < 5e-5, dx[-90:].max(axis=0)  # settled for the last 0.1 s (the status lags a tick)
     assert float(dx[:200].max()) > 3e-4, dx[:200].max(axis=0)  # and it was not at the hold's start (0.2 s)

@@ -2,6 +2,7 @@
  * a path just inside and just outside its limit (the limits computed independently here), and the
  * application taking a checked path in place of the paper's circle. */
 #include <math.h>
+#include <stdio.h>
 #include <string.h>
 
 #include "arm_model.h"
@@ -290,6 +291,67 @@ static void test_path_envelope_is_the_k_i_condition(void)
     TEST_ASSERT_EQUAL_INT(NSM_PATH_ENVELOPE, check(&p, &le));
 }
 
+/* max over the segment p0 -> p1 of |J K_d^-1 H J^-1 u|, s, computed independently: the arm model (Table 1 with a 2 kg
+ * payload; elbow down), 201 points evenly along the segment */
+static double model_inertia_gain(double x0, double y0, double x1, double y1, const double kd[2])
+{
+    arm_params ap;
+    double len = hypot(x1 - x0, y1 - y0), u[2] = {(x1 - x0) / len, (y1 - y0) / len}, best = 0;
+    arm_model_table1(&ap);
+    ap.payload_kg = 2.0;
+    for (int i = 0; i <= 200; i++) {
+        double x[2] = {x0 + (x1 - x0) * i / 200.0, y0 + (y1 - y0) * i / 200.0}, q[2], qd[2] = {0, 0}, h[2][2], c[2],
+               g[2];
+        TEST_ASSERT_TRUE(arm_model_ik(&ap, x, q));
+        arm_model_terms(&ap, q, qd, h, c, g);
+        double j11 = -ap.l1_m * sin(q[0]) - ap.l2_m * sin(q[0] + q[1]), j12 = -ap.l2_m * sin(q[0] + q[1]);
+        double j21 = ap.l1_m * cos(q[0]) + ap.l2_m * cos(q[0] + q[1]), j22 = ap.l2_m * cos(q[0] + q[1]);
+        double det = j11 * j22 - j12 * j21;
+        double qa[2] = {(j22 * u[0] - j12 * u[1]) / det, (-j21 * u[0] + j11 * u[1]) / det};
+        double sq[2] = {(h[0][0] * qa[0] + h[0][1] * qa[1]) / kd[0], (h[1][0] * qa[0] + h[1][1] * qa[1]) / kd[1]};
+        best = fmax(best, hypot(j11 * sq[0] + j12 * sq[1], j21 * sq[0] + j22 * sq[1]));
+    }
+    return best;
+}
+
+static void test_path_straight_moves_bound_the_unlearned_inertia_error(void)
+{
+    /* k = 1 (no K_i condition): a one-shot move's inertia torque, tau = H J^-1 Xddot_d, is un-learned; through K_d
+     * it is a Cartesian velocity disturbance d = k J K_d^-1 tau, whose error the loop bounds by G |jump of d| (the
+     * line's acceleration steps: a, 2 a at a triangle's apex) or |d'| / (alpha K_i lambda) (the p2p's quintic, peak
+     * jerk 10.39 a / T), G = 1 / (e sqrt(alpha K_i lambda)): below e_max = 0.5 mm */
+    nsm_path_limits l;
+    cfg.ctrl.geom_est = cfg.ctrl.geom_nominal;
+    nsm_app_path_limits(&cfg, &l);
+    double kd[2] = {tu_d(cfg.ctrl.kd[0]), tu_d(cfg.ctrl.kd[1])};
+    double ab = tu_d(cfg.ctrl.alpha[0]) * tu_d(cfg.ctrl.ki[0]) * tu_d(cfg.ctrl.lambda), gs = exp(-1.0) / sqrt(ab);
+    double gain = model_inertia_gain(0.55, -0.05, 0.45, 0.08, kd), dist = hypot(0.1, 0.13);
+    TEST_ASSERT_TRUE(gain > 0.05 && gain < 1.0);
+    for (uint32_t type = NSM_PATH_LINE; type <= NSM_PATH_P2P; type++) {
+        double v = type == NSM_PATH_LINE ? 0.2 : 1.0, lo = 0.01, hi = 5.0;
+        for (int it = 0; it < 40; it++) {
+            double a = 0.5 * (lo + hi), e;
+            if (type == NSM_PATH_LINE) {
+                e = gs * (dist > v * v / a ? a : 2 * a) * gain;
+            } else {
+                double t = sqrt(5.773502691896258 * dist / a);
+                e = fmin(gs * gain * a, gain * 10.392304845413264 * a / t / ab);
+            }
+            if (e < 0.0005)
+                lo = a;
+            else
+                hi = a;
+        }
+        nsm_path p = segment(type, 0.55, -0.05, 0.45, 0.08, v, lo * 0.97);
+        TEST_ASSERT_EQUAL_INT(NSM_PATH_OK, check(&p, &l));
+        p = segment(type, 0.55, -0.05, 0.45, 0.08, v, lo * 1.03);
+        TEST_ASSERT_EQUAL_INT(NSM_PATH_ENVELOPE, check(&p, &l));
+        /* the smooth quintic may accelerate about 4x harder than the trapezoid's steps (0.412 / 0.095 m/s^2) */
+        printf("k = 1, %s: a_max < %.3f m/s^2\n", type == NSM_PATH_LINE ? "line" : "p2p", lo);
+        TEST_ASSERT_TRUE(type == NSM_PATH_LINE ? lo < 0.15 : lo > 0.3);
+    }
+}
+
 static void test_app_takes_a_checked_user_path_and_refuses_a_bad_one(void)
 {
     nsm_app app;
@@ -320,6 +382,7 @@ int main(void)
     RUN_TEST(test_path_torque_is_the_inverse_dynamics_of_the_arm_model);
     RUN_TEST(test_path_torque_limit_refuses_a_circle_too_fast_for_the_motors);
     RUN_TEST(test_path_envelope_is_the_k_i_condition);
+    RUN_TEST(test_path_straight_moves_bound_the_unlearned_inertia_error);
     RUN_TEST(test_app_takes_a_checked_user_path_and_refuses_a_bad_one);
     return UNITY_END();
 }
