@@ -26,8 +26,10 @@ from host.sil_lib import SilLib
 
 TIMEOUT = "30"  # s per reply, wall clock: only to catch a hang (the board answers in simulated ticks)
 
+# the segment of scenarios/tuned-90-line.toml, at 0.08 m/s^2: on the default board (k = 1, kd1 12.5) a line's
+# un-learned inertia bound is about 0.09 m/s^2 (docs/design.md, "The speed envelope of a path")
 LINE = {"path_ax": 0.55, "path_ay": -0.05, "path_bx": 0.45, "path_by": 0.08, "path_v_max": 0.2,
-        "path_a_max": 0.7}  # scenarios/tuned-90-line.toml
+        "path_a_max": 0.08}
 
 
 class LockstepBus(can.BusABC):
