@@ -29,6 +29,7 @@ it from this module).
 from __future__ import annotations
 
 import ctypes
+import gc
 import math
 import time
 from collections.abc import Callable
@@ -225,7 +226,15 @@ def run_lockstep(
         delay_s = scn.values["run"]["transport_delay_ms"] * 1e-3
         if injector is not None:
             injector.start(lib, plant)
-        res = _loop(lib, plant, fw_bus, plant_bus, writer, n, progress, profile, delay_s, injector)
+        # the collector off during the ticks: they make no reference cycles (reference counting frees
+        # everything), and its passes over the trace's pending frames cost about 4 % of a tick
+        gc_was_on = gc.isenabled()
+        gc.disable()
+        try:
+            res = _loop(lib, plant, fw_bus, plant_bus, writer, n, progress, profile, delay_s, injector)
+        finally:
+            if gc_was_on:
+                gc.enable()
         if injector is not None:
             injector.finish()
     finally:

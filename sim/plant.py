@@ -66,6 +66,7 @@ class Plant:
         self.native_steps = 0
         # the native step (sim.native): both drives' encoders and the arm's substeps in one C call
         self._native: functools.partial[int] | None = None
+        self._h_s = dt_s / self.arm.substeps  # the arm's substep (Arm.step's h for dt_s)
         pio, arm_io = self.drives.native_io, self.arm.native_io
         if N.LIB is not None and pio is not None and arm_io is not None:
             pio.arm = ctypes.addressof(arm_io)
@@ -99,7 +100,7 @@ class Plant:
         tau = (d1.torque_Nm, d2.torque_Nm)  # Drive.update changes them only when it declines or faults
         if not (d1.watchdog_expires(now) or d2.watchdog_expires(now)):
             t1, t2 = arm.clamp_torque(tau)
-            _PLANT_IN(buf, 0, q1, q2, w1, w2, now, t1, t2, self.dt_s / arm.substeps, 1, arm.substeps)
+            _PLANT_IN(buf, 0, q1, q2, w1, w2, now, t1, t2, self._h_s, 1, arm.substeps)
             declined = native()
         if declined & 1:
             d1.update(q1, w1, now)

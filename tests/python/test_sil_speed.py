@@ -1,14 +1,17 @@
 """The fast paths of the lockstep SIL give what their plain versions give, to the last bit.
 
 The lockstep loop (host/lockstep.py) runs on a :class:`host.bus.LockstepBus`, one ``nsm_sil_step``
-call per tick, the trace writer's own formatting and a PLL without int objects (sim/drive.py);
-each is checked here against the slower code it replaced (python-can's CanutilsLogWriter, the
-per-frame ctypes calls, ``math.floor``). The arm's direct chipmunk calls: tests/python/test_sim_arm.py.
+call per tick, the trace writer's own formatting, a PLL without int objects (sim/drive.py), the
+arm's state from the native step's buffer and the garbage collector off during the ticks; each is
+checked here against the slower code it replaced (python-can's CanutilsLogWriter, the per-frame
+ctypes calls, ``math.floor``, the state read from the bodies). The plant's native step against the
+Python plant: tests/python/test_sim_native.py. The arm's direct chipmunk calls: tests/python/test_sim_arm.py.
 Speed itself is measured by ``make bench-sil``, never here.
 """
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import random
@@ -139,8 +142,15 @@ def test_one_call_per_tick_gives_the_run_of_the_per_frame_calls(tmp_path: Path, 
     """nsm_sil_step (frames packed into one buffer, one call) against rx_push / set_time / tick /
     tx_pop one by one (the path a fault injector takes; the base class injects nothing)."""
     scn = S.load("tuned-90-plus", list(SHORT))
+    assert gc.isenabled()
     fast = L.run_lockstep(scn, variant, trace_path=tmp_path / "fast.log")
-    slow = L.run_lockstep(scn, variant, trace_path=tmp_path / "slow.log", injector=L.FrameInjector())
+    assert gc.isenabled()  # the loop turns the collector off and back on
+    gc.disable()
+    try:  # with an injector: the arm's state read from the bodies (without: from the native step's buffer)
+        slow = L.run_lockstep(scn, variant, trace_path=tmp_path / "slow.log", injector=L.FrameInjector())
+        assert not gc.isenabled()  # ... only if it was on
+    finally:
+        gc.enable()
     assert (tmp_path / "fast.log").read_bytes() == (tmp_path / "slow.log").read_bytes()
     for name in ("q_rad", "tau_Nm", "state", "fw_dx_m"):
         np.testing.assert_array_equal(getattr(fast, name), getattr(slow, name), err_msg=name)
