@@ -26,11 +26,12 @@ from host.vocab import TICK_S
 # --------------------------------------------------------------------------- the matrix
 
 
-#: Base of the matrix: the paper's 90% experiment (tuned NSMC, est_scale 0.1), 4.3 s from power-on
+#: Base of the matrix: the paper's 90% experiment (tuned NSMC, est_scale 0.1), 5 s from power-on
 #: (TRACKING from 0.71 s; the faults start at 3 s; a latched fault is cleared 50 ms after its window,
-#: and the app is back in TRACKING about 0.75 s later).
+#: and the app is back in TRACKING about 1.42 s later: enabling, the joint-space return of at least 0.7 s,
+#: the 0.5 s approach and the 0.2 s hold; docs/design.md, "The recovery's return").
 MATRIX_SCENARIO = "tuned-90-minus"
-MATRIX_DURATION_S = 4.3
+MATRIX_DURATION_S = 5.0
 ONSET_S = 3.0
 CLEAR_AFTER_S = 0.05
 

@@ -49,8 +49,8 @@ DEFAULT_FAULT_CASES = ("silence-drive1", "silence-drive2", "silence-bus", "estop
 #: Fault onset of a PIL fault run [s]: the 90% scenario tracks from 0.71 s.
 FAULT_ONSET_S = 1.5
 #: Length of a PIL fault run [s]: the onset, the fault, the operator's clear 50 ms after it and the
-#: way back to TRACKING (about 0.75 s; host/fault_matrix.py).
-FAULT_DURATION_S = 2.5
+#: way back to TRACKING (about 1.42 s; host/fault_matrix.py).
+FAULT_DURATION_S = 3.2
 TORQUE_IDS = {(a << CMD_BITS) | CMD_IDS["Set_Input_Torque"]: k for k, a in enumerate(AXES)}
 
 

@@ -192,41 +192,82 @@ static void start_segment(nsm_app *app, uint64_t end_ticks)
     app->seg_end_ticks = end_ticks;
 }
 
-/* The approach starts where the arm is and as fast as it moves (after a fault the drives were
- * IDLE and the arm coasts): the move's start velocity is J(q) qd with the nominal geometry, so
- * the reference does not ask a moving arm to stop at once. With a gravity settle the approach
- * first holds the measured angles (nsm_ctrl_settle_step) and the move starts from rest. */
+/* A recovery's approach starts with a return in joint space (docs/design.md, "The recovery's return"): after a
+ * fault the drives were IDLE and the arm coasts, and the Cartesian law through a Jacobian estimate off by 10x
+ * (est_scale 0.1) turned the hand-over from a moving arm into its limit cycle at the torque limits (OVERSPEED in
+ * HOLD). The return moves the joints from q, at their speed qd, to the target's angles (nominal inverse kinematics,
+ * the same elbow branch) with the settle's joint PD, no faster than half qd_max, holds them NSM_APP_RETURN_DWELL_MS
+ * and so ends at rest at the target: the Cartesian approach then starts as at power-on. 1 if planned (q_target_rad set), 0 if not (no recovery, or no solution). */
+static int plan_return(nsm_app *app, const nsm_wvec2 *q, const nsm_vec2 *qd, nsm_wvec2 *q_target_rad)
+{
+    nsm_vec2 q0, q1;
+    nsm_real dq_max = 0, t_s;
+    uint64_t t_us;
+    unsigned i;
+    app->return_ticks = 0u;
+    if (!app->recovering) return 0;
+    app->recovering = 0;
+    if (nsm_kin_ik(&app->cfg.ctrl.geom_nominal, q, &app->target_m, app->cfg.ctrl.sin_q2_min, q_target_rad) != NSM_OK)
+        return 0;
+    for (i = 0; i < 2u; i++) {
+        q0.v[i] = nsm_acc_to_real(q->v[i]);
+        q1.v[i] = nsm_acc_to_real(q_target_rad->v[i]);
+        dq_max = nsm_max(dq_max, nsm_abs(nsm_sub(q1.v[i], q0.v[i])));
+    }
+    /* a quintic move's peak speed is 1.875 dq / T: T >= 1.875 dq / (qd_max / 2), and at least the approach's */
+    t_s = nsm_div(nsm_mul(NSM_R(NSM_APP_RETURN_PEAK_FACTOR), dq_max), app->cfg.qd_max_rad_s);
+    t_us = 1000u * (uint64_t)nsm_to_scaled_int(nsm_min(t_s, NSM_R(NSM_APP_RETURN_MAX_S)), NSM_R(1000.0), 0, 3600000);
+    if (t_us < app->cfg.approach_us) t_us = app->cfg.approach_us;
+    nsm_traj_move_from(&app->return_seg, &q0, qd, &q1, (uint32_t)t_us);
+    /* then the settle's PD holds q1 until its lag has decayed */
+    app->return_ticks = div_ceil_u64(t_us + (uint64_t)NSM_APP_RETURN_DWELL_MS * 1000u, app->cfg.tick_us);
+    return 1;
+}
+
+/* The approach's Cartesian move from the arm's state (q, qd) to the target: it starts where the arm is and as fast
+ * as it moves (J(q) qd with the nominal geometry), so the reference does not ask a moving arm to stop at once; with a
+ * gravity settle from rest (the settle holds the arm). */
+static void plan_move(nsm_app *app, const nsm_wvec2 *q, const nsm_vec2 *qd)
+{
+    nsm_wvec2 xw;
+    nsm_vec2 x0, v0;
+    nsm_trig t;
+    nsm_mat2 j;
+    nsm_kin_trig(q, &t);
+    nsm_kin_fk(&app->cfg.ctrl.geom_nominal, &t, &xw);
+    nsm_kin_jacobian(&app->cfg.ctrl.geom_nominal, &t, &j);
+    nsm_mat2_mul_vec(&j, qd, &v0);
+    if (app->settle_ticks > 0u) v0.v[0] = v0.v[1] = 0;
+    x0.v[0] = nsm_acc_to_real(xw.v[0]);
+    x0.v[1] = nsm_acc_to_real(xw.v[1]);
+    nsm_traj_move_from(&app->seg, &x0, &v0, &app->target_m, app->cfg.approach_us);
+}
+
+/* APPROACH: [return (a recovery), settle (settle_s), Cartesian move]. After a return the move is planned again at
+ * every return step, so it starts from the arm's state at the hand-over (at rest at the target); after a settle
+ * it starts where the settle held the arm. */
 static void enter_approach(nsm_app *app)
 {
     nsm_wvec2 q;
-    nsm_wvec2 xw;
-    nsm_vec2 x0, qd, v0;
-    nsm_trig t;
-    nsm_mat2 j;
+    nsm_vec2 qd;
     q.v[0] = app->link.drive[0].enc.pos_rad;
     q.v[1] = app->link.drive[1].enc.pos_rad;
     qd.v[0] = app->link.drive[0].enc.vel_rad_s;
     qd.v[1] = app->link.drive[1].enc.vel_rad_s;
-    nsm_kin_trig(&q, &t);
-    nsm_kin_fk(&app->cfg.ctrl.geom_nominal, &t, &xw);
-    nsm_kin_jacobian(&app->cfg.ctrl.geom_nominal, &t, &j);
-    nsm_mat2_mul_vec(&j, &qd, &v0);
     app->settle_q_rad = q;
     app->gravity_checked = 0;
     app->gravity_point = 0u;
     app->gravity_unknown = 0;
     app->gravity_peak_Nm.v[0] = app->gravity_peak_Nm.v[1] = 0;
     nsm_app_path_limits(&app->cfg, &app->path_lim);
-    if (app->settle_ticks > 0u) v0.v[0] = v0.v[1] = 0;
-    x0.v[0] = nsm_acc_to_real(xw.v[0]);
-    x0.v[1] = nsm_acc_to_real(xw.v[1]);
     app->target_m.v[0] = nsm_add(app->path_start_m.v[0], app->cfg.start_offset_m.v[0]);
     app->target_m.v[1] = nsm_add(app->path_start_m.v[1], app->cfg.start_offset_m.v[1]);
-    nsm_traj_move_from(&app->seg, &x0, &v0, &app->target_m, app->cfg.approach_us);
+    (void)plan_return(app, &q, &qd, &app->settle_q_rad);
+    plan_move(app, &q, &qd);
     nsm_ctrl_reset(&app->ctrl);
     nsm_ctrl_reset_gravity(&app->ctrl);
     app->ticks_since_step = 0u; /* the next tick's step is one tick after this */
-    start_segment(app, app->settle_ticks + app->approach_ticks);
+    start_segment(app, app->return_ticks + app->settle_ticks + app->approach_ticks);
     nsm_super_track_restart(&app->super);
     set_state(app, NSM_APP_APPROACH);
 }
@@ -351,6 +392,7 @@ static void controlled_step(nsm_app *app)
     nsm_fault code;
     unsigned i;
     int rc;
+    uint64_t pre_ticks = app->return_ticks + app->settle_ticks; /* the approach's return and settle */
     m.q_rad.v[0] = d1->enc.pos_rad;
     m.q_rad.v[1] = d2->enc.pos_rad;
     m.qd_rad_s.v[0] = d1->enc.vel_rad_s;
@@ -364,7 +406,7 @@ static void controlled_step(nsm_app *app)
             return;
         }
     }
-    if (app->state == NSM_APP_APPROACH && app->settle_ticks > 0u && app->seg_ticks >= app->settle_ticks &&
+    if (app->state == NSM_APP_APPROACH && app->settle_ticks > 0u && app->seg_ticks >= pre_ticks &&
         !app->gravity_checked) {
         app->gravity_checked = 1;
         if (!gravity_holdable(app)) {
@@ -372,14 +414,20 @@ static void controlled_step(nsm_app *app)
             return;
         }
     }
-    if (app->state == NSM_APP_APPROACH && app->seg_ticks < app->settle_ticks) {
+    if (app->state == NSM_APP_APPROACH && app->seg_ticks < app->return_ticks) {
+        nsm_traj_sample qr;
+        nsm_traj_eval(&app->return_seg, app->seg_ticks * (uint64_t)app->cfg.tick_us, &qr);
+        rc = nsm_ctrl_joint_step(&app->ctrl, &m, &qr, app->ticks_since_step * app->cfg.tick_us, &app->out);
+        plan_move(app, &m.q_rad, &m.qd_rad_s);   /* the last one before the hand-over stands */
+        nsm_traj_eval(&app->seg, 0u, &app->ref); /* the Cartesian reference reported: the move's start */
+    } else if (app->state == NSM_APP_APPROACH && app->seg_ticks < pre_ticks) {
         rc = nsm_ctrl_settle_step(&app->ctrl, &m, &app->settle_q_rad, app->ticks_since_step * app->cfg.tick_us,
                                   &app->out);
-        if (app->seg_ticks + nsm_path_points(&app->cfg.path) >= app->settle_ticks &&
+        if (app->seg_ticks + nsm_path_points(&app->cfg.path) >= pre_ticks &&
             app->gravity_point < nsm_path_points(&app->cfg.path))
             gravity_scan_point(app);
     } else {
-        uint64_t t = app->state == NSM_APP_APPROACH ? app->seg_ticks - app->settle_ticks : app->seg_ticks;
+        uint64_t t = app->state == NSM_APP_APPROACH ? app->seg_ticks - pre_ticks : app->seg_ticks;
         nsm_traj_eval(&app->seg, t * (uint64_t)app->cfg.tick_us, &app->ref);
         rc = nsm_ctrl_step(&app->ctrl, &m, &app->ref, app->ticks_since_step * app->cfg.tick_us, &app->out);
     }
@@ -489,6 +537,7 @@ static void handle_clear(nsm_app *app)
             app->clear_seen = app->clear_requests;
             app->fault = NSM_FAULT_NONE;
             app->fault_axis = 0u;
+            app->recovering = 1;
             app->tx.pending |= NSM_TX_CLEAR1 | NSM_TX_CLEAR2;
             app->link.drive[0].hb_new = 0u;
             app->link.drive[1].hb_new = 0u;

@@ -82,7 +82,11 @@ typedef struct nsm_app_s {
     uint64_t seg_end_ticks;    /**< segment length in ticks (0 = endless) */
     uint64_t approach_ticks, hold_ticks, track_ticks; /**< segment lengths (track: 0 = endless) */
     uint64_t settle_ticks;     /**< gravity settle at the start of the approach (cfg.ctrl.settle_s), ticks */
-    nsm_wvec2 settle_q_rad;    /**< joint angles the settle holds (measured on entering APPROACH), rad */
+    nsm_wvec2 settle_q_rad;    /**< joint angles the settle holds (measured on entering APPROACH; after a return,
+                                    the target's), rad */
+    uint64_t return_ticks;     /**< a recovery's joint-space return at the start of the approach, ticks (0: none) */
+    nsm_traj return_seg;       /**< its move in joint space (nsm_traj's m, m/s fields carry rad, rad/s) */
+    int recovering;            /**< 1 from a fault's clear to the next approach, which then starts with the return */
     int gravity_checked;       /**< 1 once the settle's gravity estimate was checked against the path (GRAVITY_LIMIT) */
     unsigned gravity_point;    /**< next check point of cfg.path the gravity scan evaluates (one per settle tick) */
     int gravity_unknown;       /**< 1 if a point was out of reach / singular on the settle pose's branch */
@@ -118,6 +122,13 @@ void nsm_app_report_overrun(nsm_app *app);
 /** Share of a joint's torque limit the learned gravity plus the path's nominal dynamics may need after the gravity
  * settle (nsm_path_torque_peak along cfg.path); more latches GRAVITY_LIMIT before the move starts. */
 #define NSM_APP_GRAVITY_SHARE 0.9
+/** A recovery's return (nsm_app.c, plan_return): its duration is at least this times the largest joint move over
+ *  qd_max (a quintic's peak speed 1.875 dq / T, kept below half qd_max), s*rad/s per rad. */
+#define NSM_APP_RETURN_PEAK_FACTOR 3.75
+/** Longest return, s (a longer move is as fast as it must be). */
+#define NSM_APP_RETURN_MAX_S 5.0
+/** The return's hold at the target after its move, ms (the joint PD's lag decays). */
+#define NSM_APP_RETURN_DWELL_MS 200u
 
 /** A one-shot move (a LINE or P2P path) starts only from a settled hold (docs/design.md, "The speed envelope of a
  * path"): after hold_us, HOLD lasts until every |Delta X_i| has stayed below NSM_APP_SETTLE_M (m) for

@@ -488,6 +488,33 @@ int nsm_ctrl_settle_step(nsm_ctrl *c, const nsm_meas *m, const nsm_wvec2 *q0_rad
     return NSM_OK;
 }
 
+int nsm_ctrl_joint_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *qr, uint32_t dt_us, nsm_ctrl_out *o)
+{
+    const nsm_ctrl_config *cfg = &c->cfg;
+    nsm_trig tr, trr;
+    nsm_vec2 tg;
+    nsm_wvec2 xw, xrw;
+    if (dt_us != c->dt_us) nsm_ctrl_prepare_dt(c, dt_us);
+    zero_out(o);
+    nsm_kin_trig(&m->q_rad, &tr);
+    nsm_kin_trig(&qr->x_m, &trr);
+    nsm_kin_fk(&cfg->geom_nominal, &tr, &xw);
+    nsm_kin_fk(&cfg->geom_nominal, &trr, &xrw);
+    gravity_torque(c, &tr, &tg);
+    for (int i = 0; i < 2; i++) {
+        nsm_real e = nsm_acc_to_real(nsm_acc_sub(m->q_rad.v[i], qr->x_m.v[i]));
+        nsm_real ed = nsm_sub(m->qd_rad_s.v[i], qr->xd_m_s.v[i]);
+        o->qr_dot_rad_s.v[i] = qr->xd_m_s.v[i];
+        o->sq_rad_s.v[i] = ed;
+        o->nn_Nm.v[i] = tg.v[i];
+        o->x_m.v[i] = nsm_acc_to_real(xw.v[i]);
+        o->dx_m.v[i] = nsm_acc_to_real(nsm_acc_sub(xw.v[i], xrw.v[i]));
+        o->tau_Nm.v[i] = nsm_sub(nsm_sub(tg.v[i], nsm_mul(cfg->settle_kp[i], e)), nsm_mul(cfg->settle_kv[i], ed));
+    }
+    o->flags = saturate(cfg, &o->tau_Nm);
+    return NSM_OK;
+}
+
 /* The online Jacobian-scale estimate (docs/design.md, "The envelope preset"): with Jh^-1 used as
  * k^ Jh^-1 the sliding integral settles at K_i sigma = (1 - k / k^) Xd_dot, so the projection of
  * K_i sigma on Xd_dot tells the sign and size of k^'s error: k^' = -rate k^ (K_i sigma . Xd_dot) /

@@ -188,6 +188,12 @@ int nsm_ctrl_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, uint
  *  learns); out->tau_Nm is the saturated torque, out->nn_Nm the gravity estimate's torque. Returns NSM_OK. */
 int nsm_ctrl_settle_step(nsm_ctrl *c, const nsm_meas *m, const nsm_wvec2 *q0_rad, uint32_t dt_us, nsm_ctrl_out *out);
 
+/** One step of a recovery's joint-space return (docs/design.md, "The recovery's return"): track the joint reference
+ *  qr (its x_m, xd_m_s fields carry q_r in rad and qdot_r in rad/s) with the settle's PD gains plus the gravity
+ *  estimate, tau = Y_g theta_g - K_p (q - q_r) - K_v (qdot - qdot_r), saturated; no learning, no Jacobian estimate.
+ *  out->dx_m is f(q) - f(q_r) with the nominal lengths, m. Returns NSM_OK. */
+int nsm_ctrl_joint_step(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *qr, uint32_t dt_us, nsm_ctrl_out *out);
+
 /** Clear the gravity estimate theta_g (nsm_ctrl_reset keeps it: it is learned once, at the start). */
 void nsm_ctrl_reset_gravity(nsm_ctrl *c);
 

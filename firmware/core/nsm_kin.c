@@ -130,6 +130,32 @@ int nsm_kin_jacobian_inv(const nsm_real inv_l[2], const nsm_trig *t, nsm_real si
     return NSM_OK;
 }
 
+int nsm_kin_ik(const nsm_geom *g, const nsm_wvec2 *q0_rad, const nsm_vec2 *x_m, nsm_real sin_q2_min, nsm_wvec2 *q_rad)
+{
+    nsm_real inv_l[2];
+    nsm_wvec2 q = *q0_rad, xw;
+    nsm_trig t;
+    nsm_mat2 ji;
+    nsm_vec2 e, dq;
+    unsigned k, i;
+    inv_l[0] = nsm_div(NSM_ONE, g->l1_m);
+    inv_l[1] = nsm_div(NSM_ONE, g->l2_m);
+    for (k = 0; k <= NSM_KIN_IK_ITERS; k++) {
+        nsm_kin_trig(&q, &t);
+        nsm_kin_fk(g, &t, &xw);
+        for (i = 0; i < 2u; i++) e.v[i] = nsm_acc_to_real(nsm_acc_sub(nsm_acc_from_real(x_m->v[i]), xw.v[i]));
+        if (k == NSM_KIN_IK_ITERS) break; /* the last pass only measures the residual */
+        if (nsm_kin_jacobian_inv(inv_l, &t, sin_q2_min, &ji) != NSM_OK) return NSM_ERR_SINGULAR;
+        nsm_mat2_mul_vec(&ji, &e, &dq);
+        for (i = 0; i < 2u; i++)
+            q.v[i] = nsm_acc_add(
+                q.v[i], nsm_acc_from_real(nsm_clamp(dq.v[i], nsm_neg(NSM_KIN_IK_STEP_RAD), NSM_KIN_IK_STEP_RAD)));
+    }
+    if (!(nsm_abs(e.v[0]) <= NSM_KIN_IK_TOL_M) || !(nsm_abs(e.v[1]) <= NSM_KIN_IK_TOL_M)) return NSM_ERR_VALUE;
+    *q_rad = q;
+    return NSM_OK;
+}
+
 void nsm_mat2_mul_vec(const nsm_mat2 *a, const nsm_vec2 *x, nsm_vec2 *y)
 {
     nsm_vec2 r;

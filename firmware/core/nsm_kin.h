@@ -58,6 +58,16 @@ void nsm_mat2_mul(const nsm_mat2 *a, const nsm_mat2 *b, nsm_mat2 *c);
  *  J^-1 = [[c12/l1, s12/l1], [-(c1/l2 + c12/l1), -(s1/l2 + s12/l1)]] / sin q2, formed in the
  *  accumulator format. Returns NSM_ERR_SINGULAR (jinv untouched) if |sin q2| < sin_q2_min. */
 int nsm_kin_jacobian_inv(const nsm_real inv_l[2], const nsm_trig *t, nsm_real sin_q2_min, nsm_mat2 *jinv);
+/** Newton steps of nsm_kin_ik (bounded; each moves a joint at most NSM_KIN_IK_STEP_RAD). */
+#define NSM_KIN_IK_ITERS 8u
+/** Largest joint change of one Newton step of nsm_kin_ik, rad. */
+#define NSM_KIN_IK_STEP_RAD NSM_R(0.5)
+/** Largest residual |f(q) - x| per axis that nsm_kin_ik accepts, m. */
+#define NSM_KIN_IK_TOL_M NSM_R(1e-4)
+/** Joint angles q_rad (rad) with f(q) = x_m (m) for the link lengths g: NSM_KIN_IK_ITERS Newton steps
+ *  q += J^-1(q) (x - f(q)) from q0_rad, so the elbow branch of q0 is kept. Returns NSM_OK, NSM_ERR_SINGULAR (a step met
+ *  |sin q2| < sin_q2_min) or NSM_ERR_VALUE (residual above NSM_KIN_IK_TOL_M: out of reach); q_rad untouched then. */
+int nsm_kin_ik(const nsm_geom *g, const nsm_wvec2 *q0_rad, const nsm_vec2 *x_m, nsm_real sin_q2_min, nsm_wvec2 *q_rad);
 /** d/dt(J^-1) = -J^-1 * Jdot * J^-1 (the matrix form, a test reference for the controller's vector form). */
 void nsm_kin_inv_dot(const nsm_mat2 *jinv, const nsm_mat2 *jdot, nsm_mat2 *jinv_dot);
 

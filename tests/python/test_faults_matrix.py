@@ -1,5 +1,5 @@
 """The SIL fault matrix (host/faults.py, docs/sil.md): every fault type injected in the paper's
-90% scenario (tuned NSMC, est_scale 0.1) after TRACKING is reached (t = 3 s), 4.3 s runs.
+90% scenario (tuned NSMC, est_scale 0.1) after TRACKING is reached (t = 3 s), 5 s runs.
 
 Everything is judged from the frames on the bus (the injector's tap: the board's Set_Input_Torque,
 Set_Axis_State, Estop, Clear_Errors and Board_Status frames, the drives' heartbeats), except the
@@ -20,12 +20,14 @@ representative ones (host.faults.FIXED_CASES).
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import cache
 
 import numpy as np
 import pytest
 
 from host import faults as F
+from host import metrics as M
 from host import scenario as S
 from host.plant_config import arm_params
 
@@ -149,7 +151,7 @@ def test_d_latched_fault_idles_the_drives_and_recovers_after_clear(name: str, va
     if name in BOARD_CUT_OFF:
         assert all("WATCHDOG_TIMER_EXPIRED" in e for _, e in o.drives_end), o.drives_end
     assert o.recovered, f"no recovery after clear_faults: {' > '.join(o.states)}"
-    assert o.retrack_ms is not None and o.retrack_ms < 800
+    assert o.retrack_ms is not None and o.retrack_ms < 1600  # measured 1420 ms: enabling, return, approach, hold
     assert r.result.final_state == "TRACKING"
 
 
@@ -290,3 +292,30 @@ def test_random_encoder_bit_flips_end_safely(seed: int) -> None:
     assert o.last_torque_tick <= o.detect_tick + 1
     assert o.applied_off_tick is not None and o.applied_off_tick <= o.detect_tick + 1
     assert [s for s, _ in o.drives_end] == ["IDLE", "IDLE"]
+
+
+#: Onsets 0.5 and 0.8 s into tracking (TRACKING from 0.71 s): before the recovery's joint-space return the float
+#: build's estop and silence-bus recoveries from there fell into the tuned preset's limit cycle at 0.1x
+#: (OVERSPEED in HOLD; docs/design.md, "The recovery's return"); the matrix's 3 s onset happened to recover.
+EARLY_ONSETS_S = (1.2, 1.5)
+
+
+@pytest.mark.parametrize("variant", ["float", "fixed"])
+@pytest.mark.parametrize("name", ["estop", "silence-bus"])
+@pytest.mark.parametrize("onset_s", EARLY_ONSETS_S)
+def test_a_fault_early_in_tracking_recovers(name: str, variant: str, onset_s: float) -> None:
+    """The case moved to ``onset_s`` (the clear 50 ms after its window): back in TRACKING, no second fault, and
+    tracking again: RMS < 1 mm over the last 0.5 s of a run 3 s past the onset (measured 0.52 .. 0.59 mm)."""
+    c = F.case(name)
+    c = replace(c, faults=tuple(replace(f, start_s=round(f.start_s - F.ONSET_S + onset_s, 6)) for f in c.faults))
+    r = F.run_case(c, variant, F.matrix_scenario(duration_s=onset_s + 3.0))
+    o = r.outcome
+    assert o.code == c.expect and o.recovered, " > ".join(o.states)
+    assert r.result.final_state == "TRACKING" and r.result.final_fault == "NONE", r.result.final_fault
+    # the return, then the approach and hold as at power-on: 1.42 s from the clear (1.419 .. 1.420 measured)
+    assert o.retrack_ms is not None and 1300 < o.retrack_ms < 1600
+    x = np.asarray(r.result.q_rad)
+    err = np.asarray(M.error_norm_m(M.ee_position(x, arm_params(r.result.scenario)), F.segment_reference(r.result)))
+    tail = err[-500:]
+    assert np.isfinite(tail).all()
+    assert float(np.sqrt(np.mean(tail**2))) * 1e3 < 1.0

@@ -125,7 +125,7 @@ def test_example_writes_the_outputs_of_any_run_plus_the_fault_outcome(example: R
     f = doc["metrics"]["fault"]
     assert f["code"] == "FEEDBACK_TIMEOUT" and f["onset_s"] == 3.0
     assert f["zero_torque_from_ms"] is not None and f["zero_torque_from_ms"] <= 3  # documented bound
-    assert f["recovered"] is True and 600 < f["retrack_ms"] < 900  # measured 720 ms
+    assert f["recovered"] is True and 1300 < f["retrack_ms"] < 1600  # measured 1420 ms (the return: 0.7 s)
     assert f["nonfinite_torques"] == 0
     assert f["states"][:3] == ["TRACKING", "FAULT", "WAIT_DRIVES"] and f["states"][-1] == "TRACKING"
     assert doc["fault_outcome"]["code"] == "FEEDBACK_TIMEOUT" and doc["fault_frames"][0] > 0

@@ -1211,7 +1211,11 @@ static void test_app_clear_faults_returns_to_wait_drives_and_reenables(void)
     TEST_ASSERT_EQUAL_UINT(1, count_id(id_of(1, NSM_CMD_CLEAR_ERRORS)));
     TEST_ASSERT_EQUAL_UINT(1, count_id(id_of(2, NSM_CMD_CLEAR_ERRORS)));
     TEST_ASSERT_EQUAL_HEX32(0, drv[0].error | drv[1].error);
-    run_until(NSM_APP_TRACKING, 200);
+    /* the recovery's approach starts with the joint-space return (at least the approach's 20 ticks, then a 200 ms
+     * hold), then the approach's move (20 ticks) and the hold (10) */
+    run_until(NSM_APP_APPROACH, 50);
+    TEST_ASSERT_TRUE(app.return_ticks >= 20u + NSM_APP_RETURN_DWELL_MS && app.return_ticks <= 5200u);
+    run_until(NSM_APP_TRACKING, (unsigned)app.return_ticks + 40u);
     TEST_ASSERT_EQUAL_UINT(2, drv[0].n_closed);
 }
 

@@ -500,6 +500,46 @@ static void test_ctrl_settle_learns_the_gravity_of_the_arm_model(void)
     TU_ASSERT_BELOW(sag, 0.05); /* rad: the PD catches the fall within 3 degrees */
 }
 
+static void test_ctrl_joint_step_is_the_settle_pd_on_the_joint_reference_and_brings_the_arm_there(void)
+{
+    /* one step against the formula tau = -K_p (q - q_r) - K_v (qdot - qdot_r) (no gravity estimate yet); then the
+     * recovery's return on the independent arm model (horizontal plane, 1 ms delay): from a coasting arm to a joint
+     * target 0.6 rad away along nsm_traj_move_from, at rest there within 2 mrad after a 0.2 s hold */
+    arm_params p;
+    arm_model_table1(&p);
+    nsm_ctrl_config cfg;
+    nsm_ctrl_preset(NSM_PRESET_TUNED, &cfg);
+    nsm_ctrl_init(&c, &cfg);
+    nsm_meas m;
+    nsm_ctrl_out o;
+    nsm_traj_sample r;
+    double qr[2] = {-0.5, 2.0}, vr[2] = {0.1, -0.2}, a0[2] = {0, 0};
+    ref(&r, qr, vr, a0);
+    meas(&m, -0.5 + 0.002, 2.0 - 0.004, 0.3, 0.1);
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_joint_step(&c, &m, &r, 1000u, &o));
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-4, 2e-3), -1000.0 * 0.002 - 60.0 * 0.2, tu_d(o.tau_Nm.v[0]));
+    TEST_ASSERT_DOUBLE_WITHIN(TU_TOL(1e-4, 2e-3), -150.0 * -0.004 - 8.0 * 0.3, tu_d(o.tau_Nm.v[1]));
+    arm_state st = {{-0.556, 2.064}, {-0.267, 0.751}};
+    nsm_traj tr;
+    nsm_vec2 q0 = {{tu_r(st.q[0]), tu_r(st.q[1])}}, v0 = {{tu_r(st.qd[0]), tu_r(st.qd[1])}};
+    nsm_vec2 q1 = {{tu_r(-0.56), tu_r(1.43)}};
+    nsm_traj_move_from(&tr, &q0, &v0, &q1, 500000u);
+    double tau[2] = {0, 0}, peak = 0;
+    for (int k = 0; k < 700; k++) {
+        meas(&m, st.q[0], st.q[1], st.qd[0], st.qd[1]);
+        arm_model_step(&p, &st, tau, 1e-3, 4);
+        nsm_traj_eval(&tr, (uint64_t)k * 1000u, &r);
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_joint_step(&c, &m, &r, 1000u, &o));
+        tau[0] = tu_d(o.tau_Nm.v[0]);
+        tau[1] = tu_d(o.tau_Nm.v[1]);
+        peak = fmax(peak, fmax(fabs(tau[0]) / 50.0, fabs(tau[1]) / 20.0));
+    }
+    TU_ASSERT_BELOW(fabs(st.q[0] + 0.56), 2e-3);
+    TU_ASSERT_BELOW(fabs(st.q[1] - 1.43), 2e-3);
+    TU_ASSERT_BELOW(fabs(st.qd[0]) + fabs(st.qd[1]), 0.05); /* from 1.0 rad/s */
+    TU_ASSERT_BELOW(peak, 1.0);                             /* below the torque limits throughout */
+}
+
 static void test_ctrl_jt_pd_is_jacobian_transpose_of_cartesian_force(void)
 {
     nsm_ctrl_config cfg;
@@ -635,5 +675,6 @@ int main(void)
     RUN_TEST(test_ctrl_settle_learns_the_gravity_of_the_arm_model);
     RUN_TEST(test_ctrl_velocity_filter_follows_an_acceleration_and_attenuates_noise);
     RUN_TEST(test_ctrl_coarse_encoder_schedule_halves_the_velocity_gains);
+    RUN_TEST(test_ctrl_joint_step_is_the_settle_pd_on_the_joint_reference_and_brings_the_arm_there);
     return UNITY_END();
 }

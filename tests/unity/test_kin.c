@@ -356,6 +356,32 @@ static void test_kin_estimated_jacobian_scales_with_link_lengths(void)
     }
 }
 
+static void test_kin_ik_matches_the_closed_form_on_both_branches(void)
+{
+    /* Newton from 0.3 rad off (the same elbow branch) against q2 = +-acos(c2), q1 = atan2(y, x) - atan2(l2 s2,
+     * l1 + l2 c2); a point out of reach is refused and leaves q untouched */
+    nsm_geom g = geom(1.0);
+    double worst = 0;
+    for (int a = 0; a < 8; a++) {
+        for (int br = -1; br <= 1; br += 2) {
+            double r = 0.3 + a * 0.07, phi = -1.2 + a * 0.3;
+            double x[2] = {r * cos(phi), r * sin(phi)};
+            double c2 = (r * r - L1 * L1 - L2 * L2) / (2 * L1 * L2);
+            double q2 = br * acos(c2), q1 = atan2(x[1], x[0]) - atan2(L2 * sin(q2), L1 + L2 * cos(q2));
+            nsm_wvec2 q0 = {{nsm_acc_from_double(q1 + 0.3), nsm_acc_from_double(q2 - br * 0.3)}}, q;
+            nsm_vec2 xr = {{tu_r(x[0]), tu_r(x[1])}};
+            TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_kin_ik(&g, &q0, &xr, tu_r(0.05), &q));
+            worst = fmax(worst, fmax(fabs(nsm_acc_to_double(q.v[0]) - q1), fabs(nsm_acc_to_double(q.v[1]) - q2)));
+        }
+    }
+    /* fixed: the target's Q15.16 rounding (7.6e-6 m) over |J| ~ 0.3 m, and l2's */
+    TU_ASSERT_BELOW(worst, TU_TOL(1e-5, 2e-4));
+    nsm_wvec2 q0 = {{nsm_acc_from_double(0.2), nsm_acc_from_double(1.0)}}, q = q0;
+    nsm_vec2 far = {{tu_r(0.9), tu_r(0.0)}};                                  /* beyond l1 + l2 = 0.85 m */
+    TEST_ASSERT_NOT_EQUAL(NSM_OK, nsm_kin_ik(&g, &q0, &far, tu_r(0.05), &q)); /* stretched: singular */
+    TEST_ASSERT_TRUE(q.v[0] == q0.v[0] && q.v[1] == q0.v[1]);
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -369,5 +395,6 @@ int main(void)
     RUN_TEST(test_kin_jacobian_dot_mul_matches_finite_differences_of_j_times_v);
     RUN_TEST(test_kin_inverse_dot_matches_finite_differences_of_inverse);
     RUN_TEST(test_kin_estimated_jacobian_scales_with_link_lengths);
+    RUN_TEST(test_kin_ik_matches_the_closed_form_on_both_branches);
     return UNITY_END();
 }
