@@ -22,6 +22,8 @@ machine does not change (about a minute more; needs valgrind).
 
 ``--throughput``: instead, cells per minute of the sweep tool (:func:`host.sweep.sweep`, no cache) on 1
 and on 2 local processes, interleaved ``--repeat`` times, and their ratio (target :data:`TARGET_SCALING`).
+The machine record says whether the kernel schedules by session (autogroup): then, on a busy machine, the
+two processes share one session's CPU share and the ratio measures the scheduler, not the code.
 """
 
 from __future__ import annotations
@@ -71,6 +73,19 @@ def target_line(ratios: list[float], target: float = TARGET_RATIO) -> str:
     return f"  target {target:g}x real time: best {best:.1f}x = {best / target:.2f} of the target: {verdict}"
 
 
+#: Linux's session-group scheduling switch (1: every session shares one fair share of the CPU)
+AUTOGROUP = Path("/proc/sys/kernel/sched_autogroup_enabled")
+
+
+def autogroup() -> bool | None:
+    """True if the kernel schedules by session (autogroup): on a busy machine, 2 processes of one session get
+    the CPU share of 1, so a 1- vs 2-process ratio measures the scheduler; ``None`` if unknown (not Linux)."""
+    try:
+        return AUTOGROUP.read_text(encoding="ascii").strip() == "1"
+    except OSError:
+        return None
+
+
 def machine() -> dict[str, Any]:
     """The machine the figures come from (and its load now)."""
     return {
@@ -79,6 +94,7 @@ def machine() -> dict[str, Any]:
         "system": f"{platform.system()} {platform.release()}",
         "python": platform.python_version(),
         "load_average": round(os.getloadavg()[0], 2),
+        "autogroup": autogroup(),
         "plant_kernels": N.describe(),
     }
 
@@ -236,6 +252,10 @@ def print_throughput(d: dict[str, Any]) -> None:
         verdict = "PASS" if d["scaling_best"] >= TARGET_SCALING else "below target"
         print(f"  scaling: best {d['scaling_best']:.2f}x, median {d['scaling_median']:.2f}x "
               f"(target {TARGET_SCALING:g}x: {verdict})")
+        if d.get("autogroup") and busy(d, d["load_average_after"]):
+            print("  autogroup scheduling (sched_autogroup_enabled = 1) on a busy machine: this session's processes"
+                  " share one session's CPU share, so 2 processes get about the CPU of 1 and the ratio says"
+                  " nothing about the code; rerun on a quiet machine")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -345,10 +345,12 @@ def speed_section(root: Path) -> list[str]:
             "",
         ]
         if max(d["load_average"], d["load_average_after"]) > 0.5 * float(d.get("cores") or 1):
+            why = ("the kernel schedules by session (autogroup, `sched_autogroup_enabled = 1`): one session's "
+                   "processes share one fair share of a busy machine, so 2 processes got about the CPU time of 1"
+                   if d.get("autogroup") else "a 2-process run then mostly gets a larger share of a busy machine")
             out += [
                 "The load was above half the cores: other processes shared them, so these rates and their "
-                "ratio say little about the code (a 2-process run then mostly gets a larger share of a busy "
-                "machine); rerun `make bench-sweep` on a quiet machine.",
+                f"ratio say little about the code ({why}); rerun `make bench-sweep` on a quiet machine.",
                 "",
             ]
     else:

@@ -6,6 +6,8 @@ import csv
 import json
 from pathlib import Path
 
+import pytest
+
 from host import results as R
 
 
@@ -235,3 +237,18 @@ def test_the_readme_block_carries_the_envelope_table() -> None:
     i = block.index(table[0])
     assert block[i:i + 3] == table and "The envelope, every cell" in block[i - 2]
     assert R.readme_block({}, {}, None, None, None).count(table[0]) == 0
+
+
+@pytest.mark.parametrize("autogroup", [True, False, None])
+def test_the_throughput_on_a_busy_machine_says_why_its_ratio_says_little(tmp_path: Path,
+                                                                        autogroup: bool | None) -> None:
+    root = tmp_path / "out"
+    (root / "bench-sil").mkdir(parents=True)
+    (root / "bench-sil" / "throughput.json").write_text(json.dumps({
+        "scenario": "tuned-90-plus", "cells": 8, "duration_s": 4.0, "repeat": 3, "cores": 2, "load_average": 10.7,
+        "load_average_after": 11.6, "autogroup": autogroup, "target_scaling": 1.8, "scaling_best": 0.93,
+        "scaling_median": 0.78, "cells_per_min": {"1": {"best": 67.4, "median": 66.7}, "2": {"best": 62.9,
+                                                                                             "median": 52.0}}}))
+    text = "\n".join(R.speed_section(root))
+    assert "0.93x (best) / 0.78x (median) more cells per minute on 2 cores (target 1.8x)" in text
+    assert ("autogroup" in text) == bool(autogroup) and "rerun `make bench-sweep` on a quiet machine" in text

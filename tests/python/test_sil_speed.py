@@ -226,3 +226,4 @@ def test_bench_sweep_counts_cells_per_minute_on_1_and_2_processes(tmp_path: Path
     assert B.main(["--throughput", "--cells", "2", "--duration", "1.2", "--repeat", "1", "--json", str(p)]) == 0
     d = json.loads(p.read_text())
     assert d["cells"] == 2 and set(d["cells_per_min"]) == {"1", "2"} and d["scaling_best"] > 0
+    assert d["autogroup"] in (True, False, None)  # the session scheduling that decides a busy machine's ratio
