@@ -25,6 +25,7 @@ import statistics
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import can
 
@@ -32,6 +33,7 @@ from sim import native as N
 from sim.arm import Arm
 from sim.drive import DriveConfig, DrivePair
 from sim.model import TABLE1, ArmParams
+from sim.stall_probe import StallProbe
 
 _PLANT_IN = N.PLANT_IN.pack_into
 
@@ -145,6 +147,8 @@ class RealtimeStats:
     stopped_by: str | None = None  # what ended the loop before its last tick (``stop_on``), None: it ran them all
     gc_off: bool = False  # Python's cyclic garbage collector was off during the loop
     gc_cycles_freed: int = 0  # unreachable objects its collection found after the loop (what the pause kept)
+    #: the steps longer than the probe's threshold, split into cpu / runq / blocked (StallProbe.summary); None: no probe
+    stalls: dict[str, Any] | None = None
 
 
 def run_realtime(
@@ -156,6 +160,7 @@ def run_realtime(
     stamp_wall_clock: bool = True,
     gc_off: bool = True,
     stop_on: tuple[type[BaseException], ...] = (),
+    probe: StallProbe | None = None,
 ) -> RealtimeStats:
     """Step ``plant`` at 1/dt_s wall clock (``time.monotonic``, sleeping between ticks).
 
@@ -176,6 +181,9 @@ def run_realtime(
 
     ``stop_on``: exceptions (e.g. the bus failing: the other process exited) that end the loop early instead
     of propagating; the ticks done are kept and the exception's text is in ``stopped_by``.
+
+    ``probe``: a :class:`sim.stall_probe.StallProbe` that splits every long step into cpu / runq / blocked
+    time and records where it was (``stalls``).
     """
     dt = plant.dt_s
     n = round(duration_s / dt)
@@ -187,11 +195,16 @@ def run_realtime(
     gc_was_on = gc.isenabled()
     if gc_off:
         gc.disable()
+    if probe is not None:
+        probe.start()
     try:
-        _loop(plant, n, dt, on_tick, late_threshold_s, max_lag_s, stamp_wall_clock, stats, lat, costs)
+        _loop(plant, n, dt, on_tick, late_threshold_s, max_lag_s, stamp_wall_clock, stats, lat, costs, probe)
     except stop_on as e:
         stats.stopped_by = f"{type(e).__name__}: {e}" + (f" ({e.__cause__})" if e.__cause__ else "")
     finally:
+        if probe is not None:
+            probe.stop()
+            stats.stalls = probe.summary()
         if gc_off and gc_was_on:
             gc.enable()
     if gc_off:
@@ -220,6 +233,7 @@ def _loop(
     stats: RealtimeStats,
     lat: list[float],
     costs: list[float],
+    probe: StallProbe | None = None,
 ) -> None:
     """The ticks of :func:`run_realtime` (lateness into ``lat``, step cost into ``costs``)."""
     start = time.monotonic()
@@ -243,8 +257,12 @@ def _loop(
         lat.append(late)
         if late > late_threshold_s:
             stats.late_ticks += 1
+        if probe is not None:
+            probe.begin(plant.t_s)
         plant.step_1ms()
         if on_tick is not None:
             on_tick(plant)
+        if probe is not None:
+            probe.end()
         costs.append(time.monotonic() - now)
         k += 1
