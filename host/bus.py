@@ -1,4 +1,5 @@
-"""The harness's buses: :class:`LockstepBus`, and :class:`TapBus`, a bus's view with hooks.
+"""The harness's buses: :class:`LockstepBus`, :class:`TapBus` (a bus's view with hooks), and for the real-time
+plant :class:`NonBlockingSlcanBus` (SLCAN whose reads and writes never wait for the kernel).
 
 :class:`LockstepBus` is the in-process python-can bus of the lockstep SIL (host/lockstep.py): two
 ends of one wire in one thread. :class:`TapBus` is shared by the real-time SIL (host/realtime.py:
@@ -8,11 +9,16 @@ the trace) and the HIL scripts (hil/: supervisors, frame logs, the emulated driv
 from __future__ import annotations
 
 import collections
+import fcntl
+import os
+import sys
+import termios
 import time
 from collections.abc import Callable
-from typing import Protocol
+from typing import Any, Protocol
 
 import can
+from can.interfaces import slcan
 
 Hook = Callable[[can.Message, bool], None]
 
@@ -184,3 +190,106 @@ class TapBus:
 
     def shutdown(self) -> None:
         self.bus.shutdown()
+
+
+class NonBlockingSlcanBus(slcan.slcanBus):
+    """python-can's ``slcan`` bus for a real-time loop: :meth:`recv` with timeout 0 and :meth:`send` never wait.
+
+    python-can's bus reads one byte per serial read (a ``select`` and a ``read`` per byte: the plant's
+    traffic made that 130 system calls a millisecond, 41% of a CPU at SCHED_FIFO) and its writes block when
+    the peer's buffer is full. On a pty both wait for the kernel: a ``select`` or ``read`` that finds the
+    line discipline empty waits for the tty's flip-buffer worker (a normal-priority kworker), and a write
+    into a full buffer waits for the peer and that worker. On a loaded machine the worker waited in the run
+    queue for 25 - 60% of the time, and single plant steps were held 50 ms - 6.8 s in exactly these two
+    calls (issue #15: sim.stall_probe's stacks, all of it blocked, none of it on a CPU or runnable).
+
+    Here a read takes only what the line discipline (pty: ``TIOCINQ``) or the socket already holds, in one
+    call, and never asks the kernel to wait for its worker; what is not there yet comes with a later
+    poll. A write goes out without waiting: what the peer cannot take stays in a buffer of at most
+    ``tx_buffer_bytes`` (sent first on the next call), and a frame that does not fit is dropped and counted
+    (``tx_overflow``; :meth:`io_stats`). A positive ``timeout`` to :meth:`recv` still waits as python-can's
+    does. The frames and the SLCAN parsing are python-can's.
+    """
+
+    def __init__(self, *args: Any, tx_buffer_bytes: int = 65536, **kwargs: Any) -> None:
+        self._out = bytearray()
+        self._tx_buffer_bytes = tx_buffer_bytes
+        self.tx_overflow = 0  # frames dropped: the peer had not taken tx_buffer_bytes
+        self.tx_backlog_max = 0  # bytes waiting for the peer, high-water mark
+        self.rx_reads = 0
+        super().__init__(*args, **kwargs)
+
+    def _port_io(self) -> tuple[int | None, Any]:
+        port = self.serialPortOrig
+        return getattr(port, "fd", None), getattr(port, "_socket", None)
+
+    def _take(self) -> bytes:
+        """What the port holds now, without waiting (b"" if nothing)."""
+        fd, sock = self._port_io()
+        try:
+            if sock is not None:
+                return bytes(sock.recv(65536))
+            if fd is not None:
+                buf = bytearray(4)
+                fcntl.ioctl(fd, termios.TIOCINQ, buf)  # bytes in the line discipline: no wait for the worker
+                n = int.from_bytes(buf, sys.byteorder)
+                return os.read(fd, n) if n else b""
+            port = self.serialPortOrig
+            return bytes(port.read(port.in_waiting))
+        except BlockingIOError:
+            return b""
+
+    def _read(self, timeout: float | None) -> str | None:
+        end = None if timeout is None else time.monotonic() + timeout
+        with can.exceptions.error_check("Could not read from serial device"):
+            self._drain()
+            while True:
+                buf = self._buffer
+                ends = [i for i in (buf.find(self._OK), buf.find(self._ERROR)) if i >= 0]
+                if ends:
+                    i = min(ends) + 1
+                    line = bytes(buf[:i]).decode()
+                    del buf[:i]
+                    return line
+                chunk = self._take()
+                if chunk:
+                    self.rx_reads += 1
+                    buf.extend(chunk)
+                    continue
+                if end is not None and time.monotonic() >= end:
+                    return None
+                # a caller that asked to wait: python-can's own read (one byte, waits up to the port's timeout)
+                one = self.serialPortOrig.read(1)
+                if one:
+                    buf.extend(one)
+
+    def _drain(self) -> None:
+        """Write what the peer takes now of the buffered output."""
+        if not self._out:
+            return
+        fd, sock = self._port_io()
+        try:
+            if sock is not None:
+                n = sock.send(self._out)
+            elif fd is not None:
+                n = os.write(fd, self._out)
+            else:
+                n = self.serialPortOrig.write(bytes(self._out)) or 0
+        except BlockingIOError:
+            n = 0
+        del self._out[:n]
+
+    def _write(self, string: str) -> None:
+        line = string.encode() + self.LINE_TERMINATOR
+        with can.exceptions.error_check("Could not write to serial device"):
+            if len(self._out) + len(line) > self._tx_buffer_bytes:
+                self.tx_overflow += 1
+            else:
+                self._out += line
+                self.tx_backlog_max = max(self.tx_backlog_max, len(self._out))
+            self._drain()
+
+    def io_stats(self) -> dict[str, int]:
+        """Frames dropped for a full output buffer, its high-water mark (bytes), the reads that got data."""
+        return {"tx_overflow": self.tx_overflow, "tx_backlog_max_bytes": self.tx_backlog_max,
+                "rx_reads": self.rx_reads, "tx_backlog_bytes": len(self._out)}

@@ -43,7 +43,7 @@ import can
 import numpy as np
 
 from host import metrics as M
-from host.bus import TapBus
+from host.bus import NonBlockingSlcanBus, TapBus
 from host.decode import decode_frames
 from host.lockstep import OUT_ROOT, REPO_ROOT, LockstepResult
 from host.plant_config import arm_params, drive_configs, elbow_sign, start_pose
@@ -60,6 +60,7 @@ from host.vocab import (
 )
 from sim.plant import Plant, RealtimeStats
 from sim.plant import run_realtime as plant_run_realtime
+from sim.stall_probe import StallProbe
 
 TRANSPORTS = ("slcan-pty", "slcan-tcp", "vcan")
 #: What draws a run's plots: ``(result, out_dir) -> files`` (:func:`host.plots.plot_run`).
@@ -266,13 +267,14 @@ def run_realtime(
     key = {"slcan-pty": "SLCAN_PTY=", "slcan-tcp": "SLCAN_TCP="}.get(transport, "")
     proc, channel = _start(cmd, key)
     bus: can.BusABC | None = None
+    sbus: NonBlockingSlcanBus | None = None
     writer = TraceWriter(out_dir / "trace.log" if trace else None, chunk=10**9)
     try:
         if transport.startswith("slcan"):
-            # timeout=0: non-blocking reads (python-can's default 1 ms would stall every drive poll)
-            bus = can.Bus(
-                interface="slcan", channel=channel, bitrate=1_000_000, sleep_after_open=0, timeout=0
-            )
+            # reads and writes that never wait for the kernel's tty worker or a full peer (NonBlockingSlcanBus:
+            # a blocked pty call held single plant steps for 50 ms - 6.8 s on a loaded machine, issue #15)
+            sbus = NonBlockingSlcanBus(channel=channel, bitrate=1_000_000, sleep_after_open=0, timeout=0)
+            bus = sbus
         else:
             bus = can.Bus(interface="socketcan", channel="vcan0", receive_own_messages=False)
         params = arm_params(scn)
@@ -293,7 +295,8 @@ def run_realtime(
         rows.append((0.0, q1, q2, w1, w2, tau[0], tau[1]))
         with realtime_process(rt_prio) as got_prio:
             # the bus failing (nsm_linux exited: its pty is gone) ends the run with what it recorded
-            pstats = plant_run_realtime(plant, duration_s, on_tick=on_tick, stop_on=(can.CanError, OSError))
+            pstats = plant_run_realtime(plant, duration_s, on_tick=on_tick, stop_on=(can.CanError, OSError),
+                                        probe=StallProbe())
     finally:
         code, err = stop_process(proc)
         if bus is not None:
@@ -320,6 +323,8 @@ def run_realtime(
     m["fw_exit_code"] = code
     m["fw_overruns_tolerated"] = overruns_tolerated
     m["plant_stopped_by"] = pstats.stopped_by
+    # the plant's SLCAN output: frames dropped for a full buffer (counted, never silent), its high-water mark
+    m["plant_io"] = sbus.io_stats() if sbus is not None else None
     checks = run_checks(m, duration_s, rms_limit_mm, allow_timing_faults, min_tracked_s)
     if pstats.stopped_by is not None:
         checks.append({"name": "plant_ran_to_the_end", "value": f"stopped at {plant.t_s:.3f} s: {pstats.stopped_by}",
@@ -569,8 +574,9 @@ def format_report(rep: RealtimeReport) -> str:
         ),
         (
             f"  nsm_linux: tick wake-up jitter p99.9 {f(m.get('fw_jitter_p999_us'), 1)} us, max "
-            f"{f(m.get('fw_jitter_max_us'), 1)} us, missed ticks {m.get('fw_missed_ticks')}, overruns "
-            f"{m.get('fw_overruns')}, exit {rep.exit_code}"
+            f"{f(m.get('fw_jitter_max_us'), 1)} us, missed ticks {m.get('fw_missed_ticks')} (tolerated "
+            f"{m.get('fw_overruns_tolerated')}), overruns reported to the firmware {m.get('fw_overruns')}, "
+            f"exit {rep.exit_code}"
         ),
         (
             f"  plant: late ticks (> 0.5 ms) {m.get('plant_late_ticks')}, p99 lateness "

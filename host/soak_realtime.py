@@ -239,11 +239,13 @@ def soak(
     limit = float(rms_limit_mm if rms_limit_mm is not None else scn.values["thresholds"]["rms_window_mm"])
     out_dir.mkdir(parents=True, exist_ok=True)
     t_wall = time.monotonic()
+    load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else None
     with load_generator(load):
         rep = RT.run_realtime(scn, variant=variant, duration_s=duration_s, out_dir=out_dir, exe=exe, trace=False,
                               rms_limit_mm=limit, min_tracked_s=min_tracked_s,
                               overruns_tolerated=overruns_tolerated, transport=transport)
     wall_s = time.monotonic() - t_wall
+    load1 = os.getloadavg() if hasattr(os, "getloadavg") else None
     m, st = rep.metrics, rep.stats
     ser = rep.series
     t = ser["t_s"]
@@ -269,6 +271,9 @@ def soak(
         "duration_s": duration_s,
         "wall_s": wall_s,
         "load_processes": load,
+        # the machine's 1-minute load average at the start and the end, and its 15-minute one at the end (the run)
+        "loadavg": {"start_1min": load0, "end_1min": load1[0] if load1 else None,
+                    "end_15min": load1[2] if load1 else None},
         "window_s": window_s,
         "overruns_tolerated": overruns_tolerated,
         "min_tracked_s": min_tracked_s,
@@ -297,6 +302,10 @@ def soak(
             "stopped_by": rep.plant_stats.stopped_by,
             "gc_off": rep.plant_stats.gc_off,
             "gc_cycles_freed": rep.plant_stats.gc_cycles_freed,
+            # steps longer than 20 ms split into cpu / runq / blocked, with their stacks (sim.stall_probe)
+            "stalls": rep.plant_stats.stalls,
+            # the plant's SLCAN output (host.bus.NonBlockingSlcanBus): frames dropped, backlog high-water mark
+            "io": m.get("plant_io"),
             "resync_log": [{"t_s": a, "late_ms": b * 1e3, "step_before_ms": c * 1e3}
                            for a, b, c in rep.plant_stats.resync_log],
         },
@@ -314,6 +323,7 @@ def soak(
 def format_soak(doc: dict[str, Any]) -> str:
     """A few lines for the terminal."""
     fw, pl, tr, ck = doc["fw"], doc["plant"], doc["tracking"], doc["clock"]
+    st, io, la = pl.get("stalls") or {}, pl.get("io") or {}, doc.get("loadavg") or {}
     j = fw["jitter_us"]
 
     def f(v: Any, nd: int = 1) -> str:
@@ -321,12 +331,15 @@ def format_soak(doc: dict[str, Any]) -> str:
 
     lines = [
         f"real-time soak: {doc['scenario']} ({doc['variant']}) over {doc['transport']}, {doc['duration_s']:g} s "
-        f"beside {doc['load_processes']} busy processes (nice 19), {doc['machine']}",
+        f"beside {doc['load_processes']} busy processes (nice 19), {doc['machine']}, load average "
+        f"{f(la.get('start_1min'), 2)} -> {f(la.get('end_1min'), 2)} (15 min: {f(la.get('end_15min'), 2)})",
         f"  nsm_linux: wake-up jitter us p50 {f(j['p50'])} p99 {f(j['p99'])} p99.9 {f(j['p99_9'])} max {f(j['max'])}; "
         f"missed ticks {fw['missed_ticks']} of {fw['wakeups']} (tolerated {doc['overruns_tolerated']}, reported "
         f"{fw['overruns_reported']}); loop work max {f(fw['work_max_us'])} us; fault {fw['fault']}",
         f"  plant: late ticks {pl['late_ticks']}, lateness p99 {f(pl['p99_lateness_us'], 0)} us max "
-        f"{f(pl['max_lateness_us'], 0)} us, resyncs {pl['resyncs']}",
+        f"{f(pl['max_lateness_us'], 0)} us, resyncs {pl['resyncs']}; steps over {f(st.get('threshold_ms'), 0)} ms "
+        f"{st.get('stalls', '-')} (worst {f(st.get('worst_ms'), 1)} ms); on a CPU {f(st.get('loop_cpu_share'), 3)} "
+        f"of the loop; SLCAN output dropped {io.get('tx_overflow', '-')} frames",
         f"  tracked {f(tr['tracked_s'], 2)} s (from {f(tr['tracking_start_status_s'], 2)} s to "
         f"{f(tr['tracked_until_s'], 2)} s); fault before stop {tr['fault_before_stop']}",
         f"  board clock behind the plant's by {f(ck['clock_lag_ms'], 0)} ms at the end (plant skipped "
