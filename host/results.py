@@ -435,6 +435,24 @@ def _f(v: Any, nd: int = 1) -> str:
     return "-" if x is None else f"{x:,.{nd}f}"
 
 
+def _stalls_cell(st: dict[str, Any] | None) -> str:
+    """A soak's long plant steps (sim.stall_probe summary): count (worst ms; blocked share; the commonest call)."""
+    if not st:
+        return "-"
+    kept = st.get("kept") or []
+    if not st.get("stalls"):
+        return "0"
+    wall = sum(_num(k.get("wall_ms")) or 0.0 for k in kept)
+    blocked = sum(_num(k.get("blocked_ms")) or 0.0 for k in kept)
+    where: dict[str, int] = defaultdict(int)
+    for k in kept:
+        if k.get("stack"):
+            where[str(k["stack"][-1]).split(" ")[0]] += 1
+    top = max(where, key=lambda w: where[w]) if where else "-"
+    share = f"{100.0 * blocked / wall:.0f}%" if wall > 0 else "-"
+    return f"{st['stalls']} ({_f(st.get('worst_ms'), 0)} ms; {share}; `{top}`)"
+
+
 def realtime_section(root: Path) -> list[str]:
     """The real-time soaks (``out/soak-realtime*/soak.json``, host/soak_realtime.py) and the SLCAN flood
     (``out/bench-flood/flood.json``, host/bench_flood.py)."""
@@ -446,26 +464,38 @@ def realtime_section(root: Path) -> list[str]:
         out += ["Not run yet: `make soak-realtime SOAK_S=600 LOAD=2` writes out/soak-realtime/soak.json.", ""]
     else:
         out += ["`nsm_linux` on its 1 kHz timer (SCHED_FIFO 80, mlockall) and the Python plant (SCHED_FIFO 40) over "
-                "slcan-pty, beside LOAD busy processes at nice 19 (host/soak_realtime.py). Jitter: the tick's wake-up "
+                "slcan-pty or loopback TCP, beside LOAD busy processes at nice 19 and whatever else the machine ran "
+                "(its load average at the start and the end) (host/soak_realtime.py). Jitter: the tick's wake-up "
                 "latency. Missed ticks: periods with no tick (wake-up more than one period late); \"tolerated\": "
                 "missed ticks nsm_linux counts but does not report to the firmware (`SOAK_TOLERATE`; 0: each one "
                 "latches TICK_OVERRUN, as on the board). Tracked: time in TRACKING against the run after TRACKING "
                 "was reached. PASS needs tracking for the whole run, no fault, and every complete error window "
                 "within the limit.", "",
-                "| run (scenario) | when | s | load | jitter p50 / p99 / p99.9 / max (us) | missed ticks (tolerated) | "
-                "loop work max | plant late ticks / resyncs | tracked | fault | worst window RMS | result |",
-                "|---|---|---:|---:|---|---|---:|---|---|---|---:|---|"]
+                "Plant steps > 20 ms: the plant's steps that took longer (sim.stall_probe; `-`: a run without "
+                "the probe), the share of their time the thread was blocked (neither on a CPU nor runnable) and "
+                "the call they were in; plant CPU: the share of the loop its thread was on a CPU; output dropped: "
+                "SLCAN frames the plant's non-blocking writer dropped for a full buffer (host.bus).", "",
+                "| run (scenario) | transport | when | s | load: busy / load average | "
+                "jitter p50 / p99 / p99.9 / max (us) | missed ticks (tolerated) | loop work max | "
+                "plant late ticks / resyncs | plant steps > 20 ms "
+                "(worst; blocked; in) | plant CPU | output dropped | tracked | fault | worst window RMS | result |",
+                "|---|---|---|---:|---|---|---|---:|---|---|---:|---:|---|---|---:|---|"]
         for p, d in soaks:
             fw, pl, tr = d["fw"], d["plant"], d["tracking"]
             j = fw["jitter_us"]
             worst = next((c["value"] for c in d["checks"] if c["name"] == "every_window_tracked_rms_mm"), None)
             need = _num(tr.get("tracked_needed_s"))
+            la = d.get("loadavg") or {}
+            io = pl.get("io") or {}
             out.append(
-                f"| `{_rel(p.parent)}` (`{d['scenario']}`) | {d['date_utc']} | {d['duration_s']:g} | "
-                f"{d['load_processes']} | "
+                f"| `{_rel(p.parent)}` (`{d['scenario']}`) | {d.get('transport', '-')} | {d['date_utc']} | "
+                f"{d['duration_s']:g} | {d['load_processes']} / "
+                f"{_f(la.get('start_1min'), 1)} -> {_f(la.get('end_1min'), 1)} | "
                 f"{_f(j['p50'])} / {_f(j['p99'])} / {_f(j['p99_9'])} / {_f(j['max'])} | "
                 f"{fw['missed_ticks']} of {fw['wakeups']:,} ({d['overruns_tolerated']}) | {_f(fw['work_max_us'])} us | "
-                f"{pl['late_ticks']} / {pl['resyncs']} | {_f(tr.get('tracked_s'), 1)} s"
+                f"{pl['late_ticks']} / {pl['resyncs']} | {_stalls_cell(pl.get('stalls'))} | "
+                f"{_f(_num((pl.get('stalls') or {}).get('loop_cpu_share')), 2)} | {io.get('tx_overflow', '-')} | "
+                f"{_f(tr.get('tracked_s'), 1)} s"
                 f"{f' of {need:.1f} s' if need is not None else ''} | {tr.get('fault_before_stop')} | "
                 f"{_f(worst, 3)} mm | {'PASS' if d['passed'] else 'FAIL'} |")
         out.append("")

@@ -155,8 +155,13 @@ def test_the_soak_and_the_flood_figures_are_on_the_results_page(tmp_path: Path) 
         "scenario": "realtime-smoke", "variant": "float", "window_s": 30.0, "machine": "m", "passed": True,
         "fw": {"jitter_us": {"p50": 9.0, "p99": 31.0, "p99_9": 140.0, "max": 870.5}, "missed_ticks": 0,
                "wakeups": 630000, "work_max_us": 21.5},
+        "transport": "slcan-pty", "loadavg": {"start_1min": 9.25, "end_1min": 12.5, "end_15min": 10.0},
         "plant": {"late_ticks": 12, "resyncs": 2, "skipped_ticks": 61, "p99_lateness_us": 412.0,
-                  "max_lateness_us": 19000.0, "gc_off": True},
+                  "max_lateness_us": 19000.0, "gc_off": True, "io": {"tx_overflow": 7},
+                  "stalls": {"stalls": 3, "worst_ms": 250.4, "loop_cpu_share": 0.2312, "kept": [
+                      {"wall_ms": 250.4, "blocked_ms": 240.0, "stack": ["a.py:1 f", "serialposix.py:640 write"]},
+                      {"wall_ms": 30.0, "blocked_ms": 20.0, "stack": ["serialposix.py:640 write"]},
+                      {"wall_ms": 21.6, "blocked_ms": 2.0, "stack": ["serialposix.py:565 read"]}]}},
         "clock": {"rms_mm": 1.75, "fw_rms_mm": 1.625, "clock_lag_ms": -20.0, "lost_frames": 1, "fw_tx_dropped": 3,
                   "fw_tx_deferred": 1},
         "tracking": {"tracked_s": 599.4, "tracked_needed_s": 599.3, "fault_before_stop": "NONE"},
@@ -173,8 +178,10 @@ def test_the_soak_and_the_flood_figures_are_on_the_results_page(tmp_path: Path) 
     page = tmp_path / "results.md"
     assert R.main(["--root", str(root), "--out", str(page), "--readme", ""]) == 0
     text = page.read_text()
-    assert ("| 600 | 2 | 9.0 / 31.0 / 140.0 / 870.5 | 0 of 630,000 (0) | 21.5 us | 12 / 2 | 599.4 s of 599.3 s | "
-            "NONE | 1.234 mm | PASS |") in text
+    # blocked share: (240 + 20 + 2) / (250.4 + 30 + 21.6) of the kept stalls; the commonest call
+    assert ("| slcan-pty | 2026-12-20 00:00 UTC | 600 | 2 / 9.2 -> 12.5 | 9.0 / 31.0 / 140.0 / 870.5 | "
+            "0 of 630,000 (0) | 21.5 us | 12 / 2 | 3 (250 ms; 87%; `serialposix.py:640`) | 0.23 | 7 | "
+            "599.4 s of 599.3 s | NONE | 1.234 mm | PASS |") in text
     assert "| 0 - 30 s | 98% | 1.500 mm | 4.25 mm | 1.250 mm | 12 ms | 0 |" in text
     assert ("Whole run: true RMS 1.750 mm, controller's 1.625 mm; drift: the board's clock ended -20 ms behind the "
             "plant's (0 missed ticks, 61 ticks the plant skipped in 2 resyncs); telemetry frames lost 1 (board tx "
