@@ -336,6 +336,7 @@ def cmd_realtime(a: argparse.Namespace) -> int:
             rms_limit_mm=a.rms_limit,
             plot=None if a.no_plots else PL.plot_run,
             min_tracked_s=a.min_tracked,
+            overruns_tolerated=a.overruns_tolerated,
         )
     except RT.RealtimeError as e:
         raise CliError(str(e)) from e
@@ -434,6 +435,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--rms-limit", type=A.positive_float, default=5.0,
                    help="pass limit of the RMS error, mm (> 0; default 5)")
+    p.add_argument("--overruns-tolerated", type=A.int_range(0, 10**9), default=0, metavar="N",
+                   help="missed ticks nsm_linux counts and reports here but not to the firmware (0 .. 10^9; "
+                   "default 0: each one latches TICK_OVERRUN, the board's rule)")
     p.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
     p.set_defaults(func=cmd_realtime)
 

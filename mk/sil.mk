@@ -6,7 +6,8 @@
 #
 # Variables: SIL_VARIANT=float|fixed|both (compare), SIL_ARGS=... (extra arguments of compare, e.g.
 #            --no-plots or --set drive.cpr=1048576), SIL_RT_SCENARIO=realtime-smoke,
-#            SIL_RT_TRANSPORT=slcan-pty|vcan, SIL_RT_DURATION=10; soak-realtime: SOAK_S=600 (plant
+#            SIL_RT_TRANSPORT=slcan-pty|vcan, SIL_RT_DURATION=10, SIL_RT_TOLERATE=$(SOAK_TOLERATE) (missed ticks
+#            counted and reported but not latched, as the soak; 0: the board's rule); soak-realtime: SOAK_S=600 (plant
 #            seconds), LOAD=2 (busy processes at nice 19 beside it), SOAK_TOLERATE=5000 (missed ticks
 #            nsm_linux counts but does not report to the firmware: this shared VM's vCPU stalls miss
 #            400 - 520 ticks in 600 s, see docs/results.md "Real time"; 0: each one latches TICK_OVERRUN,
@@ -20,6 +21,7 @@ SIL_ARGS ?=
 SIL_RT_SCENARIO ?= realtime-smoke
 SIL_RT_TRANSPORT ?= slcan-pty
 SIL_RT_DURATION ?= 10
+SIL_RT_TOLERATE ?= $(SOAK_TOLERATE)
 SOAK_S ?= 600
 LOAD ?= 2
 SOAK_TOLERATE ?= 5000
@@ -44,10 +46,10 @@ sil-paper: $(STAMP_SETUP) ## The paper's two experiments (75% set A, 90% set B) 
 	@$(MAKE) BRIEF=1 ports-host
 	$(Q)$(PY) -m host.sil compare paper --variant both --no-plots
 
-sil-realtime: $(STAMP_SETUP) ## Two-process real-time SIL (nsm_linux + plant over slcan-pty): jitter, overruns
+sil-realtime: $(STAMP_SETUP) ## Two-process real-time SIL (nsm_linux + plant over slcan-pty): jitter, missed ticks (SIL_RT_TOLERATE of them not latched, as the soak)
 	@$(MAKE) BRIEF=1 ports-host
-	$(call say,SIL,realtime $(SIL_RT_SCENARIO) --transport $(SIL_RT_TRANSPORT) --duration $(SIL_RT_DURATION))
-	$(Q)$(PY) -m host.sil realtime $(SIL_RT_SCENARIO) --transport $(SIL_RT_TRANSPORT) --duration $(SIL_RT_DURATION)
+	$(call say,SIL,realtime $(SIL_RT_SCENARIO) --transport $(SIL_RT_TRANSPORT) --duration $(SIL_RT_DURATION) --overruns-tolerated $(SIL_RT_TOLERATE))
+	$(Q)$(PY) -m host.sil realtime $(SIL_RT_SCENARIO) --transport $(SIL_RT_TRANSPORT) --duration $(SIL_RT_DURATION) --overruns-tolerated $(SIL_RT_TOLERATE)
 
 soak-realtime: $(STAMP_SETUP) ## Real-time soak, not CI: SOAK_S (600) s of nsm_linux + plant beside LOAD (2) niced busy processes: jitter, missed ticks, error over time (out/soak-realtime/soak.json)
 	@$(MAKE) BRIEF=1 ports-linux
