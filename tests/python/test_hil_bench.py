@@ -22,6 +22,7 @@ import signal
 import subprocess
 import sys
 import time
+import types
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -324,21 +325,30 @@ def test_ctrl_c_inside_a_bus_read_is_an_interrupt_not_a_bus_error() -> None:
 
 
 class ScheduledBus:
-    """A python-can-like bus that delivers periodic streams by the clock: ``streams[name] = (period_s, make)``;
-    every frame that is due is returned (exact counts, whatever the polling)."""
+    """A python-can-like bus that delivers periodic streams on its own virtual clock: ``streams[name] = (period_s,
+    make)``; every frame due at :meth:`clock` is returned, and a poll that finds none due advances the clock by
+    ``idle_s`` (the bus was idle that long). The bench under test takes :meth:`clock` as its time base (``_checks``,
+    ``_main_on``), so the counts are exact and no frame is early or late however loaded the machine is (a
+    wall-clock schedule once failed the nominal-rate checks under load)."""
 
-    def __init__(self, streams: dict[str, tuple[float, Callable[[], can.Message]]]) -> None:
-        self.t0 = time.monotonic()
+    def __init__(self, streams: dict[str, tuple[float, Callable[[], can.Message]]], idle_s: float = 1e-3) -> None:
         self.streams = streams
+        self.idle_s = idle_s
+        self.idle_polls = 0
         self.n = dict.fromkeys(streams, 0)
         self.sent: list[can.Message] = []
 
+    def clock(self) -> float:
+        """The bus's virtual time, s."""
+        return self.idle_polls * self.idle_s
+
     def recv(self, _timeout: float | None = None) -> can.Message | None:
-        now = time.monotonic() - self.t0
+        now = self.clock() + 1e-9  # a frame due at exactly now is due
         for name, (period, make) in self.streams.items():
             if self.n[name] * period <= now:
                 self.n[name] += 1
                 return make()
+        self.idle_polls += 1
         return None
 
     def send(self, msg: can.Message, _timeout: float | None = None) -> None:
@@ -369,6 +379,7 @@ def _checks(bus: ScheduledBus, scn_sets: list[str] | None = None, force: bool = 
 
     sup = _sup()
     bench = B.Bench(C.TapBus(bus, [sup.on_frame]), sup, dry_run=True)  # type: ignore[arg-type]
+    bench.clock = sup.clock = bus.clock  # the bus's virtual time: load-proof counts
     rows = B.run_checks(bench, 0.3, B.Limits(**limits), S.load("tuned-90-minus", scn_sets or []), force)  # type: ignore[arg-type]
     return {name: (ok, detail) for name, ok, detail in rows}
 
@@ -458,6 +469,8 @@ def _main_on(monkeypatch: pytest.MonkeyPatch, bus: ScheduledBus, args: list[str]
     from hil import common as C
 
     monkeypatch.setattr(C, "open_from_args", lambda *_: (bus, "fake bus"))
+    # the bench's time base (Bench / Supervisor take time.monotonic) is the bus's virtual clock
+    monkeypatch.setattr(B, "time", types.SimpleNamespace(monotonic=bus.clock, time=time.time, sleep=time.sleep))
     return B.main(["-i", "virtual", "--check-s", "0.2", *args])
 
 
