@@ -168,7 +168,4 @@ uint32_t sim_plant_step(sim_plant_io *io)
     return declined;
 }
 
-uint32_t sim_plant_io_size(void)
-{
-    return (uint32_t)sizeof(sim_plant_io);
-}
+uint32_t sim_plant_io_size(void) { return (uint32_t)sizeof(sim_plant_io); }
