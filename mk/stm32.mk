@@ -107,7 +107,7 @@ $(BUILD)/stm32-$(1)/bench/nsmc-bench.elf: $(BUILD)/stm32-$(1)/obj/$(STM32_DIR)/b
     $$(patsubst %.c,$(BUILD)/stm32-$(1)/obj/%.o,$(STM32_CORE_SRC)) $(STM32_DIR)/stm32f405.ld
 	@mkdir -p $$(@D)
 	$(call say,LD,$$@)
-	$(Q)$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_LDFLAGS) -Wl,-u,bench_tick -Wl,-u,bench_state -Wl,-u,bench_fault \
+	$(Q)$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_LDFLAGS) -Wl,-u,bench_tick -Wl,-u,bench_housekeeping -Wl,-u,bench_state -Wl,-u,bench_fault \
 	  -Wl,-u,bench_ctrl_copy -Wl,-u,bench_ctrl_step \
 	  $$(filter %.o,$$^) -lm -o $$@
 

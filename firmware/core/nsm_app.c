@@ -190,6 +190,37 @@ static void start_segment(nsm_app *app, uint64_t end_ticks)
 {
     app->seg_ticks = 0u;
     app->seg_end_ticks = end_ticks;
+    app->ref_next_valid = 0; /* app->seg was just replaced */
+}
+
+/* Time into the segment of the trajectory sample the next controller step uses, us; 0 if that step is the
+ * return's or the gravity settle's (no sample of app->seg). */
+static int step_time_us(const nsm_app *app, uint64_t *t_us)
+{
+    uint64_t t;
+    if (app->state == NSM_APP_APPROACH) {
+        uint64_t pre_ticks = app->return_ticks + app->settle_ticks; /* the approach's return and settle */
+        if (app->seg_ticks < pre_ticks) return 0;
+        t = app->seg_ticks - pre_ticks;
+    } else {
+        t = app->seg_ticks;
+    }
+    *t_us = t * (uint64_t)app->cfg.tick_us;
+    return 1;
+}
+
+/* Housekeeping: the trajectory sample of the next tick's step, evaluated ahead (the segment and the time it
+ * will have are known once this tick's control part has run), so the control part only copies it. */
+static void prepare_reference(nsm_app *app)
+{
+    uint64_t t_us;
+    app->ref_next_valid = 0;
+    if (!(app->state == NSM_APP_APPROACH || app->state == NSM_APP_HOLD || app->state == NSM_APP_TRACKING ||
+          app->state == NSM_APP_STOPPED) || !step_time_us(app, &t_us))
+        return;
+    nsm_traj_eval(&app->seg, t_us, &app->ref_next);
+    app->ref_next_t_us = t_us;
+    app->ref_next_valid = 1;
 }
 
 /* A recovery's approach starts with a return in joint space (docs/design.md, "The recovery's return"): after a
@@ -241,6 +272,7 @@ static void plan_move(nsm_app *app, const nsm_wvec2 *q, const nsm_vec2 *qd)
     x0.v[0] = nsm_acc_to_real(xw.v[0]);
     x0.v[1] = nsm_acc_to_real(xw.v[1]);
     nsm_traj_move_from(&app->seg, &x0, &v0, &app->target_m, app->cfg.approach_us);
+    app->ref_next_valid = 0; /* app->seg was just replaced */
 }
 
 /* APPROACH: [return (a recovery), settle (settle_s), Cartesian move]. After a return the move is planned again at
@@ -427,8 +459,12 @@ static void controlled_step(nsm_app *app)
             app->gravity_point < nsm_path_points(&app->cfg.path))
             gravity_scan_point(app);
     } else {
-        uint64_t t = app->state == NSM_APP_APPROACH ? app->seg_ticks - pre_ticks : app->seg_ticks;
-        nsm_traj_eval(&app->seg, t * (uint64_t)app->cfg.tick_us, &app->ref);
+        uint64_t t_us = 0u;
+        (void)step_time_us(app, &t_us); /* 1 here: past the settle */
+        /* the housekeeping's sample if it is this one (the same function of the same segment and time) */
+        if (app->ref_next_valid && app->ref_next_t_us == t_us) app->ref = app->ref_next;
+        else nsm_traj_eval(&app->seg, t_us, &app->ref);
+        app->ref_next_valid = 0;
         rc = nsm_ctrl_step(&app->ctrl, &m, &app->ref, app->ticks_since_step * app->cfg.tick_us, &app->out);
     }
     app->ticks_since_step = 0u;
@@ -662,12 +698,17 @@ static void tick_end(nsm_app *app, uint64_t t0_us)
 
 void nsm_app_tick(nsm_app *app)
 {
-    uint64_t t0;
+    nsm_app_tick_control(app);
+    nsm_app_tick_housekeeping(app);
+}
+
+void nsm_app_tick_control(nsm_app *app)
+{
     uint32_t carried;
     int flushed;
     nsm_app_state entry_state;
     if (app == NULL) return;
-    t0 = nsm_hal_time_us();
+    app->tick_t0_us = nsm_hal_time_us();
     nsm_link_tick_begin(&app->link);
     app->ticks_since_step = sat_inc(app->ticks_since_step);
     app->state_ticks = sat_inc(app->state_ticks);
@@ -689,10 +730,16 @@ void nsm_app_tick(nsm_app *app)
     run_state(app, entry_state);
     /* otherwise after this tick's torque frames */
     if (!flushed) flush_pending(app, carried);
+}
+
+void nsm_app_tick_housekeeping(nsm_app *app)
+{
+    if (app == NULL) return;
     /* board protocol replies: after the drive frames, before status and telemetry */
     nsm_board_handle(app);
     send_periodic(app);
-    tick_end(app, t0);
+    prepare_reference(app);
+    tick_end(app, app->tick_t0_us);
 }
 
 int nsm_app_reconfigure(nsm_app *app, const nsm_app_config *cfg)

@@ -100,6 +100,10 @@ typedef struct nsm_app_s {
     nsm_vec2 tau_cmd_Nm;       /**< torque last sent */
     nsm_ctrl_out out;          /**< last controller output */
     nsm_traj_sample ref;       /**< last reference sample */
+    nsm_traj_sample ref_next;  /**< the next step's reference sample, evaluated by the housekeeping part */
+    uint64_t ref_next_t_us;    /**< its time into app->seg, us */
+    int ref_next_valid;        /**< 1 while ref_next is app->seg at ref_next_t_us (cleared when app->seg changes) */
+    uint64_t tick_t0_us;       /**< nsm_hal_time_us() at the start of the tick's control part */
     uint32_t status_phase, telemetry_phase;
     int run;         /**< 1: enable when both drives are ready (cfg.autostart, or nsm_app_start) */
     nsm_board board; /**< the board protocol's handler (nsm_board.h) */
@@ -115,8 +119,14 @@ typedef struct nsm_app_s {
 /** Initialise app with a copy of cfg (no HAL calls). Returns NSM_OK, NSM_ERR_ARG (NULL), or NSM_ERR_CONFIG:
  *  then the app starts latched in FAULT / CONFIG_INVALID and nsm_app_clear_faults cannot leave it. */
 int nsm_app_init(nsm_app *app, const nsm_app_config *cfg);
-/** One control tick (call every cfg.tick_us, e.g. from the 1 kHz timer interrupt). */
+/** One control tick (call every cfg.tick_us): nsm_app_tick_control, then nsm_app_tick_housekeeping. */
 void nsm_app_tick(nsm_app *app);
+/** The torque path of a tick (the board's 1 kHz timer interrupt): drain CAN, requests, supervision, the
+ *  controller step and its torque frames, the queued commands. Follow it with nsm_app_tick_housekeeping. */
+void nsm_app_tick_control(nsm_app *app);
+/** The rest of the tick, in the same order as nsm_app_tick (a lower-priority context on the board, before the
+ *  next control part): board protocol, status and telemetry, the next step's reference, watchdog refresh. */
+void nsm_app_tick_housekeeping(nsm_app *app);
 /** A port reports a missed tick deadline: counted, and the next tick latches TICK_OVERRUN. */
 void nsm_app_report_overrun(nsm_app *app);
 /** Share of a joint's torque limit the learned gravity plus the path's nominal dynamics may need after the gravity

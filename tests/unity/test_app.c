@@ -499,6 +499,41 @@ static void test_app_stops_after_the_laps_and_holds_the_end_point(void)
     TEST_ASSERT_EQUAL_DOUBLE(0.0, tu_d(r->xd_m_s.v[0]));
 }
 
+/* The housekeeping part evaluates the next step's reference ahead of the control part that uses it. Each step's
+ * reference is the segment's sample at that step's own time, as a fresh evaluation gives it, through every segment
+ * change (approach, hold, tracking, stopped), and every step took the sample evaluated ahead. */
+static void test_app_each_step_uses_the_reference_of_its_own_time(void)
+{
+    static nsm_app before; /* the application as the tick found it */
+    unsigned steps = 0, ahead = 0;
+    cfg.laps = 1;
+    cfg.path.duration_us = 100000u; /* a 100 ms lap */
+    reinit();
+    for (unsigned k = 0; k < 250; k++) {
+        before = app;
+        uint32_t n0 = nsm_app_get_counters(&app)->ctrl_steps;
+        sim_tick();
+        if (nsm_app_get_counters(&app)->ctrl_steps != n0 + 1u) continue;
+        TEST_ASSERT_TRUE(before.state == NSM_APP_APPROACH || before.state == NSM_APP_HOLD ||
+                         before.state == NSM_APP_TRACKING || before.state == NSM_APP_STOPPED);
+        uint64_t pre = before.return_ticks + before.settle_ticks; /* no return or settle here: 0 */
+        uint64_t t_us = (before.state == NSM_APP_APPROACH ? before.seg_ticks - pre : before.seg_ticks) * cfg.tick_us;
+        nsm_traj_sample exp;
+        nsm_traj_eval(&before.seg, t_us, &exp);
+        const nsm_traj_sample *r = nsm_app_last_reference(&app);
+        for (unsigned i = 0; i < 2u; i++) {
+            TEST_ASSERT_TRUE(exp.x_m.v[i] == r->x_m.v[i]);
+            TEST_ASSERT_TRUE(exp.xd_m_s.v[i] == r->xd_m_s.v[i]);
+            TEST_ASSERT_TRUE(exp.xdd_m_s2.v[i] == r->xdd_m_s2.v[i]);
+        }
+        steps++;
+        ahead += before.ref_next_valid && before.ref_next_t_us == t_us;
+    }
+    TEST_ASSERT_EQUAL_INT(NSM_APP_STOPPED, nsm_app_get_state(&app));
+    TEST_ASSERT_TRUE(steps > 200u); /* 20 approach + 10 hold + 100 tracking + stopped ticks */
+    TEST_ASSERT_EQUAL_UINT(steps, ahead);
+}
+
 static void test_app_tracks_the_circle_on_the_arm_model(void)
 {
     double x0[2] = {0.55, 0.05}, q0[2];
@@ -1374,6 +1409,7 @@ int main(void)
     RUN_TEST(test_app_approach_ends_at_the_path_start_plus_offset);
     RUN_TEST(test_app_stops_after_the_laps_and_holds_the_end_point);
     RUN_TEST(test_app_a_loop_held_at_its_torque_limit_latches_torque_saturation);
+    RUN_TEST(test_app_each_step_uses_the_reference_of_its_own_time);
     RUN_TEST(test_app_tracks_the_circle_on_the_arm_model);
     RUN_TEST(test_app_refuses_to_move_an_arm_too_heavy_for_its_motors);
     RUN_TEST(test_app_holds_previous_torque_for_one_missing_sample);

@@ -35,6 +35,7 @@ import sys
 #: Handlers at the same level cannot nest, so one level adds its deepest.
 LEVELS: list[tuple[str, list[str]]] = [
     ("UART (12)", ["USART1_IRQHandler"]),
+    ("housekeeping (10)", ["PendSV_Handler"]),
     ("tick (6)", ["TIM2_IRQHandler"]),
     ("CAN RX (4)", ["CAN1_RX0_IRQHandler"]),
     ("SysTick (1)", ["SysTick_Handler"]),

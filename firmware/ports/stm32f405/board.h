@@ -26,9 +26,11 @@ void board_watchdog_long(int on);
 
 /* ------------------------------------------------------ config store */
 
-/** 1 once after a store erase or program stalled the CPU (flash_store.c): the tick that ran it does not count
- *  the periods it missed as overruns (a SAVE runs only with the drives IDLE). Clears the flag. */
+/** 1 once after a store erase or program stalled the CPU (flash_store.c): the housekeeping that ran it does not
+ *  count the periods it missed as overruns (a SAVE runs only with the drives IDLE). Clears the flag. */
 int board_store_stalled_take(void);
+/** The same flag, left set (the tick interrupt that preempts a stalled housekeeping). */
+int board_store_stalled_peek(void);
 
 /* ------------------------------------------------------------ fault LED */
 

@@ -168,6 +168,8 @@
 #define NSM_STM32_PRIO_SYSTICK 1u
 #define NSM_STM32_PRIO_CAN_RX 4u
 #define NSM_STM32_PRIO_TICK 6u
+/** PendSV: the tick's housekeeping (nsm_app_tick_housekeeping), pended by the tick, below it. */
+#define NSM_STM32_PRIO_HOUSEKEEPING 10u
 #define NSM_STM32_PRIO_UART 12u
 
 #endif /* BOARD_CONFIG_H */

@@ -120,6 +120,8 @@ int nsm_hal_store_read(uint32_t slot, uint32_t word, uint32_t *value)
     return 0;
 }
 
+int board_store_stalled_peek(void) { return s_stalled != 0u; }
+
 int board_store_stalled_take(void)
 {
     int was = s_stalled != 0u;

@@ -1,8 +1,10 @@
 /*
  * Boot and the control tick of the STM32F405 board: clocks, time base, log,
  * CAN, application, IWDG, then TIM2 at NSM_STM32_TICK_HZ. TIM2_IRQHandler is
- * a trampoline into nsm_app_tick; the main loop only prints the status line
- * and sleeps.
+ * a trampoline into nsm_app_tick_control (the torque path) and pends PendSV,
+ * whose handler runs the tick's nsm_app_tick_housekeeping at a lower priority
+ * (docs/ports.md, "Time base and the tick"); the main loop only prints the
+ * status line and sleeps.
  */
 #include <stdint.h>
 
@@ -34,6 +36,9 @@ static volatile uint32_t s_overruns;
 static volatile uint32_t s_tick_max_us;
 static volatile uint32_t s_tick_last_us;
 static volatile int s_in_tick;
+static volatile int s_housekeeping_due; /* 1 from a control part's end until its housekeeping has run */
+static volatile int s_tick_deferred;    /* a tick came while the housekeeping ran: run it after (late) */
+static volatile uint32_t s_hk_max_us;    /* longest housekeeping, us */
 static uint32_t s_cycles_per_us;
 static int s_tick_from_systick; /* 1: fallback, SysTick pends TIM2's interrupt */
 static uint32_t s_tim2_check_updates;
@@ -59,18 +64,25 @@ void TIM2_IRQHandler(void)
         nsm_app_report_overrun(&s_app);
         return;
     }
+    if (s_housekeeping_due) {
+        /* The last tick's housekeeping (PendSV, preempted here) has not finished: never run a control part over
+         * it. The tick runs when it has, late (PendSV_Handler pends it); an overrun unless a SAVE's flash erase
+         * stalled the housekeeping (drives IDLE: the missed periods are no overrun). */
+        if (!board_store_stalled_peek()) {
+            s_overruns = s_overruns + 1u;
+            nsm_app_report_overrun(&s_app);
+            s_tick_deferred = 1;
+        }
+        return;
+    }
     s_in_tick = 1;
     s_ticks = s_ticks + 1u;
     board_can_tick_begin();
-    nsm_app_tick(&s_app);
+    nsm_app_tick_control(&s_app);
     s_in_tick = 0;
-    if (board_store_stalled_take()) {
-        /* A SAVE's flash erase stalled this tick (only with the drives IDLE, flash_store.c): the periods it
-         * missed are no overrun; the next tick starts on the next period. */
-        TIM2_SR = ~TIM2_SR_UIF_Msk;
-        (void)TIM2_SR;
-        NVIC_ICPR(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn);
-    } else if (tick_pending()) {
+    s_housekeeping_due = 1;
+    SCB_ICSR = SCB_ICSR_PENDSVSET_Msk; /* the housekeeping runs once this handler returns */
+    if (tick_pending()) {
         /* The next period began while the tick ran: an overrun. The pending
          * update runs the next tick late rather than dropping it. */
         s_overruns = s_overruns + 1u;
@@ -80,6 +92,30 @@ void TIM2_IRQHandler(void)
     s_tick_last_us = cost;
     if (cost > s_tick_max_us) {
         s_tick_max_us = cost;
+    }
+}
+
+/** The housekeeping of the tick the control part just ran (board protocol, status and telemetry, the next
+ *  reference, watchdog), below the tick's priority: the next control part only ever follows it. */
+void PendSV_Handler(void)
+{
+    uint64_t c0 = board_cycles();
+    nsm_app_tick_housekeeping(&s_app);
+    s_housekeeping_due = 0;
+    if (board_store_stalled_take()) {
+        /* A SAVE's flash erase stalled the housekeeping (only with the drives IDLE): the periods it missed are
+         * no overrun; the next tick starts on the next period. */
+        s_tick_deferred = 0;
+        TIM2_SR = ~TIM2_SR_UIF_Msk;
+        (void)TIM2_SR;
+        NVIC_ICPR(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn);
+    } else if (s_tick_deferred) {
+        s_tick_deferred = 0;
+        NVIC_ISPR(TIM2_IRQn) = NVIC_BIT(TIM2_IRQn); /* the tick that came meanwhile, now */
+    }
+    uint32_t cost = (uint32_t)((board_cycles() - c0) / s_cycles_per_us);
+    if (cost > s_hk_max_us) {
+        s_hk_max_us = cost;
     }
 }
 
@@ -222,6 +258,7 @@ static void status_line(void)
     log_kv("wdg", board_watchdog_refreshes());
     log_kv("tick_us", s_tick_last_us);
     log_kv("tick_max_us", s_tick_max_us);
+    log_kv("hk_max_us", s_hk_max_us);
     board_log_str(" can=");
     board_log_str(board_can_status_name(s_can));
     log_kv("rx", cs->rx_frames);
@@ -290,6 +327,8 @@ int main(void)
      * fault on CAN and keeps the drives disabled. */
 
     s_cycles_per_us = board_hclk_hz() / 1000000u;
+    SCB_SHPR3 = (SCB_SHPR3 & ~SCB_SHPR3_PRI_14_Msk) |
+                ((NSM_STM32_PRIO_HOUSEKEEPING << (8u - NVIC_PRIO_BITS)) << SCB_SHPR3_PRI_14_Pos);
     tick_prepare(tim_hz);
     /* From here on only completed ticks (nsm_hal_watchdog_refresh) keep the board alive. */
     board_watchdog_start();

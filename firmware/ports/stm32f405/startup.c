@@ -28,6 +28,7 @@ void UsageFault_Handler(void);
 void Default_Handler(void);
 void SysTick_Handler(void);
 void TIM2_IRQHandler(void);
+void PendSV_Handler(void);
 void CAN1_RX0_IRQHandler(void);
 void USART1_IRQHandler(void);
 /* The PIL image's serial CAN link (can_pil.c); unused on the board: the default handler. */
@@ -62,7 +63,7 @@ __attribute__((section(".isr_vector"), used)) const board_vector_table g_board_v
         D,                  /* 11 SVCall */
         D,                  /* 12 DebugMonitor */
         0,                  /* 13 reserved */
-        D,                  /* 14 PendSV */
+        PendSV_Handler,     /* 14 PendSV: the tick's housekeeping (main.c) */
         SysTick_Handler,    /* 15 */
     },
     {

@@ -2,7 +2,8 @@
  * Instruction-count benchmark image (tools/stm32/bench_tick.py).
  * The real application (firmware/core) over a HAL of plain arrays: the
  * harness running this image in unicorn writes the drives' frames into
- * bench_rx[], sets bench_time_us, calls bench_tick() and reads bench_tx[].
+ * bench_rx[], sets bench_time_us, calls bench_tick() (the control part) and
+ * bench_housekeeping() (the rest of the tick) and reads bench_tx[].
  * No peripheral is touched, so the count is the core's tick alone.
  */
 #include <stdint.h>
@@ -59,8 +60,11 @@ void nsm_hal_fault_output(int on) { bench_fault_led = on; }
 
 void nsm_hal_watchdog_refresh(void) { bench_refreshes = bench_refreshes + 1u; }
 
-/** One control tick (the harness counts the instructions of this call). */
-void bench_tick(void) { nsm_app_tick(&bench_app); }
+/** The control part of a tick, as the board's TIM2 interrupt runs it (the harness counts this call). */
+void bench_tick(void) { nsm_app_tick_control(&bench_app); }
+
+/** The tick's housekeeping, as the board's PendSV runs it after the control part (counted on its own). */
+void bench_housekeeping(void) { nsm_app_tick_housekeeping(&bench_app); }
 
 /* ---- the controller step alone, on a copy of the app's controller (the app is untouched) */
 nsm_meas bench_meas;         /**< measurement of bench_ctrl_step (written by the harness or bench_ctrl_copy) */
