@@ -135,38 +135,26 @@ static int accept_sample(const nsm_link_limits *lim, nsm_link_drive *d, uint8_t 
     return 1;
 }
 
-static void receive_heartbeat(nsm_link *l, const nsm_can_frame *f, nsm_app_counters *cnt)
+/* receive() checked the id (axis ax) and the DLC: the payload only */
+static void receive_heartbeat(nsm_link *l, const nsm_can_frame *f, uint8_t ax)
 {
-    nsm_proto_heartbeat hb;
-    uint8_t ax = 0u;
-    nsm_link_drive *d;
-    if (nsm_proto_decode_heartbeat(f, &ax, &hb) != NSM_OK) {
-        cnt->rx_malformed++;
-        return;
-    }
-    d = &l->drive[ax - 1u];
-    d->hb = hb;
+    nsm_link_drive *d = &l->drive[ax - 1u];
+    nsm_proto_decode_heartbeat_payload(f, &d->hb);
     d->hb_age_ticks = 0u;
     d->hb_seen = 1u;
     d->hb_new = 1u;
 }
 
-static void receive_encoder(nsm_link *l, const nsm_can_frame *f, uint8_t addr_axis, nsm_app_counters *cnt)
+/* receive() checked the id (axis ax) and the DLC: the payload only */
+static void receive_encoder(nsm_link *l, const nsm_can_frame *f, uint8_t ax, nsm_app_counters *cnt)
 {
     nsm_proto_encoder e;
-    uint8_t ax = 0u;
-    nsm_link_drive *d;
-    int rc = nsm_proto_decode_encoder(f, &ax, &e);
-    if (rc == NSM_ERR_VALUE) {
-        l->drive[addr_axis - 1u].enc_bad = 1u;
+    nsm_link_drive *d = &l->drive[ax - 1u];
+    if (nsm_proto_decode_encoder_payload(f, &e) != NSM_OK) {
+        d->enc_bad = 1u;
         cnt->rx_bad_value++;
         return;
     }
-    if (rc != NSM_OK) {
-        cnt->rx_malformed++;
-        return;
-    }
-    d = &l->drive[ax - 1u];
     if (!accept_sample(&l->lim, d, ax, f, &e, cnt)) return;
     d->enc = e;
     memcpy(d->enc_raw, f->data, sizeof d->enc_raw);
@@ -203,7 +191,7 @@ static void receive(nsm_link *l, const nsm_can_frame *f, nsm_app_counters *cnt)
             cnt->rx_ignored++;
         }
     } else if (a.cmd == NSM_CMD_HEARTBEAT)
-        receive_heartbeat(l, f, cnt);
+        receive_heartbeat(l, f, a.axis);
     else if (a.cmd == NSM_CMD_GET_ENCODER_ESTIMATES) receive_encoder(l, f, a.axis, cnt);
     else cnt->rx_ignored++;
 }

@@ -95,6 +95,14 @@ int nsm_proto_classify(uint32_t id, nsm_proto_addr *addr)
     uint32_t node;
     uint32_t cmd;
     if (addr == NULL) return NSM_ERR_ARG;
+    /* the drives' frames first (every tick's encoder samples): node 1 or 2, never the board's node 16 */
+    if (id <= 0x7FFu && (id >> NSM_PROTO_CMD_BITS) - 1u < NSM_PROTO_AXES) {
+        cmd = id & NSM_PROTO_CMD_MASK;
+        if (!known_drive_cmd(cmd)) return NSM_ERR_UNKNOWN_ID;
+        addr->axis = (uint8_t)(id >> NSM_PROTO_CMD_BITS);
+        addr->cmd = (uint8_t)cmd;
+        return NSM_OK;
+    }
     if (id == NSM_PROTO_BOARD_STATUS_ID || id == NSM_PROTO_BOARD_TELEMETRY_ID || id == NSM_PROTO_BOARD_REQUEST_ID ||
         id == NSM_PROTO_BOARD_REPLY_ID || id == NSM_PROTO_BOARD_VERSION_ID) {
         addr->axis = (uint8_t)NSM_PROTO_AXIS_BOARD;
@@ -163,12 +171,17 @@ int nsm_proto_decode_heartbeat(const nsm_can_frame *f, uint8_t *axis, nsm_proto_
     if (axis == NULL || hb == NULL) return NSM_ERR_ARG;
     rc = check_drive_frame(f, NSM_CMD_HEARTBEAT, NSM_PROTO_DLC_HEARTBEAT, &ax);
     if (rc != NSM_OK) return rc;
+    nsm_proto_decode_heartbeat_payload(f, hb);
+    *axis = ax;
+    return NSM_OK;
+}
+
+void nsm_proto_decode_heartbeat_payload(const nsm_can_frame *f, nsm_proto_heartbeat *hb)
+{
     hb->axis_error = get_u32(&f->data[0]);
     hb->axis_state = f->data[4];
     hb->procedure_result = f->data[5];
     hb->trajectory_done = (uint8_t)(f->data[6] & 1u);
-    *axis = ax;
-    return NSM_OK;
 }
 
 int nsm_proto_encode_heartbeat(uint8_t axis, const nsm_proto_heartbeat *hb, nsm_can_frame *f)
@@ -189,15 +202,23 @@ static int f32_within(uint32_t bits, uint32_t max_bits) { return (bits & F32_ABS
 int nsm_proto_decode_encoder(const nsm_can_frame *f, uint8_t *axis, nsm_proto_encoder *enc)
 {
     uint8_t ax;
+    int rc;
+    if (axis == NULL || enc == NULL) return NSM_ERR_ARG;
+    rc = check_drive_frame(f, NSM_CMD_GET_ENCODER_ESTIMATES, NSM_PROTO_DLC_ENCODER_ESTIMATES, &ax);
+    if (rc != NSM_OK) return rc;
+    rc = nsm_proto_decode_encoder_payload(f, enc);
+    if (rc != NSM_OK) return rc;
+    *axis = ax;
+    return NSM_OK;
+}
+
+int nsm_proto_decode_encoder_payload(const nsm_can_frame *f, nsm_proto_encoder *enc)
+{
     uint32_t pb;
     uint32_t vb;
     int ok = 1; /* the converters only ever clear it */
     nsm_acc pos_turns;
     nsm_real vel_turns_s;
-    int rc;
-    if (axis == NULL || enc == NULL) return NSM_ERR_ARG;
-    rc = check_drive_frame(f, NSM_CMD_GET_ENCODER_ESTIMATES, NSM_PROTO_DLC_ENCODER_ESTIMATES, &ax);
-    if (rc != NSM_OK) return rc;
     pb = get_u32(&f->data[0]);
     vb = get_u32(&f->data[4]);
     if (!f32_within(pb, POS_MAX_BITS) || !f32_within(vb, VEL_MAX_BITS)) return NSM_ERR_VALUE;
@@ -207,7 +228,6 @@ int nsm_proto_decode_encoder(const nsm_can_frame *f, uint8_t *axis, nsm_proto_en
     /* Fixed: 2*pi in Q15.16 is 4.1e-7 relative off (2.6e-6 rad per turn), far below any encoder LSB. */
     enc->pos_rad = nsm_acc_scale(pos_turns, TWO_PI);
     enc->vel_rad_s = nsm_mul(vel_turns_s, TWO_PI);
-    *axis = ax;
     return NSM_OK;
 }
 

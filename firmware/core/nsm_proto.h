@@ -170,12 +170,17 @@ int nsm_proto_expected_dlc(const nsm_proto_addr *addr);
 
 /** Decode a heartbeat of either drive; *axis = 1 or 2. NSM_ERR_FRAME on a wrong id or DLC. */
 int nsm_proto_decode_heartbeat(const nsm_can_frame *f, uint8_t *axis, nsm_proto_heartbeat *hb);
+/** The payload of a heartbeat whose id and DLC the caller checked (nsm_proto_classify, nsm_proto_expected_dlc). */
+void nsm_proto_decode_heartbeat_payload(const nsm_can_frame *f, nsm_proto_heartbeat *hb);
 /** Encode a heartbeat for drive axis. NSM_ERR_ARG for a bad axis. */
 int nsm_proto_encode_heartbeat(uint8_t axis, const nsm_proto_heartbeat *hb, nsm_can_frame *f);
 
 /** Decode encoder estimates (float32 turns, turns/s) to rad, rad/s. NSM_ERR_FRAME on a wrong id or
  *  DLC; NSM_ERR_VALUE for NaN/Inf or |pos| > NSM_PROTO_POS_MAX_TURNS or |vel| > NSM_PROTO_VEL_MAX_TURNS_S. */
 int nsm_proto_decode_encoder(const nsm_can_frame *f, uint8_t *axis, nsm_proto_encoder *enc);
+/** The payload of encoder estimates whose id and DLC the caller checked: nsm_proto_decode_encoder without the id
+ *  and DLC checks (NSM_OK or NSM_ERR_VALUE). */
+int nsm_proto_decode_encoder_payload(const nsm_can_frame *f, nsm_proto_encoder *enc);
 /** Encode encoder estimates (rad, rad/s -> float32 turns; fixed build: from Q15.16 resolution, for tests
  *  and simulation). NSM_ERR_ARG bad axis; NSM_ERR_VALUE as the decoder. */
 int nsm_proto_encode_encoder(uint8_t axis, const nsm_proto_encoder *enc, nsm_can_frame *f);

@@ -95,7 +95,11 @@ uint32_t nsm_udiv64_32(uint64_t n, uint32_t d)
 /* Q30 product, rounded. Callers keep |a * b| < 2^61 (values below 2). */
 static int32_t mul_q30(int32_t a, int32_t b)
 {
-    return (int32_t)(((int64_t)a * b + (INT64_C(1) << 29)) >> 30);
+    /* (a b + 2^29) >> 30 from the two words of one SMULL, the rounding half added with its carry (as nsm_mul) */
+    int64_t ab = (int64_t)a * b;
+    uint32_t lo = (uint32_t)ab + (UINT32_C(1) << 29);
+    uint32_t hi = (uint32_t)(ab >> 32) + (lo < (UINT32_C(1) << 29) ? 1u : 0u); /* modulo 2^32 */
+    return (int32_t)((hi << 2) | (lo >> 30)); /* |result| < 2^31: the modulo conversion is exact */
 }
 
 /* Angle in Q15.16 rad -> phase in units of 2^-32 turn, modulo one turn.
@@ -283,14 +287,7 @@ uint32_t nsm_to_f32_bits(nsm_real x)
     uint32_t sign = x < 0 ? UINT32_C(0x80000000) : 0u;
     uint32_t mag = x < 0 ? 0u - (uint32_t)x : (uint32_t)x; /* <= 2^31 */
     if (mag == 0u) return 0u;
-    /* msb position by binary search (5 fixed steps) */
-    uint32_t msb = 0;
-    uint32_t v = mag;
-    if (v >= (UINT32_C(1) << 16)) { v >>= 16; msb += 16u; }
-    if (v >= (UINT32_C(1) << 8)) { v >>= 8; msb += 8u; }
-    if (v >= (UINT32_C(1) << 4)) { v >>= 4; msb += 4u; }
-    if (v >= (UINT32_C(1) << 2)) { v >>= 2; msb += 2u; }
-    if (v >= (UINT32_C(1) << 1)) { msb += 1u; }
+    uint32_t msb = 31u - (uint32_t)nlz32(mag); /* msb position: one CLZ */
     uint32_t man;
     if (msb <= 23u) {
         man = mag << (23u - msb);

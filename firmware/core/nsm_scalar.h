@@ -78,7 +78,7 @@ static inline nsm_real nsm_add(nsm_real a, nsm_real b)
     /* 32-bit add and its overflow flag (ADDS, BVS): the same result as the 64-bit form below */
     int32_t r;
     if (__builtin_add_overflow(a, b, &r)) return a < 0 ? NSM_REAL_MIN : NSM_REAL_MAX;
-    return r == INT32_MIN ? NSM_REAL_MIN : r;
+    return r + (r == INT32_MIN); /* INT32_MIN -> NSM_REAL_MIN: CMP, IT, ADD (no literal load from flash) */
 #else
     return nsm_sat64((int64_t)a + b);
 #endif
@@ -89,7 +89,7 @@ static inline nsm_real nsm_sub(nsm_real a, nsm_real b)
 #if defined(__GNUC__)
     int32_t r;
     if (__builtin_sub_overflow(a, b, &r)) return a < 0 ? NSM_REAL_MIN : NSM_REAL_MAX;
-    return r == INT32_MIN ? NSM_REAL_MIN : r;
+    return r + (r == INT32_MIN);
 #else
     return nsm_sat64((int64_t)a - b);
 #endif
@@ -99,9 +99,12 @@ static inline nsm_real nsm_neg(nsm_real a) { return a == INT32_MIN ? NSM_REAL_MA
 /** a * b, rounded to nearest (ties towards +inf), saturating. */
 static inline nsm_real nsm_mul(nsm_real a, nsm_real b)
 {
-    int64_t p = (int64_t)a * (int64_t)b + (INT64_C(1) << (NSM_Q - 1)); /* |p| <= 2^62 + 2^15: one SMLAL */
-    int32_t hi = (int32_t)(p >> 32);
-    uint32_t r = ((uint32_t)hi << 16) | ((uint32_t)p >> 16); /* p >> 16, modulo 2^32 */
+    /* p = a b + 2^15 (|p| <= 2^62 + 2^15) as its two words: one SMULL, then the rounding half added with its
+     * carry (ADDS, ADC: on the Cortex-M3 cheaper than an SMLAL of the constant, which gcc makes of the 64-bit sum) */
+    int64_t ab = (int64_t)a * (int64_t)b;
+    uint32_t lo = (uint32_t)ab + (UINT32_C(1) << (NSM_Q - 1));
+    int32_t hi = (int32_t)(ab >> 32) + (lo < (UINT32_C(1) << (NSM_Q - 1))); /* + the carry; |hi| <= 2^30 */
+    uint32_t r = ((uint32_t)hi << 16) | (lo >> 16); /* p >> 16, modulo 2^32 */
     /* p >> 16 fits int32 iff -2^15 <= hi < 2^15 (the top 17 bits of p are equal); INT32_MIN is outside the symmetric range */
     if ((uint32_t)hi + 32768u >= 65536u || r == 0x80000000u) return hi < 0 ? NSM_REAL_MIN : NSM_REAL_MAX;
     return (nsm_real)r;

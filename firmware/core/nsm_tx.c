@@ -34,6 +34,7 @@ uint32_t nsm_tx_flush(nsm_tx *t, nsm_app_counters *cnt, uint32_t carried)
     uint32_t done = 0u;
     unsigned sent = 0u;
     unsigned b;
+    if ((t->pending & carried) == 0u) return 0u; /* nothing queued: most ticks (the loop would test every bit) */
     for (b = 0; b < NSM_TX_CMD_COUNT && sent < NSM_TX_CMD_FRAMES_PER_TICK; b++) {
         uint32_t bit = 1u << b;
         nsm_can_frame f;
