@@ -375,15 +375,18 @@ def bench_docs(root: Path) -> dict[str, dict[str, Any]]:
 def tick_cost_table(docs: dict[str, dict[str, Any]]) -> list[str]:
     """The tick's instructions and cycle estimate per build, with the model and the target."""
     out = ["| build | model | TRACKING median: instructions / cycles | worst case: instructions / cycles | "
-           "% of 1 ms (cycles) | target |",
-           "|---|---|---:|---:|---:|---|"]
+           "% of 1 ms (cycles) | target | housekeeping max, cycles; with it, the worst tick |",
+           "|---|---|---:|---:|---:|---|---:|"]
     for v, d in docs.items():
         tgt = d.get("target_pct")
         target = "none" if tgt is None else (f"< {tgt:g} % = {round(tgt / 100 * d['clock_hz'] * 1e-3)} cycles: "
                                              + ("met" if d.get("met") else "**missed**"))
+        hk, total = d.get("housekeeping"), d.get("tick_total_cycles_max")
+        hk_text = ("-" if hk is None or total is None else
+                   f"{hk['cycles_max']}; {total} = {100 * total / d['clock_hz'] / 1e-3:.2f} %")
         out.append(f"| {v}, {d['clock_hz'] / 1e6:g} MHz | {d['model']} | {d['tracking_insns_median']:.0f} / "
                    f"{d['tracking_cycles_median']:.0f} | {d['worst_insns']} / {d['worst_cycles']} | "
-                   f"{d['worst_pct']:.2f} % | {target} |")
+                   f"{d['worst_pct']:.2f} % | {target} | {hk_text} |")
     return out
 
 
@@ -397,8 +400,12 @@ def tick_cost_section(root: Path) -> list[str]:
         "The benchmark image (the board image's core objects) closed over the emulated drives and arm in unicorn, "
         "5 s; every executed instruction counted, and its cycles estimated from the Cortex-M3 / M4 instruction "
         "timings and a model of the flash (wait states, ART accelerator or prefetch buffer): "
-        "tools/stm32/cycles.py, docs/ports.md, \"Cycles per tick\". Worst case: the largest rest of a TRACKING tick "
-        "plus the largest controller step (closed loop and 2000 worst-case inputs), or a worse tick of any "
+        "tools/stm32/cycles.py, docs/ports.md, \"Cycles per tick\". The tick is its control part "
+        "(`nsm_app_tick_control`, the TIM2 interrupt: frames, supervision, the controller step, the torque frames); "
+        "its housekeeping (`nsm_app_tick_housekeeping`: board protocol, status and telemetry, the next step's "
+        "reference, the watchdog) runs after it in PendSV and is counted on its own (last column: its largest, and "
+        "the largest control part + housekeeping of one tick). Worst case: the largest rest of a TRACKING control "
+        "part plus the largest controller step (closed loop and 2000 worst-case inputs), or a worse tick of any "
         "state; the cycles add 24 of interrupt entry and return. An estimate, not a measurement (the board's "
         "`Tick_Time_Max` is one).", "",
         *tick_cost_table(docs),
@@ -417,6 +424,14 @@ def tick_cost_section(root: Path) -> list[str]:
         if rows:
             out.append(f"- {v}: " + ", ".join(f"`{r['function']}` {r['cycles']:.0f} ({r['insns']:.0f} insns)"
                                              for r in rows) + ".")
+    if any(d.get("profile_inclusive") for d in docs.values()):
+        out += ["", "The same ticks' control part by function with its callees (a shadow call stack), mean / max "
+                "cycles (the 10 largest):", ""]
+        for v, d in docs.items():
+            rows = d.get("profile_inclusive", [])[:10]
+            if rows:
+                out.append(f"- {v}: " + ", ".join(f"`{r['function']}` {r['cycles_mean']:.0f} / {r['cycles_max']}"
+                                                 for r in rows) + ".")
     return [*out, ""]
 
 

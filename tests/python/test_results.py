@@ -117,10 +117,14 @@ def test_the_tick_cost_section_from_the_bench_json(tmp_path: Path) -> None:
         "tracking_cycles_median": 12400.0, "worst_insns": 7100, "worst_cycles": 12900, "worst_pct": 17.92,
         "target_pct": 10.0, "met": False, "tracking_parts": {"core": 9000, "operands": 300, "refill": 900,
                                                              "flash fetch": 2000, "flash data": 200},
-        "profile": [{"function": "nsm_ctrl_step", "cycles": 2460.0, "insns": 1439.0}]}))
+        "profile": [{"function": "nsm_ctrl_step", "cycles": 2460.0, "insns": 1439.0}],
+        "housekeeping": {"insns_max": 800, "cycles_max": 1500, "cycles_median": 1000.0},
+        "tick_total_cycles_max": 14040,
+        "profile_inclusive": [{"function": "nsm_ctrl_step", "cycles_mean": 6600.0, "cycles_max": 6720}]}))
     text = "\n".join(R.tick_cost_section(root))
     assert ("| fixed-m3, 72 MHz | M3 timings, F103 flash | 6800 / 12400 | 7100 / 12900 | 17.92 % | "
-            "< 10 % = 7200 cycles: **missed** |") in text
+            "< 10 % = 7200 cycles: **missed** | 1500; 14040 = 19.50 % |") in text
+    assert "`nsm_ctrl_step` 6600 / 6720" in text
     assert "| fixed-m3 | 9000 | 300 | 900 | 2000 | 200 |" in text
     assert "`nsm_ctrl_step` 2460 (1439 insns)" in text
 

@@ -15,8 +15,10 @@ behind a HAL of plain arrays. This script loads that ELF into unicorn
 ``nsm_app_init``) up to its ``bkpt``, then closes the loop for ``--ticks``
 milliseconds: the emulated drives and arm of ``sim.plant`` (python-can
 ``virtual`` bus) produce the drive frames of each millisecond, the script
-writes them into ``bench_rx``, calls ``bench_tick()`` (= ``nsm_app_tick``) and
-hands the frames from ``bench_tx`` back to the drives. The app goes through
+writes them into ``bench_rx``, calls ``bench_tick()`` (= ``nsm_app_tick_control``, the
+control part the board's TIM2 interrupt runs) and ``bench_housekeeping()`` (=
+``nsm_app_tick_housekeeping``, the rest of the tick, PendSV on the board; counted on its own)
+and hands the frames from ``bench_tx`` back to the drives. The app goes through
 WAIT_DRIVES, ENABLING, APPROACH, HOLD and TRACKING like on the bench.
 
 At every TRACKING tick the controller step is also counted alone (on a copy
@@ -25,6 +27,10 @@ the tick into the step and the rest; after the run the step is counted over
 ``--sweep`` worst-case inputs (whole joint range, near the singularity guard,
 10 rad/s, references 0.25 m off: torque saturation). The worst-case bound is
 the largest rest-of-tick plus the largest step.
+
+With ``--profile N`` the cycles of N TRACKING ticks are also split by function, each
+instruction charged to its innermost (inlined) function, and by function with its callees
+(a shadow call stack from BL/BLX, returns and tail calls).
 
 Counted: every Thumb instruction executed inside ``bench_tick``, from
 basic-block hooks (each block's instruction count is decoded once; checked
@@ -100,6 +106,11 @@ class Target:
         self.it_covered: set[int] = set()
         self.coproc: set[int] = set()
         self.per_addr: dict[int, int] | None = None
+        #: when not None: cycles of the current call by function, callees included (a shadow call stack)
+        self.incl: dict[str, int] | None = None
+        self._stack: list[tuple[str, int]] = []
+        self._incl_last = 0
+        self.func_starts = {lo: name for lo, _hi, name in self.funcs}
         self.count = 0
         uc.hook_add(UC_HOOK_BLOCK, self._on_block)
         self.counting = False
@@ -177,10 +188,37 @@ class Target:
             if n is None:
                 n = self.block_insns[key] = len(self._decode(addr, size))
             self.count += n
-            self.cm.on_block(addr, size)
+            if self.incl is not None:
+                self._incl_block(addr, size)
+            else:
+                self.cm.on_block(addr, size)
             if self.per_addr is not None:
                 for a in self._decode(addr, size):
                     self.per_addr[a] = self.per_addr.get(a, 0) + 1
+
+    def _incl_charge(self) -> None:
+        """Charge the cycles since the last charge to every function on the shadow stack (once each)."""
+        assert self.incl is not None
+        d = self.cm.cycles - self._incl_last
+        self._incl_last = self.cm.cycles
+        if d:
+            for name in {f for f, _ in self._stack}:
+                self.incl[name] = self.incl.get(name, 0) + d
+
+    def _incl_block(self, addr: int, size: int) -> None:
+        """One block with the shadow call stack: a BL/BLX pushes its target, reaching the return address pops,
+        a B to a function's first instruction is a tail call (replaces the top)."""
+        prev = self.cm._prev
+        self._incl_charge()  # the previous block's data stalls and operand-timed rest: its context
+        st = self._stack
+        if st and addr == st[-1][1]:
+            st.pop()
+        elif prev is not None and prev.last in ("bl", "blx") and addr != prev.end:
+            st.append((self.function_of(addr), prev.end))
+        elif st and prev is not None and addr in self.func_starts and addr != prev.end:
+            st[-1] = (self.func_starts[addr], st[-1][1])
+        self.cm.on_block(addr, size)
+        self._incl_charge()  # the refill into it, its static cycles and fetch stalls: this block's context
 
     def call(self, name: str, arg: int | None = None) -> tuple[int, int]:
         """Call function `name`; returns (r0, instructions executed); its cycle estimate in ``self.cycles``."""
@@ -192,11 +230,15 @@ class Target:
         self.count = 0
         self.counting = True
         self.cm.begin()
+        self._stack = [(name, MAGIC_RETURN)]
+        self._incl_last = 0
         try:
             uc.emu_start(self.addr(name) | 1, MAGIC_RETURN, count=20_000_000)
         finally:
             self.counting = False
             self.cycles = self.cm.end()
+            if self.incl is not None:
+                self._incl_charge()
         if uc.reg_read(self.R["PC"]) != MAGIC_RETURN:
             raise RuntimeError(f"{name} did not return (pc {uc.reg_read(self.R['PC']):#x})")
         return uc.reg_read(self.R["R0"]), self.count
@@ -432,7 +474,10 @@ def main(argv: list[str] | None = None) -> int:
     profile: dict[str, int] = defaultdict(int)
     profile_cyc: dict[str, int] = defaultdict(int)
     parts_trk: dict[str, list[int]] = defaultdict(list)  # TRACKING ticks: cycles by cause
+    hk_state: dict[str, list[tuple[int, int]]] = defaultdict(list)  # housekeeping: (instructions, cycles)
+    total_cyc = 0  # the largest control part + housekeeping of one tick, cycles
     profiled = 0
+    incl_ticks: list[dict[str, int]] = []  # the profiled ticks: cycles by function, callees included
     try:
         for k in range(args.ticks):
             for fid, data in tx:
@@ -448,8 +493,10 @@ def main(argv: list[str] | None = None) -> int:
                 n, hooked, skipped = t.verify_call("bench_tick")
                 verified.append((n, hooked, skipped))
             elif state == "TRACKING" and profiled < args.profile:
-                t.per_addr, t.cm.per_addr = {}, {}
+                t.per_addr, t.cm.per_addr, t.incl = {}, {}, {}
                 _, n = t.call("bench_tick")
+                incl_ticks.append(t.incl)
+                t.incl = None
                 for a, c in t.per_addr.items():
                     profile[t.function_of(a)] += c
                 for a, c in t.cm.per_addr.items():
@@ -462,6 +509,9 @@ def main(argv: list[str] | None = None) -> int:
             if state == "TRACKING":
                 for part, c in t.cm.parts.items():
                     parts_trk[part].append(c)
+            nh = t.call("bench_housekeeping")[1]
+            hk_state[state].append((nh, t.cycles))
+            total_cyc = max(total_cyc, cyc + t.cycles)
             per_state[state].append(n)
             cyc_state[state].append(cyc)
             if n > worst[0]:
@@ -532,6 +582,12 @@ def main(argv: list[str] | None = None) -> int:
                         "cycles_max": cmx}
         print(f"  {name:<12}{len(v):>7}{md:>10.0f}{mx:>10}{cmd:>10.0f}{cmx:>10}{sum(c) / sum(v):>10.2f}"
               f"{pct_cycles(cmd, var.clock_hz):>8.2f}{pct_cycles(cmx, var.clock_hz):>8.2f}")
+    hk_all = [v for vs in hk_state.values() for v in vs]
+    hk_max_n, hk_max_c = max(n for n, _ in hk_all), max(c for _, c in hk_all)
+    print(f"  housekeeping after each control part (board protocol, status / telemetry, the next reference, "
+          f"watchdog; PendSV on the board): median {statistics.median(c for _, c in hk_all):.0f}, max {hk_max_c} "
+          f"cycles ({hk_max_n} instructions); control part + housekeeping of one tick: max {total_cyc} cycles = "
+          f"{pct_cycles(total_cyc, var.clock_hz):.2f} % of 1 ms")
     print(
         f"  worst tick: {worst[0]} instructions at tick {worst[1]} ({worst[2]}); worst estimate {worst_cyc[0]} "
         f"cycles at tick {worst_cyc[1]} ({worst_cyc[2]}); final state {final_state}, fault {fault}"
@@ -596,6 +652,16 @@ def main(argv: list[str] | None = None) -> int:
             prof_rows.append({"function": name, "cycles": c / profiled, "insns": ni / profiled})
             print(f"    {c / profiled:7.0f} {100 * c / total_c:5.1f} % {ni / profiled:7.0f} "
                   f"{c / ni if ni else 0:8.2f}  {name}")
+    incl_rows = []
+    if incl_ticks:
+        names = {f for d in incl_ticks for f in d}
+        rows = sorted(((statistics.mean(d.get(f, 0) for d in incl_ticks), max(d.get(f, 0) for d in incl_ticks), f)
+                       for f in names), reverse=True)
+        print(f"  the same {profiled} ticks by function with its callees (a shadow call stack; inlined code counts "
+              "for its caller): mean / max cycles")
+        for mean_c, max_c, f in rows[:25]:
+            incl_rows.append({"function": f, "cycles_mean": mean_c, "cycles_max": max_c})
+            print(f"    {mean_c:7.0f} {max_c:7d}  {f}")
     if err_m:
         last = err_m[len(err_m) // 2 :]
         print(
@@ -608,7 +674,11 @@ def main(argv: list[str] | None = None) -> int:
                "sweep": args.sweep, "model": f"{t.cm.core.upper()} timings, {t.cm.flash.name}",
                "states": states, "tracking_parts": {p: statistics.median(v) for p, v in parts_trk.items()},
                "bound_insns": bound, "bound_cycles": bound_cyc, **budget,
-               "profile": prof_rows, "final_state": final_state, "fault": fault, "ok": ok_run,
+               "housekeeping": {"insns_max": hk_max_n, "cycles_max": hk_max_c,
+                                "cycles_median": statistics.median(c for _, c in hk_all)},
+               "tick_total_cycles_max": total_cyc,
+               "profile": prof_rows, "profile_inclusive": incl_rows, "final_state": final_state, "fault": fault,
+               "ok": ok_run,
                "elf": str(elf.relative_to(REPO) if elf.is_relative_to(REPO) else elf)}
         args.json.parent.mkdir(parents=True, exist_ok=True)
         args.json.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")

@@ -81,6 +81,7 @@ class Block:
     branch: str | None        # None, "direct" or "indirect": how the last instruction leaves
     branch_addr: int          # the last instruction's address
     wide_unaligned_start: bool  # the first instruction is 32-bit and straddles a word (refill + 1)
+    last: str = ""            # the last instruction's mnemonic (a call: bl / blx)
 
 
 class ArtFlash:
@@ -308,7 +309,8 @@ class CycleModel:
                 lines.append((end_ln, 0))
         first = insns[0]
         b = Block(insns=len(insns), cycles=total, lines=lines, costs=costs, timed=timed, end=addr + size, branch=kind,
-                  branch_addr=insns[-1].address, wide_unaligned_start=first.size == 4 and first.address % 4 == 2)
+                  branch_addr=insns[-1].address, wide_unaligned_start=first.size == 4 and first.address % 4 == 2,
+                  last=self._name(insns[-1]))
         self.blocks[key] = b
         return b
 
