@@ -5,8 +5,12 @@
 void nsm_kin_trig(const nsm_wvec2 *q_rad, nsm_trig *t)
 {
     nsm_acc q12 = nsm_acc_add(q_rad->v[0], q_rad->v[1]);
-    nsm_sincos_acc(q_rad->v[0], &t->s1w, &t->c1w);
-    nsm_sincos_acc(q12, &t->s12w, &t->c12w);
+    nsm_sincos_unit(q_rad->v[0], &t->s1u, &t->c1u);
+    nsm_sincos_unit(q12, &t->s12u, &t->c12u);
+    t->s1w = nsm_acc_from_unit(t->s1u);
+    t->c1w = nsm_acc_from_unit(t->c1u);
+    t->s12w = nsm_acc_from_unit(t->s12u);
+    t->c12w = nsm_acc_from_unit(t->c12u);
 #if defined(NSM_FIXED) && NSM_FIXED
     /* sin q2 from its own phase (the Q30 polynomial, 5.6e-7 absolute: 1.1e-5 relative at the guard), not
      * from the Q31.32 products of the identity below; its cosine is not needed */
@@ -15,16 +19,17 @@ void nsm_kin_trig(const nsm_wvec2 *q_rad, nsm_trig *t)
     /* sin q2 = sin(q12 - q1) = s12 c1 - c12 s1: two products, not a third sincos */
     t->s2w = t->s12w * t->c1w - t->c12w * t->s1w;
 #endif
-    t->s1 = nsm_acc_to_real(t->s1w);
-    t->c1 = nsm_acc_to_real(t->c1w);
-    t->s12 = nsm_acc_to_real(t->s12w);
-    t->c12 = nsm_acc_to_real(t->c12w);
+    t->s1 = nsm_real_from_unit(t->s1u);
+    t->c1 = nsm_real_from_unit(t->c1u);
+    t->s12 = nsm_real_from_unit(t->s12u);
+    t->c12 = nsm_real_from_unit(t->c12u);
 }
 
 void nsm_kin_fk(const nsm_geom *g, const nsm_trig *t, nsm_wvec2 *x_m)
 {
-    x_m->v[0] = nsm_acc_add(nsm_acc_scale(t->c1w, g->l1_m), nsm_acc_scale(t->c12w, g->l2_m));
-    x_m->v[1] = nsm_acc_add(nsm_acc_scale(t->s1w, g->l1_m), nsm_acc_scale(t->s12w, g->l2_m));
+    /* nsm_acc_scale of the accumulator values, from the units: one SMULL each in the fixed build */
+    x_m->v[0] = nsm_acc_add(nsm_acc_scale_unit(t->c1u, g->l1_m), nsm_acc_scale_unit(t->c12u, g->l2_m));
+    x_m->v[1] = nsm_acc_add(nsm_acc_scale_unit(t->s1u, g->l1_m), nsm_acc_scale_unit(t->s12u, g->l2_m));
 }
 
 void nsm_kin_jacobian(const nsm_geom *g, const nsm_trig *t, nsm_mat2 *j)
@@ -119,10 +124,10 @@ int nsm_kin_jacobian_inv(const nsm_real inv_l[2], const nsm_trig *t, nsm_real si
 #endif
     /* the entries in the accumulator format: the estimated lengths of a 0.1x
      * arm make 1/l ~ 20 1/m, and Q15.16 entries would lose 4 bits */
-    nsm_acc e00 = nsm_acc_scale(t->c12w, inv_l[0]);
-    nsm_acc e01 = nsm_acc_scale(t->s12w, inv_l[0]);
-    nsm_acc e10 = nsm_acc_add(nsm_acc_scale(t->c1w, inv_l[1]), e00);
-    nsm_acc e11 = nsm_acc_add(nsm_acc_scale(t->s1w, inv_l[1]), e01);
+    nsm_acc e00 = nsm_acc_scale_unit(t->c12u, inv_l[0]);
+    nsm_acc e01 = nsm_acc_scale_unit(t->s12u, inv_l[0]);
+    nsm_acc e10 = nsm_acc_add(nsm_acc_scale_unit(t->c1u, inv_l[1]), e00);
+    nsm_acc e11 = nsm_acc_add(nsm_acc_scale_unit(t->s1u, inv_l[1]), e01);
     jinv->m[0][0] = nsm_acc_to_real(nsm_acc_scale(e00, r));
     jinv->m[0][1] = nsm_acc_to_real(nsm_acc_scale(e01, r));
     jinv->m[1][0] = nsm_neg(nsm_acc_to_real(nsm_acc_scale(e10, r)));

@@ -155,11 +155,19 @@ static uint32_t phase_of_acc(nsm_acc x)
 
 nsm_acc nsm_sin_acc(nsm_acc x_rad) { return (nsm_acc)sin_of_phase_q30(phase_of_acc(x_rad)) * 4; }
 
-void nsm_sincos_acc(nsm_acc x_rad, nsm_acc *s, nsm_acc *c)
+void nsm_sincos_unit(nsm_acc x_rad, nsm_unit *s, nsm_unit *c)
 {
     uint32_t ph = phase_of_acc(x_rad);
-    *s = (nsm_acc)sin_of_phase_q30(ph) * 4;
-    *c = (nsm_acc)sin_of_phase_q30(ph + (UINT32_C(1) << 30)) * 4;
+    *s = sin_of_phase_q30(ph);
+    *c = sin_of_phase_q30(ph + (UINT32_C(1) << 30));
+}
+
+void nsm_sincos_acc(nsm_acc x_rad, nsm_acc *s, nsm_acc *c)
+{
+    nsm_unit su, cu;
+    nsm_sincos_unit(x_rad, &su, &cu);
+    *s = nsm_acc_from_unit(su);
+    *c = nsm_acc_from_unit(cu);
 }
 
 nsm_acc nsm_cos_acc(nsm_acc x_rad)
@@ -405,6 +413,8 @@ nsm_real nsm_cos(nsm_real x_rad)
 }
 
 void nsm_sincos_acc(nsm_acc x_rad, nsm_acc *s, nsm_acc *c) { sincos_f(x_rad, s, c); }
+
+void nsm_sincos_unit(nsm_acc x_rad, nsm_unit *s, nsm_unit *c) { sincos_f(x_rad, s, c); }
 
 /* tanh as the 13/6 rational minimax approximation on [-7.9, 7.9] that Eigen
  * uses for float (generic_fast_tanh_float): |error| <= 4e-7 (measured 3.95e-7

@@ -196,6 +196,20 @@ static inline nsm_acc nsm_acc_mul(nsm_real rate, nsm_acc dt_s)
 /** Exact product a * b in the accumulator format (Q15.16 x Q15.16 = Q31.32, no rounding): one SMULL. */
 static inline nsm_acc nsm_mul_wide(nsm_real a, nsm_real b) { return (nsm_acc)a * (nsm_acc)b; }
 
+typedef int32_t nsm_unit; /**< a sine or cosine, [-1, 1]: Q2.30 (the wide sine's own resolution) */
+/** nsm_unit (Q2.30) to the accumulator format (Q31.32), exact. */
+static inline nsm_acc nsm_acc_from_unit(nsm_unit u) { return (nsm_acc)u * 4; }
+/**
+ * u * k (u a Q2.30 sine or cosine, |u| <= 2^30), Q31.32 result: nsm_acc_scale(nsm_acc_from_unit(u), k) bit for
+ * bit (round(4 u k / 2^16) = floor((u k + 2^13) / 2^14); |u k| < 2^61, no saturation), one SMULL.
+ */
+static inline nsm_acc nsm_acc_scale_unit(nsm_unit u, nsm_real k)
+{
+    return ((int64_t)u * (int64_t)k + (INT64_C(1) << 13)) >> 14;
+}
+/** nsm_unit to nsm_real: nsm_acc_to_real(nsm_acc_from_unit(u)) bit for bit, in 32 bits. */
+static inline nsm_real nsm_real_from_unit(nsm_unit u) { return (u + (INT32_C(1) << 13)) >> 14; }
+
 #else /* float build */
 
 #include <math.h>
@@ -267,6 +281,14 @@ static inline nsm_acc nsm_acc_mul(nsm_real rate, nsm_acc dt_s) { return rate * d
 /** Exact product a * b in the accumulator format (float: a * b). */
 static inline nsm_acc nsm_mul_wide(nsm_real a, nsm_real b) { return a * b; }
 
+typedef float nsm_unit; /**< a sine or cosine, [-1, 1] */
+/** nsm_unit to the accumulator format. */
+static inline nsm_acc nsm_acc_from_unit(nsm_unit u) { return u; }
+/** u * k (nsm_acc_scale of the same value). */
+static inline nsm_acc nsm_acc_scale_unit(nsm_unit u, nsm_real k) { return u * k; }
+/** nsm_unit to nsm_real. */
+static inline nsm_real nsm_real_from_unit(nsm_unit u) { return u; }
+
 #endif
 
 /* ---- Operations common to both builds (implemented in nsm_scalar.c) ---- */
@@ -283,6 +305,8 @@ nsm_acc nsm_sin_acc(nsm_acc x_rad);
 nsm_acc nsm_cos_acc(nsm_acc x_rad);
 /** sin(x) and cos(x) of a wide angle with one range reduction (same bounds as above). */
 void nsm_sincos_acc(nsm_acc x_rad, nsm_acc *s, nsm_acc *c);
+/** The same sin(x) and cos(x) as nsm_unit (nsm_sincos_acc gives nsm_acc_from_unit of these). */
+void nsm_sincos_unit(nsm_acc x_rad, nsm_unit *s, nsm_unit *c);
 /** IEEE-754 binary32 bit pattern to the accumulator format; *ok = 0 for NaN/Inf (result 0). */
 nsm_acc nsm_acc_from_f32_bits(uint32_t bits, int *ok);
 /** Host/test helper: double to the accumulator format. */

@@ -894,6 +894,20 @@ static void test_scalar_fast_paths_match_plain_64_bit_forms(void)
         v = (rng32() & 1u) ? -v : v;
         if (nsm_acc_add(w, v) != acc_add_plain(w, v)) TEST_FAIL_MESSAGE("nsm_acc_add");
         if (nsm_acc_sub(w, v) != acc_add_plain(w, v == INT64_MIN ? INT64_MAX : -v)) TEST_FAIL_MESSAGE("nsm_acc_sub");
+        /* a Q2.30 unit (a sine or cosine) times a real, and to a real: the accumulator forms, bit for bit */
+        nsm_unit u = (int32_t)(rng32() % (2u * 1073741824u + 1u)) - 1073741824;
+        if (i % 7 == 0) u = (i & 8) ? 1073741824 : -1073741824;
+        if (nsm_acc_scale_unit(u, b) != nsm_acc_scale(nsm_acc_from_unit(u), b)) TEST_FAIL_MESSAGE("nsm_acc_scale_unit");
+        if (nsm_real_from_unit(u) != nsm_acc_to_real(nsm_acc_from_unit(u))) TEST_FAIL_MESSAGE("nsm_real_from_unit");
+    }
+    for (int i = 0; i < 20000; i++) { /* nsm_sincos_acc is nsm_acc_from_unit of nsm_sincos_unit */
+        nsm_acc x = (nsm_acc)(int64_t)(rng64() >> (rng32() % 64u)) * ((rng32() & 1u) ? -1 : 1);
+        nsm_unit su, cu;
+        nsm_acc sa, ca;
+        nsm_sincos_unit(x, &su, &cu);
+        nsm_sincos_acc(x, &sa, &ca);
+        if (sa != nsm_acc_from_unit(su) || ca != nsm_acc_from_unit(cu) || su > 1073741824 || su < -1073741824)
+            TEST_FAIL_MESSAGE("nsm_sincos_unit");
     }
     TEST_ASSERT_EQUAL_INT32(NSM_REAL_MIN, nsm_add(-INT32_MAX, -1)); /* exactly INT32_MIN: outside the range */
     TEST_ASSERT_EQUAL_INT32(NSM_REAL_MIN, nsm_sub(-1, INT32_MAX));
