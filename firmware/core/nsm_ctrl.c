@@ -419,21 +419,62 @@ static void nsmc_reference(const nsm_ctrl *c, const nsm_traj_sample *r, const st
     }
 }
 
+/* 1 if dt is below a second (every control tick): then every integrator increment rate * dt (nsm_acc_mul) is below
+ * 2^47 in magnitude in the fixed build, as is every integrator state clamped to an nsm_real limit (the weights,
+ * sigma): their sum cannot saturate (acc_add_small). */
+static int dt_below_1s(const nsm_ctrl *c)
+{
+#if defined(NSM_FIXED) && NSM_FIXED
+    return (uint64_t)c->dt_s < (UINT64_C(1) << 32);
+#else
+    (void)c;
+    return 1; /* float: nsm_acc_add is a + b */
+#endif
+}
+
+/* a + b for |a|, |b| < 2^48: nsm_acc_add's result without its saturation checks (the sum cannot saturate) */
+static nsm_acc acc_add_small(nsm_acc a, nsm_acc b)
+{
+#if defined(NSM_FIXED) && NSM_FIXED
+    return (nsm_acc)((uint64_t)a + (uint64_t)b); /* |a + b| < 2^49: the modulo conversion is exact */
+#else
+    return a + b;
+#endif
+}
+
+/* sum of x_k^2 in the accumulator format, saturating: the chain of nsm_acc_add of nsm_mul_wide, bit for bit. Fixed:
+ * one unsigned 64-bit sum (four squares below 2^62 cannot wrap), saturated once (the chain of nonnegative terms
+ * saturates once and stays at NSM_ACC_MAX). */
+static nsm_acc sum_sq(const nsm_real x[NSM_ADALINE_INPUTS])
+{
+#if defined(NSM_FIXED) && NSM_FIXED
+    uint64_t s = 0u;
+    for (int k = 0; k < NSM_ADALINE_INPUTS; k++) {
+        uint32_t m = x[k] < 0 ? 0u - (uint32_t)x[k] : (uint32_t)x[k];
+        s += (uint64_t)m * m;
+    }
+    return s > (uint64_t)NSM_ACC_MAX ? NSM_ACC_MAX : (nsm_acc)s;
+#else
+    nsm_acc n2 = 0;
+    for (int k = 0; k < NSM_ADALINE_INPUTS; k++) n2 = nsm_acc_add(n2, nsm_mul_wide(x[k], x[k]));
+    return n2;
+#endif
+}
+
 /* eq. 26 for joint i: W' = -Gamma X S_q, projected onto |w| <= w_max; optionally normalised by
  * 1 + mu |x|^2 (alpha-LMS), which bounds the loop gain of the learning whatever the size of the inputs */
 static void nsmc_learn(nsm_ctrl *c, unsigned i, const nsm_real x[NSM_ADALINE_INPUTS], nsm_real sq_rad_s)
 {
     const nsm_ctrl_config *cfg = &c->cfg;
     nsm_real g = nsm_neg(nsm_mul(cfg->gamma, sq_rad_s));
+    int short_dt = dt_below_1s(c);
     if (cfg->gamma_norm > 0) {
-        nsm_acc n2 = 0;
-        for (int k = 0; k < NSM_ADALINE_INPUTS; k++) n2 = nsm_acc_add(n2, nsm_mul_wide(x[k], x[k]));
-        nsm_real den = nsm_add(NSM_ONE, nsm_acc_to_real(nsm_acc_scale(n2, cfg->gamma_norm)));
+        nsm_real den = nsm_add(NSM_ONE, nsm_acc_to_real(nsm_acc_scale(sum_sq(x), cfg->gamma_norm)));
         g = nsm_div(g, den);
     }
     for (int k = 0; k < NSM_ADALINE_INPUTS; k++) {
         nsm_acc inc = nsm_acc_mul(nsm_mul(g, x[k]), c->dt_s);
-        nsm_acc w = nsm_acc_add(c->w[i][k], inc), hi = c->w_lim[i][k];
+        nsm_acc w = short_dt ? acc_add_small(c->w[i][k], inc) : nsm_acc_add(c->w[i][k], inc), hi = c->w_lim[i][k];
         c->w[i][k] = w > hi ? hi : (w < -hi ? -hi : w);
     }
 }
@@ -580,7 +621,9 @@ static void law_nsmc(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, c
         nsmc_learn(c, (unsigned)i, x[i], o->sq_rad_s.v[i]);
         /* eq. 12: sigma' = sgn(S_e) (or its smooth version) */
         nsm_real rate = cfg->sigma_smooth ? th.v[i] : nsm_sgn(o->se_m_s.v[i]);
-        c->sigma[i] = acc_clamp(nsm_acc_add(c->sigma[i], nsm_acc_mul(rate, c->dt_s)), cfg->sigma_max_s);
+        nsm_acc inc = nsm_acc_mul(rate, c->dt_s);
+        c->sigma[i] = acc_clamp(dt_below_1s(c) ? acc_add_small(c->sigma[i], inc) : nsm_acc_add(c->sigma[i], inc),
+                                cfg->sigma_max_s);
     }
     if (cfg->khat_rate > 0) nsmc_khat(c, r);
 }
