@@ -27,7 +27,7 @@
 #   ARM_CC=arm-none-eabi-gcc  cross compiler (size/objcopy/objdump from the same prefix)
 #   STM32_VARIANT=float    variant for stm32-flash / stm32-qemu / stm32-bench (stm32-bench also: fixed-m3)
 #   STM32_DEFS=            extra -D options (board_config.h macros, e.g. -DNSM_STM32_CAN_PINS=1)
-#   STM32_OPT=-O2          optimisation level
+#   STM32_OPT=-O3          optimisation level
 #   BENCH_ARGS=            extra bench_tick.py options for stm32-bench (e.g. --profile 100)
 #   FLASH_TOOL=openocd     openocd | pyocd | st-flash
 #   OPENOCD_CFG=-f interface/stlink.cfg -f target/stm32f4x.cfg
@@ -49,7 +49,9 @@ PY ?= $(BUILD)/venv/bin/python
 QEMU ?= qemu-system-arm
 STM32_VARIANT ?= float
 STM32_DEFS ?=
-STM32_OPT ?= -O2
+# -O3: ~4 % fewer cycles per tick than -O2 in the cycle estimate (more inlining: fewer calls and taken
+# branches; docs/ports.md, "Cycles per tick") for ~15 % more flash; no -ffast-math: the same results
+STM32_OPT ?= -O3
 FLASH_TOOL ?= openocd
 OPENOCD_CFG ?= -f interface/stlink.cfg -f target/stm32f4x.cfg
 PYOCD_TARGET ?= stm32f405rgtx
@@ -78,7 +80,9 @@ STM32_PIL_SRC := $(filter-out $(STM32_DIR)/can.c,$(STM32_SRC)) $(STM32_DIR)/can_
 STM32_WARN := -std=c11 -Wall -Wextra -Werror -pedantic -Wdouble-promotion -Wconversion -Wshadow
 STM32_CPU_float := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
 STM32_CPU_fixed := -mcpu=cortex-m4 -mthumb -mfloat-abi=soft
-STM32_CPU_fixed-m3 := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft
+# -mslow-flash-data: constants from MOVW/MOVT, not literal pools: an F103-class flash has no data cache, so
+# every literal load waits its wait states (the F405's ART caches them: there literal pools are cheaper)
+STM32_CPU_fixed-m3 := -mcpu=cortex-m3 -mthumb -mfloat-abi=soft -mslow-flash-data
 STM32_VDEFS_float :=
 STM32_VDEFS_fixed := -DNSM_FIXED=1
 STM32_VDEFS_fixed-m3 := -DNSM_FIXED=1
