@@ -419,6 +419,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="also print where the instructions and cycles of N TRACKING ticks go, per function "
                     "(inlined code counts for its caller)")
     ap.add_argument("--json", type=Path, metavar="PATH", help="also write the figures to PATH (JSON)")
+    ap.add_argument("--dump-addr", type=Path, metavar="PATH",
+                    help="with --profile: write the profiled ticks' cycles per instruction address to PATH (JSON; "
+                    "for addr2line)")
     args = ap.parse_args(argv)
     if args.ticks < 1 or args.sweep < 0 or args.verify < 0 or args.profile < 0:
         ap.error("--ticks must be >= 1, --sweep, --verify and --profile >= 0")
@@ -473,11 +476,14 @@ def main(argv: list[str] | None = None) -> int:
     worst = (0, 0, "")
     profile: dict[str, int] = defaultdict(int)
     profile_cyc: dict[str, int] = defaultdict(int)
+    addr_cyc: dict[int, int] = defaultdict(int)  # --dump-addr
     parts_trk: dict[str, list[int]] = defaultdict(list)  # TRACKING ticks: cycles by cause
     hk_state: dict[str, list[tuple[int, int]]] = defaultdict(list)  # housekeeping: (instructions, cycles)
     total_cyc = 0  # the largest control part + housekeeping of one tick, cycles
     profiled = 0
     incl_ticks: list[dict[str, int]] = []  # the profiled ticks: cycles by function, callees included
+    hk_incl_ticks: list[dict[str, int]] = []  # the same ticks' housekeeping
+    profiled_now = False
     try:
         for k in range(args.ticks):
             for fid, data in tx:
@@ -497,10 +503,12 @@ def main(argv: list[str] | None = None) -> int:
                 _, n = t.call("bench_tick")
                 incl_ticks.append(t.incl)
                 t.incl = None
+                profiled_now = True
                 for a, c in t.per_addr.items():
                     profile[t.function_of(a)] += c
                 for a, c in t.cm.per_addr.items():
                     profile_cyc[t.function_of(a)] += c
+                    addr_cyc[a] += c
                 t.per_addr = t.cm.per_addr = None
                 profiled += 1
             else:
@@ -509,7 +517,12 @@ def main(argv: list[str] | None = None) -> int:
             if state == "TRACKING":
                 for part, c in t.cm.parts.items():
                     parts_trk[part].append(c)
+            if profiled_now:
+                t.incl = {}
             nh = t.call("bench_housekeeping")[1]
+            if profiled_now:
+                hk_incl_ticks.append(t.incl)
+                t.incl, profiled_now = None, False
             hk_state[state].append((nh, t.cycles))
             total_cyc = max(total_cyc, cyc + t.cycles)
             per_state[state].append(n)
@@ -652,22 +665,33 @@ def main(argv: list[str] | None = None) -> int:
             prof_rows.append({"function": name, "cycles": c / profiled, "insns": ni / profiled})
             print(f"    {c / profiled:7.0f} {100 * c / total_c:5.1f} % {ni / profiled:7.0f} "
                   f"{c / ni if ni else 0:8.2f}  {name}")
-    incl_rows = []
-    if incl_ticks:
-        names = {f for d in incl_ticks for f in d}
-        rows = sorted(((statistics.mean(d.get(f, 0) for d in incl_ticks), max(d.get(f, 0) for d in incl_ticks), f)
+    def inclusive(ticks: list[dict[str, int]], what: str, n: int) -> list[dict[str, Any]]:
+        names = {f for d in ticks for f in d}
+        rows = sorted(((statistics.mean(d.get(f, 0) for d in ticks), max(d.get(f, 0) for d in ticks), f)
                        for f in names), reverse=True)
-        print(f"  the same {profiled} ticks by function with its callees (a shadow call stack; inlined code counts "
-              "for its caller): mean / max cycles")
-        for mean_c, max_c, f in rows[:25]:
-            incl_rows.append({"function": f, "cycles_mean": mean_c, "cycles_max": max_c})
+        print(f"  {what} by function with its callees (a shadow call stack; inlined code counts for its caller): "
+              "mean / max cycles")
+        out = []
+        for mean_c, max_c, f in rows[:n]:
+            out.append({"function": f, "cycles_mean": mean_c, "cycles_max": max_c})
             print(f"    {mean_c:7.0f} {max_c:7d}  {f}")
+        return out
+
+    incl_rows: list[dict[str, Any]] = []
+    hk_rows: list[dict[str, Any]] = []
+    if incl_ticks:
+        incl_rows = inclusive(incl_ticks, f"the same {profiled} ticks' control part", 40)
+    if hk_incl_ticks:
+        hk_rows = inclusive(hk_incl_ticks, "their housekeeping", 12)
     if err_m:
         last = err_m[len(err_m) // 2 :]
         print(
             f"  tracking |X - X_d| from Board_Telemetry: max {1e3 * max(err_m):.2f} mm, "
             f"second half max {1e3 * max(last):.2f} mm (sanity check of the emulated arithmetic)"
         )
+    if args.dump_addr is not None:
+        args.dump_addr.write_text(json.dumps({f"{a:#x}": c for a, c in sorted(addr_cyc.items())}) + "\n",
+                                  encoding="utf-8")
     ok_run = fault == 0 and final_state in ("TRACKING", "STOPPED")
     if args.json is not None:
         doc = {"variant": args.variant, "what": var.what, "clock_hz": var.clock_hz, "ticks": args.ticks,
@@ -677,7 +701,8 @@ def main(argv: list[str] | None = None) -> int:
                "housekeeping": {"insns_max": hk_max_n, "cycles_max": hk_max_c,
                                 "cycles_median": statistics.median(c for _, c in hk_all)},
                "tick_total_cycles_max": total_cyc,
-               "profile": prof_rows, "profile_inclusive": incl_rows, "final_state": final_state, "fault": fault,
+               "profile": prof_rows, "profile_inclusive": incl_rows,
+               "profile_housekeeping": hk_rows, "final_state": final_state, "fault": fault,
                "ok": ok_run,
                "elf": str(elf.relative_to(REPO) if elf.is_relative_to(REPO) else elf)}
         args.json.parent.mkdir(parents=True, exist_ok=True)
