@@ -290,6 +290,21 @@ CASES: tuple[Case, ...] = (
         "heartbeat still in closed loop (10 ms), so the first after the flood stops the drives",
     ),
     Case(
+        "flood-after-estop",
+        (
+            _f("estop"),
+            _f("flood", duration_s=0.02),
+            _f("no_watchdog"),
+        ),
+        "ESTOP",
+        0,
+        0,
+        _NOW + "; the operator's estop, then the bus flooded for 20 ms: every board frame lost (zero torque, IDLE, "
+        "Estop); IDLE and Estop re-sent on each heartbeat still in closed loop (10 ms), so the first after the flood "
+        "stops the drives. No hook of the SIL library: the PIL runs it (the estop over the link, the flood's frames "
+        "on the serial line)",
+    ),
+    Case(
         "ignored-idle",
         (
             _f("overrun"),
@@ -314,6 +329,7 @@ FIXED_CASES = (
     "drive-error",
     "estop",
     "bus-off",
+    "flood-after-estop",
 )
 
 

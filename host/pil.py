@@ -43,9 +43,14 @@ from host.vocab import AXES, CMD_BITS, CMD_IDS, STATE_TRACKING, TICK_S
 PROG = "python -m host.pil"
 PIL_OUT = OUT_ROOT / "pil"
 DEFAULT_SCENARIO = "tuned-90-minus"
-#: Fault cases of the matrix run against the image by default (docs/pil.md): the drive silences and the
-#: operator's estop (a Board_Request over the link).
-DEFAULT_FAULT_CASES = ("silence-drive1", "silence-drive2", "silence-bus", "estop")
+#: Fault cases of the matrix run against the image by default (docs/pil.md): the drive silences, the
+#: operator's estop (a Board_Request over the link) and the bus flood after it (the flood's frames on the serial line).
+DEFAULT_FAULT_CASES = ("silence-drive1", "silence-drive2", "silence-bus", "estop", "flood-after-estop")
+#: Bytes of one flood frame on the serial link: an SLCAN line ``t`` + 3 id + 1 DLC + 16 data hex digits + ``\r``.
+SLCAN_LINE_BYTES = 22
+#: Nominal capacity of the PIL link: USART2 at 921600 baud, 10 bits a byte, per 1 ms tick (QEMU's USART has no
+#: baud-rate timing; a board's would).
+LINK_BYTES_PER_TICK = 921600 // 10 // 1000
 #: Fault onset of a PIL fault run [s]: the 90% scenario tracks from 0.71 s.
 FAULT_ONSET_S = 1.5
 #: Length of a PIL fault run [s]: the onset, the fault, the operator's clear 50 ms after it and the
@@ -305,31 +310,58 @@ def _outcome(o: Outcome) -> dict[str, Any]:
             "max_tau_after_detect_Nm": o.max_tau_after_detect_Nm, "states": o.states}
 
 
-def fault_case_run(name: str, v: str, scn: Scenario, onset_s: float, clear: bool = True) -> FaultRow:
+def fault_case_run(name: str, v: str, scn: Scenario, onset_s: float, clear: bool = True,
+                   flood_frames: int | None = None) -> FaultRow:
     """One fault case of the matrix, its faults moved to ``onset_s``, with the operator's clear of a
     latched fault (``clear``; a CLEAR_FAULTS request over the link), in the SIL library and on the PIL
-    image, both configured over the link."""
+    image, both configured over the link. ``flood_frames``: the foreign frames per tick of its floods
+    (default the case's). The PIL side adds what the image says of its ticks (``image``: Board_Status's
+    largest Tick_Time_Max and Tick_Overruns, its USART1 status line's overruns, tick_max_us and rx_drop)."""
     c = case(name)
     specs = [replace(f, start_s=round(f.start_s - ONSET_S + onset_s, 6)) for f in (c.specs() if clear else c.faults)]
+    if flood_frames is not None:
+        specs = [replace(f, frames=flood_frames) if f.type == "flood" else f for f in specs]
     onset = round(onset_s / TICK_S)
     inj_s = Injector(specs)
     sil = run_lockstep(scn, v, lib=cast(SilLib, LinkConfiguredSil(v)), injector=inj_s)
     inj_p = Injector(specs)
     with PilTarget(v) as target:
         pil = run_lockstep(scn, v, lib=cast(SilLib, target), injector=inj_p)
-    return FaultRow(name, v, c.expect, _outcome(analyze(sil, inj_s, onset)), _outcome(analyze(pil, inj_p, onset)))
+        log = target.log_status()
+        snap = target.snapshot
+    floods = [f for f in inj_p.specs if f.type == "flood"]
+    frames = max((f.frames or 0 for f in floods), default=0)
+    image = {"status_tick_max_us": round(snap.tick_max_us, 1), "status_overruns": snap.overruns_max,
+             "log_overruns": _int(log.get("overruns")), "log_tick_max_us": _int(log.get("tick_max_us")),
+             "log_rx_drop": _int(log.get("rx_drop")), "flood_frames_per_tick": frames,
+             "flood_link_bytes_per_tick": frames * SLCAN_LINE_BYTES}
+    return FaultRow(name, v, c.expect, _outcome(analyze(sil, inj_s, onset)),
+                    _outcome(analyze(pil, inj_p, onset)) | {"image": image})
+
+
+def _int(v: str | None) -> int | None:
+    try:
+        return None if v is None else int(v)
+    except ValueError:
+        return None
 
 
 def faults_markdown(rows: Sequence[FaultRow]) -> list[str]:
     out = ["| case | build | expected | SIL: code, fault tick, zero torque from, drives apply 0 from (ms) "
-           "| PIL: the same | drives before the clear (PIL) | states from the onset (PIL) | same outcome |",
-           "|---|---|---|---|---|---|---|---|"]
+           "| PIL: the same | drives before the clear (PIL) | states from the onset (PIL) "
+           "| image: tick max (us), overruns, RX drops | same outcome |",
+           "|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         def f(d: dict[str, Any]) -> str:
             return f"{d['code']}, {_i(d['detect_ms'])}, {_i(d['zero_ms'])}, {_i(d['applied_off_ms'])}"
         drives = ", ".join(f"{s}{'' if e == 'NONE' else ' ' + e}" for s, e in r.pil["drives_end"])
         states = " > ".join(r.pil.get("states", []))
-        out.append(f"| {r.case} | {r.variant} | {r.expect} | {f(r.sil)} | {f(r.pil)} | {drives} | {states} "
+        im = r.pil.get("image", {})
+        tick = (f"{im.get('status_tick_max_us', 0):g}, {_i(im.get('status_overruns'))}, {_i(im.get('log_rx_drop'))}"
+                if im else "-")
+        if im.get("flood_frames_per_tick"):
+            tick += f" (flood: {im['flood_link_bytes_per_tick']} B/tick on the link)"
+        out.append(f"| {r.case} | {r.variant} | {r.expect} | {f(r.sil)} | {f(r.pil)} | {drives} | {states} | {tick} "
                    f"| {'yes' if r.same and r.pil['code'] == r.expect else 'NO'} |")
     return out
 
@@ -349,16 +381,20 @@ def cmd_faults(a: argparse.Namespace) -> int:
     for v in variants(a.variant):
         for n in names:
             print(f"fault case {n} ({v}), onset {a.onset:g} s: SIL, then PIL ...", flush=True)
-            rows.append(fault_case_run(n, v, scn, a.onset, a.clear))
+            rows.append(fault_case_run(n, v, scn, a.onset, a.clear, a.flood_frames))
     print("\n".join(faults_markdown(rows)))
-    out = Path(a.json) if a.json else PIL_OUT / "faults.json"
+    out = Path(a.json) if a.json else PIL_OUT / ("faults.json" if a.flood_frames is None else "link-flood.json")
     out.parent.mkdir(parents=True, exist_ok=True)
+    flood = "" if a.flood_frames is None else f" --flood-frames {a.flood_frames}"
     doc = {"command": f"{PROG} faults --cases {','.join(names)} --variant {a.variant} --onset {a.onset:g} "
-                      f"--duration {scn.values['run']['duration_s']:g}{'' if a.clear else ' --no-clear'}",
-           "clear": a.clear,
+                      f"--duration {scn.values['run']['duration_s']:g}{'' if a.clear else ' --no-clear'}{flood}",
+           "clear": a.clear, "flood_frames": a.flood_frames, "link_bytes_per_tick": LINK_BYTES_PER_TICK,
            "rows": [r.__dict__ | {"same": r.same} for r in rows]}
     out.write_text(json.dumps(doc, indent=2) + "\n")
     print(f"wrote {out}")
+    if a.flood_frames is not None:
+        # a flood of the link: judged on the image (the SIL library has no acceptance filter, docs/pil.md)
+        return 0 if all(r.pil["code"] == r.expect and r.pil["image"]["status_overruns"] == 0 for r in rows) else 1
     return 0 if all(r.same and r.pil["code"] == r.expect for r in rows) else 1
 
 
@@ -391,7 +427,11 @@ def build_parser() -> argparse.ArgumentParser:
     f.add_argument("--onset", type=float, default=FAULT_ONSET_S, help=f"fault onset, s (default {FAULT_ONSET_S:g})")
     f.add_argument("--no-clear", dest="clear", action="store_false",
                    help="leave out the operator's clear of a latched fault (CLEAR_FAULTS over the link)")
-    f.add_argument("--json", help="output JSON (default out/pil/faults.json)")
+    f.add_argument("--flood-frames", type=int, default=None, metavar="N",
+                   help="foreign frames per tick of the cases' floods (default the matrix's 7: 154 bytes of SLCAN "
+                        "a tick on the link); the exit status then judges the image alone (code, no overrun)")
+    f.add_argument("--json",
+                   help="output JSON (default out/pil/faults.json; out/pil/link-flood.json with --flood-frames)")
     f.set_defaults(func=cmd_faults)
     return p
 

@@ -229,6 +229,10 @@ class PilSnapshot:
     overruns: int = 0
     dx_m: list[float] = field(default_factory=lambda: [0.0, 0.0])
     ticks: int = 0
+    #: largest Board_Status.Tick_Time_Max so far [us] (the image's own measure of its tick, interrupt to return)
+    tick_max_us: float = 0.0
+    #: largest Board_Status.Tick_Overruns so far
+    overruns_max: int = 0
 
 
 def _free_port() -> int:
@@ -323,6 +327,11 @@ class PilTarget:
             return self.log_path.read_text(errors="replace")
         except OSError:
             return ""
+
+    def log_status(self) -> dict[str, str]:
+        """The ``key=value`` fields of the image's last status line on USART1 (one per 1000 ticks; {} before)."""
+        lines = [ln for ln in self.log().splitlines() if ln.startswith("status ")]
+        return dict(re.findall(r"(\w+)=(\S+)", lines[-1])) if lines else {}
 
     def close(self) -> None:
         if self.bus is not None:
@@ -424,6 +433,9 @@ class PilTarget:
         s = self.snapshot
         if arb_id == BOARD_STATUS_ID and len(data) >= 4:
             s.state, s.fault, s.overruns = data[0], data[1], data[3]
+            s.overruns_max = max(s.overruns_max, s.overruns)
+            if len(data) >= 6:
+                s.tick_max_us = max(s.tick_max_us, int.from_bytes(data[4:6], "little") * 0.1)
         elif arb_id == BOARD_TELEMETRY_ID and len(data) >= 8:
             s.dx_m = [int.from_bytes(data[4:6], "little", signed=True) * 1e-5,
                       int.from_bytes(data[6:8], "little", signed=True) * 1e-5]

@@ -646,13 +646,37 @@ def pil_section(root: Path) -> list[str]:
     fpath = root / "pil" / "faults.json"
     if not fpath.exists():
         return [*out, f"Fault cases not run yet: `make pil-faults` writes {_rel(fpath)}.", ""]
-    fdoc = json.loads(fpath.read_text(encoding="utf-8"))
-    fnames = {f.name for f in fields(FaultRow)}
-    frows = [FaultRow(**{k: v for k, v in r.items() if k in fnames}) for r in fdoc["rows"]]
+    fdoc, frows = fault_rows(fpath)
     clear = ("the operator's clear 50 ms after the fault window as a CLEAR_FAULTS request over the link"
              if fdoc.get("clear") else "the operator's clear left out")
-    return [*out, f"Fault cases of the matrix on the image (`{fdoc['command']}`; {clear}):", "",
+    out += [f"Fault cases of the matrix on the image (`{fdoc['command']}`; {clear}). The image's tick: the largest "
+            "Tick_Time_Max and Tick_Overruns of its Board_Status, the RX drops of its last USART1 status line:", "",
             *faults_markdown(frows), ""]
+    lpath = root / "pil" / "link-flood.json"
+    if not lpath.exists():
+        return [*out, f"The link flood not run yet: `make pil-link-flood` writes {_rel(lpath)}.", ""]
+    ldoc, lrows = fault_rows(lpath)
+    link = ldoc.get("link_bytes_per_tick") or 92
+    return [*out, f"A flood of the link itself (`{ldoc['command']}`): each tick the host writes "
+            f"{lrows[0].pil.get('image', {}).get('flood_link_bytes_per_tick', '?')} bytes of SLCAN lines of a foreign "
+            f"id, {_ratio(lrows, link)} the {link} bytes a 921600-baud USART carries in 1 ms. The image takes the "
+            "lines in `board_can_tick_begin` while its time base is stopped (docs/pil.md, \"Exact time\"), so they "
+            "cannot overrun its tick on the PIL by construction, and this figure does not include their parsing; its "
+            "driver drops the foreign ids as the bxCAN's filters do. The SIL library has no acceptance filter: "
+            "there the flood's frames take the RX budget ahead of the drives' and the Board_Request (a later "
+            "fault tick is a SIL artefact, not the image's):", "", *faults_markdown(lrows), ""]
+
+
+def fault_rows(path: Path) -> tuple[dict[str, Any], list[FaultRow]]:
+    """``make pil-faults``' (or ``make pil-link-flood``'s) JSON and its rows."""
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    names = {f.name for f in fields(FaultRow)}
+    return doc, [FaultRow(**{k: v for k, v in r.items() if k in names}) for r in doc["rows"]]
+
+
+def _ratio(rows: list[FaultRow], link: int) -> str:
+    b = rows[0].pil.get("image", {}).get("flood_link_bytes_per_tick") if rows else None
+    return f"{b / link:.1f}x" if b else "?"
 
 
 def readme_pil_block(root: Path) -> list[str]:
@@ -668,6 +692,21 @@ def readme_pil_block(root: Path) -> list[str]:
                   + configuration_text(doc, rows), "", *compare_markdown(rows), ""]
         lines += [f"- {dtau_note(c)}" for c in rows]
         lines.append("")
+    fpath = root / "pil" / "faults.json"
+    if fpath.exists():
+        fdoc, frows = fault_rows(fpath)
+        same = [r for r in frows if r.same and r.pil["code"] == r.expect]
+        lines += [f"Fault cases on the image (`{fdoc['command']}`): {len(same)} of {len(frows)} with the SIL's "
+                  "outcome (fault code, fault tick, zero torque, drives applying 0, the drives' states, the board's "
+                  "states through the recovery):", "",
+                  "| case | build | expected | SIL / PIL: code, fault tick, zero torque from, drives apply 0 from (ms) "
+                  "| image: tick max (us), overruns | same |", "|---|---|---|---|---|---|"]
+        for r in frows:
+            im = r.pil.get("image", {})
+            tick = f"{im.get('status_tick_max_us', 0):g}, {im.get('status_overruns', '-')}" if im else "-"
+            lines.append(f"| {r.case} | {r.variant} | {r.expect} | {_outcome_cell(r.sil)} / {_outcome_cell(r.pil)} "
+                         f"| {tick} | {'yes' if r in same else 'NO'} |")
+        lines.append("")
     docs = bench_docs(root)
     if not docs:
         lines += ["The control tick's cycle estimate: no `make stm32-bench-all` JSON under the runs' folder; "
@@ -679,6 +718,13 @@ def readme_pil_block(root: Path) -> list[str]:
                   "(tools/stm32/cycles.py; docs/ports.md, \"Cycles per tick\"): an estimate, not a measurement.", "",
                   *tick_cost_table(docs), ""]
     return [*lines, PIL_END]
+
+
+def _outcome_cell(d: dict[str, Any]) -> str:
+    def n(v: Any) -> str:
+        return "-" if v is None else f"{v:.0f}"
+
+    return f"{d['code']}, {n(d['detect_ms'])}, {n(d['zero_ms'])}, {n(d['applied_off_ms'])}"
 
 
 def replace_block(text: str, begin: str, end: str, block: list[str]) -> str | None:

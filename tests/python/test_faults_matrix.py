@@ -146,7 +146,8 @@ def test_d_latched_fault_idles_the_drives_and_recovers_after_clear(name: str, va
     assert "FAULT" in o.states
     assert [s for s, _ in o.drives_end] == ["IDLE", "IDLE"], o.drives_end
     if r.case.expect == "ESTOP":
-        assert o.estops_sent == 2
+        # one to each drive; re-sent with each IDLE while a flood loses them (flood-after-estop: 3 each)
+        assert o.estops_sent == (6 if name == "flood-after-estop" else 2)
         assert all("ESTOP_REQUESTED" in e for _, e in o.drives_end), o.drives_end
     if name in BOARD_CUT_OFF:
         assert all("WATCHDOG_TIMER_EXPIRED" in e for _, e in o.drives_end), o.drives_end
@@ -156,24 +157,33 @@ def test_d_latched_fault_idles_the_drives_and_recovers_after_clear(name: str, va
 
 
 @pytest.mark.parametrize(
-    ("name", "idles", "bound_ms"),
+    ("name", "variant", "idles", "bound_ms"),
     [
         # the flood (20 ms) loses the zero torque and the first IDLEs; the heartbeats during it still say closed
         # loop, so IDLE goes again (lost) each time, and the first after the flood gets through
-        ("flood-after-fault", (3, 3), 20 + HEARTBEAT_TICKS + SAFE_HB_LAG_TICKS + 1),
+        ("flood-after-fault", "float", (3, 3), 20 + HEARTBEAT_TICKS + SAFE_HB_LAG_TICKS + 1),
+        # the same after the operator's estop (IDLE and Estop each time): the flood case the PIL runs
+        ("flood-after-estop", "float", (3, 3), 20 + HEARTBEAT_TICKS + SAFE_HB_LAG_TICKS + 1),
+        ("flood-after-estop", "fixed", (3, 3), 20 + HEARTBEAT_TICKS + SAFE_HB_LAG_TICKS + 1),
         # drive 1 ignores the first IDLE: once more on its next heartbeat, drive 2 only once
-        ("ignored-idle", (2, 1), HEARTBEAT_TICKS + SAFE_HB_LAG_TICKS + 1),
+        ("ignored-idle", "float", (2, 1), HEARTBEAT_TICKS + SAFE_HB_LAG_TICKS + 1),
     ],
 )
-def test_safe_state_frames_arrive_without_the_drive_watchdog(name: str, idles: tuple[int, int], bound_ms: int) -> None:
+def test_safe_state_frames_arrive_without_the_drive_watchdog(
+    name: str, variant: str, idles: tuple[int, int], bound_ms: int
+) -> None:
     """The drives run without their command watchdog (ODrive's default): only the board's IDLE stops them.
     IDLE is re-sent until each drive's heartbeat confirms it (nsm_safe.h), so both end IDLE with no error:
     the last IDLE within a heartbeat period (+ the lag) of the first one that could get through, confirmed
     by the next heartbeat, and nothing re-sent to a drive that confirmed."""
-    o = run(name, "float").outcome
-    assert o.code == "TICK_OVERRUN" and o.detect_tick == o.onset_tick
-    assert o.drives_end == [("IDLE", "NONE"), ("IDLE", "NONE")], o.drives_end
+    r = run(name, variant)
+    o = r.outcome
+    assert o.code == r.case.expect and o.detect_tick == o.onset_tick
+    want = "ESTOP_REQUESTED" if o.code == "ESTOP" else "NONE"
+    assert o.drives_end == [("IDLE", want), ("IDLE", want)], o.drives_end
     assert o.idles_sent == idles, o.idles_sent
+    if o.code == "ESTOP":
+        assert o.estops_sent == sum(idles)  # an Estop with every IDLE
     assert o.idle_confirmed_tick is not None
     # the last IDLE by bound_ms; the heartbeat that shows it comes at most one period later
     assert o.idle_confirmed_tick - o.onset_tick <= bound_ms + HEARTBEAT_TICKS, o.idle_confirmed_tick - o.onset_tick

@@ -1,12 +1,14 @@
 """Processor-in-the-loop: the ARM image in QEMU closes the loop (host/pil.py, host/pil_target.py, docs/pil.md).
 
-CI runs shortened runs of the 90% scenario with its own parameters, sent to the image over its link
-as nsm-board does on a bench (3 s: tracking from 0.71 s, RMS over t >= 1.5 s of tracking):
-``make pil`` with the float image, the SIL-vs-PIL comparison of both builds (fixed: every torque frame
-bit for bit; float: RMS within 1%), nsm-board's refusals and writes on the image after the comparison
-(the same QEMU boot), and the drive-silence fault case with the operator's clear over the link against
-the SIL's outcome. The time is virtual on both sides (one clock frame per tick), so the load of the
-machine changes only the wall time; the wall-clock limits are there to catch a hang.
+CI runs the 90% scenario with its own parameters, sent to the image over its link as nsm-board does on
+a bench: ``make pil``'s command on the float and the fixed image over the scenario's whole 6 s (its
+thresholds: RMS < 0.5 mm over t >= 1 s of tracking), the SIL-vs-PIL comparison of both builds shortened
+to 3 s (tracking from 0.71 s, RMS over t >= 1.5 s of tracking; fixed: every torque frame bit for bit;
+float: RMS within 1%), nsm-board's refusals and writes on the image after the comparison (the same QEMU
+boot), the drive-silence fault case with the operator's clear over the link, and the bus flood after an
+estop (and the link flooded at 15x a USART's capacity) against the SIL's outcome. The time is virtual on
+both sides (one clock frame per tick), so the load of the machine changes only the wall time; the
+wall-clock limits are there to catch a hang.
 """
 
 from __future__ import annotations
@@ -33,6 +35,8 @@ REPO = Path(__file__).resolve().parents[2]
 Comparisons = dict[str, tuple[P.Comparison, list[tuple[int, str, str]]]]
 CI_SETS = ["run.window_s=1.5"]
 CI_DURATION_S = 3.0
+#: ``make pil``'s run: the scenario's own length
+RUN_DURATION_S = 6.0
 #: nsm-board's wait per reply on the image [s]: only to catch a hang (a PIL tick takes tens of ms)
 BOARD_TIMEOUT = "30"
 
@@ -192,21 +196,22 @@ def test_pil_board_refuses_a_bad_parameter_and_accepts_a_good_one(comparisons: C
 
 
 @needs_qemu
-def test_make_pil_run_writes_trace_metrics_and_plots(tmp_path: Path) -> None:
-    """What ``make pil`` runs (``python -m host.pil run``), float, shortened: the SIL's outputs."""
-    build("float")
-    rc = P.main(["run", "--variant", "float", "--duration", str(CI_DURATION_S), "--out", str(tmp_path),
-                 *[a for s in CI_SETS for a in ("--set", s)]])
+@pytest.mark.parametrize("variant", ["float", "fixed"])
+def test_make_pil_run_writes_trace_metrics_and_plots(tmp_path: Path, variant: str) -> None:
+    """What ``make pil`` runs (``python -m host.pil run``), the paper's 90% scenario over its 6 s on each image:
+    the SIL's outputs, and the scenario's thresholds met."""
+    build(variant)
+    rc = P.main(["run", "--variant", variant, "--out", str(tmp_path)])
     assert rc == 0
     doc = json.loads((tmp_path / "metrics.json").read_text())
-    assert doc["target"]["kind"] == "pil" and doc["target"]["ticks"] == round(CI_DURATION_S * 1000)
+    assert doc["target"]["kind"] == "pil" and doc["target"]["ticks"] == round(RUN_DURATION_S * 1000)
     # configured from the scenario over the link: its 8 parameters, one request a tick
     assert doc["target"]["config_ticks"] == 20  # 14 requests, then to a whole status period
     assert "set est_scale = 0.1" in doc["target"]["config"] and doc["target"]["config"][-1] == "start: accepted"
     assert doc["passed"] and doc["metrics"]["overruns"] == 0
     assert doc["metrics"]["rms_window_mm"] < 0.5
     trace = (tmp_path / "trace.log").read_text().splitlines()
-    assert len(trace) > 4 * round(CI_DURATION_S * 1000)  # encoders, torques, status: about 4.8 a tick
+    assert len(trace) > 4 * round(RUN_DURATION_S * 1000)  # encoders, torques, status: about 4.8 a tick
     assert list(tmp_path.glob("*.png"))
     log = (tmp_path / "usart1.log").read_text()
     assert "can: ok (pil: slcan on usart2)" in log and "overruns=0" in log
@@ -225,3 +230,28 @@ def test_drive_silence_on_the_image_has_the_sil_outcome() -> None:
     # Board_Status (every 10 ticks) from the onset: FAULT, then back to TRACKING after the clear
     states = r.pil["states"]
     assert "FAULT" in states and states[-1] == "TRACKING" and states.index("FAULT") < len(states) - 1, states
+
+
+@needs_qemu
+@pytest.mark.parametrize(("variant", "frames"), [("float", None), ("fixed", None), ("float", 64)])
+def test_a_bus_flood_after_an_estop_on_the_image_has_the_sil_outcome(variant: str, frames: int | None) -> None:
+    """flood-after-estop (the estop over the link, 20 ms in which every board frame is lost, the drives without
+    their watchdog): the first IDLE after the flood stops them (21 ms), as in the SIL. With 64 foreign lines a tick
+    (1408 bytes, 15x a 921600-baud USART's millisecond) the link itself is flooded: the image takes them before
+    its tick, with the time base stopped, and drops the foreign ids (docs/pil.md): no overrun, no RX drop, the same
+    reaction. The SIL library has no acceptance filter, so there its estop comes later: judged on the image."""
+    build(variant)
+    scn = P.pil_scenario("tuned-90-minus", (), 1.8)
+    r = P.fault_case_run("flood-after-estop", variant, scn, P.FAULT_ONSET_S, clear=False, flood_frames=frames)
+    im = r.pil["image"]
+    assert r.pil["code"] == r.expect == "ESTOP"
+    assert r.pil["detect_ms"] == r.pil["zero_ms"] == 1  # the request's tick (it arrives with the next clock frame)
+    assert r.pil["applied_off_ms"] == 21  # the first IDLE after the 20 ms flood
+    assert r.pil["drives_end"] == [["IDLE", "ESTOP_REQUESTED"], ["IDLE", "ESTOP_REQUESTED"]]
+    assert im["flood_link_bytes_per_tick"] == 22 * (frames or 7)
+    assert im["status_overruns"] == 0 and im["log_overruns"] == 0 and im["log_rx_drop"] == 0, im
+    assert 0 < im["status_tick_max_us"] < 100, im  # the image's own tick (interrupt to return) stays small
+    if frames is None:
+        assert r.same, (r.sil, r.pil)
+    else:
+        assert r.sil["code"] == "ESTOP" and r.sil["detect_ms"] > r.pil["detect_ms"]  # 64 frames ahead of the request

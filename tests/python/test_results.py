@@ -154,11 +154,25 @@ def test_the_readme_shows_sil_vs_pil_and_the_cycle_estimate_from_the_runs(tmp_pa
         "variant": "float", "clock_hz": 168e6, "model": "M4 timings, F405 flash, ART", "tracking_insns_median": 2900,
         "tracking_cycles_median": 5600.0, "worst_insns": 3300, "worst_cycles": 6500, "worst_pct": 3.87,
         "target_pct": 2.0, "met": False, "tracking_parts": {}, "profile": []}))
+    out = {"code": "ESTOP", "detect_ms": 1.0, "zero_ms": 1.0, "applied_off_ms": 21.0,
+           "drives_end": [["IDLE", "ESTOP_REQUESTED"]] * 2, "max_tau_after_detect_Nm": 0.0, "states": ["FAULT"]}
+    image = {"status_tick_max_us": 7.0, "status_overruns": 0, "log_overruns": 0, "log_tick_max_us": 7,
+             "log_rx_drop": 0, "flood_frames_per_tick": 7, "flood_link_bytes_per_tick": 154}
+    (root / "pil" / "faults.json").write_text(json.dumps({
+        "command": "python -m host.pil faults --cases flood-after-estop --variant fixed", "clear": True,
+        "rows": [{"case": "flood-after-estop", "variant": "fixed", "expect": "ESTOP", "sil": out,
+                  "pil": out | {"image": image}, "same": True},
+                 {"case": "estop", "variant": "fixed", "expect": "ESTOP", "sil": out,
+                  "pil": out | {"code": "NONE", "image": image}, "same": False}]}))
     readme = tmp_path / "README.md"
     readme.write_text(f"# t\n{R.BEGIN}\n{R.END}\nmid\n{R.PIL_BEGIN}\nold pil\n{R.PIL_END}\nafter\n")
     assert R.main(["--root", str(root), "--out", str(tmp_path / "results.md"), "--readme", str(readme)]) == 0
     r = readme.read_text()
     block = r[r.index(R.PIL_BEGIN):r.index(R.PIL_END)]
+    # the fault run on the image: one line per case, the one that differs said so
+    assert "1 of 2 with the SIL's outcome" in block
+    assert "| flood-after-estop | fixed | ESTOP | ESTOP, 1, 1, 21 / ESTOP, 1, 1, 21 | 7, 0 | yes |" in block
+    assert "| estop | fixed | ESTOP | ESTOP, 1, 1, 21 / NONE, 1, 1, 21 | 7, 0 | NO |" in block
     assert "old pil" not in block and r.endswith(f"{R.PIL_END}\nafter\n") and "\nmid\n" in r
     assert "| fixed | tuned-90-minus, 6 | 11996 / 11996 | yes | - | 0 | 0.4434 / 0.4434 | 0.000% |" in block
     assert "| float | tuned-90-minus, 6 | 11996 / 11996 | no (5000 equal) | 4000 | 3.1e-06 (t 4321, 2e-07) |" in block
