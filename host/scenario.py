@@ -270,6 +270,10 @@ FIRMWARE_KEYS: dict[str, tuple[float, float]] = {
     "coarse_cpr": (0, 2**31 - 1),
     "coarse_scale": (0.0, 1.0),
     "coarse_vel_lpf": (0.0, 500.0),
+    "coarse_pll_min": (0.0, 1e6),
+    "ki_early": (0.0, 1.0),
+    "ki_share": (0.0, 1.0),
+    "ki_ramp_s": (0.0, 3600.0),
     "vel_bw": (0.0, 1e6),
     "mon_settle_ticks": (0, 1e7),
     "mon_tau": (0.0, 100.0),
@@ -343,6 +347,8 @@ class Scenario:
         out.append(("est_scale", self.est_scale))  # before l1_est / l2_est, which refine it
         if "enc_cpr" not in fw:  # the board is configured with the encoder its drives have
             out.append(("enc_cpr", float(self.values["drive"]["cpr"])))
+        if "vel_bw" not in fw:  # ... and with its drives' velocity-estimate bandwidth (0: the true velocity)
+            out.append(("vel_bw", float(self.values["drive"]["pll_bandwidth_rad_s"]) or 1e6))
         out.extend((k, float(v)) for k, v in fw.items())
         p = self.values["path"]
         out.append(("offset_x", float(p["offset_m"][0])))

@@ -85,9 +85,10 @@ int nsm_app_init(nsm_app *app, const nsm_app_config *cfg)
     if (app == NULL || cfg == NULL) return NSM_ERR_ARG;
     memset(app, 0, sizeof *app);
     app->cfg = *cfg;
+    app->cfg.ctrl.drive_vel_bw_rad_s = cfg->vel_est_bw_rad_s; /* the encoder schedule's velocity filter needs it */
     link_limits(cfg, &lim);
     nsm_link_init(&app->link, &lim);
-    ok = nsm_app_config_check(cfg) == NSM_OK && nsm_ctrl_init(&app->ctrl, &cfg->ctrl) == NSM_OK;
+    ok = nsm_app_config_check(cfg) == NSM_OK && nsm_ctrl_init(&app->ctrl, &app->cfg.ctrl) == NSM_OK;
     /* a user path (checked by nsm_app_config_check) replaces the configured one */
     if (ok && cfg->user_path.type != NSM_PATH_DEFAULT) ok = nsm_app_path_reason(cfg, &app->cfg.path) == NSM_PATH_OK;
     if (ok) {
@@ -97,7 +98,7 @@ int nsm_app_init(nsm_app *app, const nsm_app_config *cfg)
     }
     nsm_super_init(&app->super, cfg);
     if (ok)
-        nsm_loopmon_init(&app->mon, &cfg->mon, nsm_div(nsm_from_int((int32_t)cfg->tick_us), NSM_R(1e6f)),
+        nsm_loopmon_init(&app->mon, &cfg->mon, nsm_acc_to_real(nsm_acc_from_us(cfg->tick_us)),
                          cfg->ctrl.tau_max_Nm);
     /* Status on tick 0, 10, ...; telemetry on the odd ticks, so the two never share a tick. */
     app->status_phase = 0u;
@@ -301,6 +302,7 @@ static void enter_approach(nsm_app *app)
     app->ticks_since_step = 0u; /* the next tick's step is one tick after this */
     start_segment(app, app->return_ticks + app->settle_ticks + app->approach_ticks);
     nsm_super_track_restart(&app->super);
+    nsm_loopmon_restart(&app->mon);
     set_state(app, NSM_APP_APPROACH);
 }
 
@@ -385,6 +387,7 @@ static void enter_stopped(nsm_app *app)
     p.v[1] = nsm_acc_to_real(end.x_m.v[1]);
     nsm_traj_hold(&app->seg, &p);
     nsm_ctrl_restart(&app->ctrl);
+    nsm_loopmon_restart(&app->mon);
     start_segment(app, 0u);
     set_state(app, NSM_APP_STOPPED);
 }
@@ -411,6 +414,24 @@ static int supervise_drives(nsm_app *app, int controlled)
     if (code == NSM_FAULT_NONE) return 0;
     fault_axis(app, code, i);
     return 1;
+}
+
+/* The loop-health monitor in every closed-loop state (docs/design.md, "Loop-health monitor"), with the thresholds
+ * of each: TRACKING and STOPPED (the hold after the path) as configured, restarted at their entry (the divergence
+ * check against the smallest error since then, armed mon.settle_ticks after it); the approach's move and HOLD
+ * (one run of the monitor, restarted when the approach starts) with the saturation and oscillation checks armed at
+ * once and no divergence check (the approach is the reaching transient; TRACKING_ERROR bounds it). Not during the
+ * gravity settle: a too heavy arm there is GRAVITY_LIMIT's. */
+static nsm_fault monitor_step(nsm_app *app, const nsm_ctrl_out *out)
+{
+    nsm_loopmon_config mc;
+    if (app->state == NSM_APP_TRACKING || app->state == NSM_APP_STOPPED)
+        return nsm_loopmon_step(&app->mon, &app->cfg.mon, &out->tau_Nm, &out->dx_m);
+    if (app->state == NSM_APP_APPROACH && app->seg_ticks < app->settle_ticks) return NSM_FAULT_NONE;
+    mc = app->cfg.mon;
+    mc.settle_ticks = 0u;
+    mc.div_ratio = 0;
+    return nsm_loopmon_step(&app->mon, &mc, &out->tau_Nm, &out->dx_m);
 }
 
 /* A controller step on a fresh sample pair: joint limits, step, output checks, torque frames. */
@@ -480,8 +501,7 @@ static void controlled_step(nsm_app *app)
         return;
     }
     code = nsm_super_output_fault(&app->super, &app->cfg, out);
-    if (code == NSM_FAULT_NONE && app->state == NSM_APP_TRACKING)
-        code = nsm_loopmon_step(&app->mon, &app->cfg.mon, &out->tau_Nm, &out->dx_m);
+    if (code == NSM_FAULT_NONE) code = monitor_step(app, out);
     if (code != NSM_FAULT_NONE) {
         enter_fault(app, code);
         return;
@@ -745,21 +765,25 @@ void nsm_app_tick_housekeeping(nsm_app *app)
 int nsm_app_reconfigure(nsm_app *app, const nsm_app_config *cfg)
 {
     nsm_ctrl ctrl;
+    nsm_ctrl_config cc;
     nsm_link_limits lim;
     if (app == NULL || cfg == NULL) return NSM_ERR_ARG;
     if (!(app->state == NSM_APP_BOOT || app->state == NSM_APP_FAULT ||
           (app->state == NSM_APP_WAIT_DRIVES && !app->run)))
         return NSM_ERR_STATE;
-    if (nsm_app_config_check(cfg) != NSM_OK || nsm_ctrl_init(&ctrl, &cfg->ctrl) != NSM_OK || cfg->tick_us == 0u)
+    cc = cfg->ctrl;
+    cc.drive_vel_bw_rad_s = cfg->vel_est_bw_rad_s;
+    if (nsm_app_config_check(cfg) != NSM_OK || nsm_ctrl_init(&ctrl, &cc) != NSM_OK || cfg->tick_us == 0u)
         return NSM_ERR_CONFIG;
     app->cfg = *cfg;
+    app->cfg.ctrl = cc;
     app->ctrl = ctrl;
     link_limits(cfg, &lim);
     app->link.lim = lim;
     nsm_traj_start(&cfg->path, &app->path_start_m);
     nsm_ctrl_prepare_dt(&app->ctrl, cfg->tick_us);
     nsm_super_init(&app->super, cfg);
-    nsm_loopmon_init(&app->mon, &cfg->mon, nsm_div(nsm_from_int((int32_t)cfg->tick_us), NSM_R(1e6f)),
+    nsm_loopmon_init(&app->mon, &cfg->mon, nsm_acc_to_real(nsm_acc_from_us(cfg->tick_us)),
                      cfg->ctrl.tau_max_Nm);
     app->approach_ticks = div_ceil_u64(cfg->approach_us, cfg->tick_us);
     app->hold_ticks = div_ceil_u64(cfg->hold_us, cfg->tick_us);

@@ -73,7 +73,7 @@ typedef struct nsm_app_s {
     nsm_link link;             /**< drive link: latest heartbeats and encoder samples */
     nsm_tx tx;                 /**< TX budget of the tick and pending command frames */
     nsm_super super;           /**< supervisor thresholds and timers */
-    nsm_loopmon mon;           /**< loop-health monitor of the tracking phase */
+    nsm_loopmon mon;           /**< loop-health monitor of the closed-loop states (monitor_step) */
     nsm_safe safe;             /**< FAULT: IDLE / Estop re-sent until each drive's heartbeat confirms IDLE */
     nsm_app_counters cnt;
     nsm_can_health health;

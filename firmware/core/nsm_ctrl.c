@@ -49,6 +49,11 @@ static void preset_common(nsm_ctrl_config *c)
     c->coarse_cpr = 0;
     c->coarse_scale = NSM_ONE;
     c->coarse_vel_lpf_rad_s = 0;
+    c->coarse_pll_min_rad_s = 0;
+    c->drive_vel_bw_rad_s = 0;
+    c->ki_early = NSM_ONE;
+    c->ki_share = NSM_R(0.4);
+    c->ki_ramp_s = NSM_R(2.0);
 }
 
 static void preset_tuned(nsm_ctrl_config *cfg)
@@ -99,6 +104,9 @@ int nsm_ctrl_preset(nsm_preset p, nsm_ctrl_config *cfg)
         cfg->coarse_cpr = 131072u;
         cfg->coarse_scale = NSM_R(0.5);
         cfg->coarse_vel_lpf_rad_s = NSM_R(60.0);
+        cfg->coarse_pll_min_rad_s = NSM_R(600.0); /* not on top of a 300 rad/s drive PLL (docs/design.md) */
+        /* K_i 0.3 until the ADALINE carries 40 % of the torque, then 0.92 within 2 s (docs/design.md) */
+        cfg->ki_early = NSM_R(0.33);
         return NSM_OK;
     case NSM_PRESET_ROBUST: /* docs/design.md, "The tuned preset": stable in all loop models */
         cfg->kd[0] = NSM_R(26.3);    cfg->kd[1] = NSM_R(2.18);
@@ -157,6 +165,11 @@ int nsm_ctrl_config_check(const nsm_ctrl_config *c)
         c->coarse_vel_lpf_rad_s > NSM_VEL_LPF_MAX_RAD_S) {
         return NSM_ERR_CONFIG;
     }
+    if (!nonneg(c->coarse_pll_min_rad_s) || !nonneg(c->drive_vel_bw_rad_s)) return NSM_ERR_CONFIG;
+    if (!pos(c->ki_early) || c->ki_early > NSM_ONE || !nonneg(c->ki_share) || c->ki_share >= NSM_ONE ||
+        !pos(c->ki_ramp_s)) {
+        return NSM_ERR_CONFIG;
+    }
     return NSM_OK;
 }
 
@@ -178,7 +191,12 @@ void nsm_ctrl_reset(nsm_ctrl *c)
     }
     for (int k = 0; k < NSM_REGRESSOR_PARAMS; k++) c->theta[k] = 0;
     c->khat = nsm_acc_from_real(NSM_ONE);
+    c->nn_abs_f[0] = c->nn_abs_f[1] = 0;
+    c->kdsq_abs_f[0] = c->kdsq_abs_f[1] = 0;
+    c->ki_fac = c->cfg.ki_early;
 }
+
+nsm_real nsm_ctrl_ki_factor(const nsm_ctrl *c) { return c->ki_fac; }
 
 void nsm_ctrl_reset_gravity(nsm_ctrl *c) { c->theta_g[0] = c->theta_g[1] = 0; }
 
@@ -195,7 +213,8 @@ int nsm_ctrl_init(nsm_ctrl *c, const nsm_ctrl_config *cfg)
     if (nsm_ctrl_encoder_is_coarse(cfg)) {
         for (int i = 0; i < 2; i++) c->cfg.alpha[i] = nsm_mul(cfg->alpha[i], cfg->coarse_scale);
         c->cfg.lambda = nsm_mul(cfg->lambda, cfg->coarse_scale);
-        if (cfg->coarse_vel_lpf_rad_s > 0) c->cfg.vel_lpf_rad_s = cfg->coarse_vel_lpf_rad_s;
+        if (cfg->coarse_vel_lpf_rad_s > 0 && cfg->drive_vel_bw_rad_s >= cfg->coarse_pll_min_rad_s)
+            c->cfg.vel_lpf_rad_s = cfg->coarse_vel_lpf_rad_s;
     }
     c->inv_l_est[0] = nsm_div(NSM_ONE, cfg->geom_est.l1_m);
     c->inv_l_est[1] = nsm_div(NSM_ONE, cfg->geom_est.l2_m);
@@ -213,6 +232,9 @@ int nsm_ctrl_init(nsm_ctrl *c, const nsm_ctrl_config *cfg)
     return NSM_OK;
 }
 
+/* time constant of the K_i schedule's torque filters, s */
+#define KI_SHARE_TAU_S NSM_R(1.0)
+
 void nsm_ctrl_prepare_dt(nsm_ctrl *c, uint32_t dt_us)
 {
     /* a 64-bit division and an exponential: not in every tick on a Cortex-M3 */
@@ -222,6 +244,8 @@ void nsm_ctrl_prepare_dt(nsm_ctrl *c, uint32_t dt_us)
     nsm_real wdt = nsm_mul(c->cfg.vel_lpf_rad_s, nsm_acc_to_real(c->dt_s)); /* w dt, dimensionless */
     c->lpf_a = nsm_ldexp(wdt, 1);                                           /* 2 w dt */
     c->lpf_b = nsm_mul(c->cfg.vel_lpf_rad_s, wdt);                          /* w^2 dt, 1/s */
+    c->share_a = nsm_min(NSM_ONE, nsm_div(nsm_acc_to_real(c->dt_s), KI_SHARE_TAU_S));
+    c->ki_step = nsm_div(nsm_mul(nsm_sub(NSM_ONE, c->cfg.ki_early), nsm_acc_to_real(c->dt_s)), c->cfg.ki_ramp_s);
 }
 
 static nsm_acc acc_clamp(nsm_acc a, nsm_real lim)
@@ -404,6 +428,8 @@ static void nsmc_reference(const nsm_ctrl *c, const nsm_traj_sample *r, const st
 {
     const nsm_ctrl_config *cfg = &c->cfg;
     for (int i = 0; i < 2; i++) {
+        /* K_i sigma's derivative: K_i times sigma's rate (the schedule's factor on the rate) */
+        nsm_real ki_rate = c->ki_fac < NSM_ONE ? nsm_mul(cfg->ki[i], c->ki_fac) : cfg->ki[i];
         nsm_real sd = nsm_acc_to_real(c->sd[i]);
         o->se_m_s.v[i] = nsm_sub(o->sx_m_s.v[i], sd);
         th->v[i] = nsm_tanh(nsm_mul(cfg->lambda, o->se_m_s.v[i]));
@@ -415,7 +441,7 @@ static void nsmc_reference(const nsm_ctrl *c, const nsm_traj_sample *r, const st
         /* smooth part of d/dt Xr_dot: Xdd_d - alpha dXd - kappa S_d - K_i tanh(lambda S_e) */
         xdd_cont->v[i] = nsm_sub(nsm_sub(nsm_sub(r->xdd_m_s2.v[i], nsm_mul(cfg->alpha[i], o->dxd_m_s.v[i])),
                                          nsm_mul(cfg->kappa, sd)),
-                                 nsm_mul(cfg->ki[i], th->v[i]));
+                                 nsm_mul(ki_rate, th->v[i]));
     }
 }
 
@@ -575,6 +601,27 @@ static void nsmc_khat(nsm_ctrl *c, const nsm_traj_sample *r)
     c->khat = c->khat > hi ? hi : (c->khat < lo ? lo : c->khat);
 }
 
+/* The early-learning schedule of K_i (docs/design.md, "The early-learning margin"): the share of the torque the
+ * ADALINE carries, |nn| / (|nn| + |K_d S_q|) low-passed, is about the fraction of the inverse dynamics learned so
+ * far (the damping term carries the rest). Once both joints' shares reach ki_share the factor on sigma's rate ramps
+ * from ki_early to 1 (ki_step per step) and never falls (a hold at rest, where both torques are small, does not
+ * undo it). The share is compared without a division: nn >= share (nn + |K_d S_q| + eps). */
+#define KI_SHARE_EPS_NM NSM_R(0.01)
+static void nsmc_ki_schedule(nsm_ctrl *c, const nsm_ctrl_out *o)
+{
+    const nsm_ctrl_config *cfg = &c->cfg;
+    int learned = 1;
+    if (c->ki_fac >= NSM_ONE) return;
+    for (int i = 0; i < 2; i++) {
+        nsm_real kdsq = nsm_abs(nsm_mul(cfg->kd[i], o->sq_rad_s.v[i]));
+        c->nn_abs_f[i] = nsm_add(c->nn_abs_f[i], nsm_mul(c->share_a, nsm_sub(nsm_abs(o->nn_Nm.v[i]), c->nn_abs_f[i])));
+        c->kdsq_abs_f[i] = nsm_add(c->kdsq_abs_f[i], nsm_mul(c->share_a, nsm_sub(kdsq, c->kdsq_abs_f[i])));
+        nsm_real total = nsm_add(nsm_add(c->nn_abs_f[i], c->kdsq_abs_f[i]), KI_SHARE_EPS_NM);
+        if (c->nn_abs_f[i] < nsm_mul(cfg->ki_share, total)) learned = 0;
+    }
+    if (learned || c->ki_fac > cfg->ki_early) c->ki_fac = nsm_min(NSM_ONE, nsm_add(c->ki_fac, c->ki_step));
+}
+
 /* NSM_LAW_NSMC (Theorem 2): eqs. 12-26. */
 static void law_nsmc(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, const step_ctx *s, nsm_ctrl_out *o)
 {
@@ -605,6 +652,7 @@ static void law_nsmc(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, c
         o->tau_Nm.v[i] = nsm_sub(y, nsm_mul(cfg->kd[i], o->sq_rad_s.v[i]));
     }
     o->flags = saturate(cfg, &o->tau_Nm);
+    nsmc_ki_schedule(c, o);
     /* Integrators. While a torque saturates, learning and sigma are frozen
      * (conditional integration): a long saturation cannot wind them up. With learn_in_sat the
      * weights (bounded by their projection) keep learning and only sigma and k^ freeze: a loop
@@ -621,6 +669,7 @@ static void law_nsmc(nsm_ctrl *c, const nsm_meas *m, const nsm_traj_sample *r, c
         nsmc_learn(c, (unsigned)i, x[i], o->sq_rad_s.v[i]);
         /* eq. 12: sigma' = sgn(S_e) (or its smooth version) */
         nsm_real rate = cfg->sigma_smooth ? th.v[i] : nsm_sgn(o->se_m_s.v[i]);
+        if (c->ki_fac < NSM_ONE) rate = nsm_mul(rate, c->ki_fac);
         nsm_acc inc = nsm_acc_mul(rate, c->dt_s);
         c->sigma[i] = acc_clamp(dt_below_1s(c) ? acc_add_small(c->sigma[i], inc) : nsm_acc_add(c->sigma[i], inc),
                                 cfg->sigma_max_s);

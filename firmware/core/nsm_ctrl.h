@@ -95,6 +95,18 @@ typedef struct {
     uint32_t coarse_cpr;           /**< at most this many counts per turn is coarse, counts/turn (0: no schedule) */
     nsm_real coarse_scale;         /**< factor on alpha and lambda with a coarse encoder, dimensionless, in (0, 1] */
     nsm_real coarse_vel_lpf_rad_s; /**< vel_lpf with a coarse encoder, rad/s (0: vel_lpf unchanged) */
+    nsm_real coarse_pll_min_rad_s; /**< the coarse velocity filter only with a drive velocity estimate of at least this
+                                        bandwidth, rad/s (a slower estimate filters the quantisation itself, and two
+                                        lags in the loop oscillate); 0: always */
+    nsm_real drive_vel_bw_rad_s;   /**< the drives' velocity-estimate bandwidth, rad/s: the application's vel_bw
+                                        (nsm_app fills it in), 0 unknown */
+    /* The early-learning schedule of K_i (docs/design.md, "The early-learning margin"): sigma integrates at
+     * ki_early x its rate until the ADALINE carries ki_share of the torque in both joints, then the factor ramps to 1
+     * over ki_ramp_s and stays there until nsm_ctrl_reset. The share of joint j is |nn_j| / (|nn_j| + |K_d S_q_j|),
+     * both low-passed (1 s). */
+    nsm_real ki_early; /**< factor on K_i (on sigma's rate) early in learning, dimensionless, in (0, 1] (1: off) */
+    nsm_real ki_share; /**< learned torque share from which the factor ramps to 1, dimensionless, in [0, 1) */
+    nsm_real ki_ramp_s; /**< duration of that ramp, s (> 0) */
 } nsm_ctrl_config;
 
 /** Largest vel_lpf_rad_s, rad/s (the filter's discrete form is stable for w * dt <= 0.5 at a 1 ms tick). */
@@ -131,6 +143,11 @@ typedef struct {
     nsm_real lpf_a;     /**< its velocity gain 2 w dt for the last dt, dimensionless */
     nsm_real lpf_b;     /**< its acceleration gain w^2 dt for the last dt, 1/s */
     int qd_f_valid;     /**< 0 until the filter has its first sample (after restart) */
+    nsm_real nn_abs_f[2];   /**< low-passed |nn_j|, the ADALINE's torque, N*m (K_i schedule) */
+    nsm_real kdsq_abs_f[2]; /**< low-passed |K_d S_q_j|, the damping term's torque, N*m (K_i schedule) */
+    nsm_real share_a;       /**< their filter coefficient dt / 1 s for the last dt, dimensionless */
+    nsm_real ki_step;       /**< the ramp's step per control step, (1 - ki_early) dt / ki_ramp_s, dimensionless */
+    nsm_real ki_fac;        /**< the K_i schedule's factor, ki_early .. 1, dimensionless (never falls until reset) */
 } nsm_ctrl;
 
 /** Joint measurement. */
@@ -167,6 +184,8 @@ int nsm_ctrl_preset(nsm_preset p, nsm_ctrl_config *cfg);
 const char *nsm_ctrl_preset_name(nsm_preset p);
 /** Check a configuration (positive gains and lengths, finite values); NSM_OK or NSM_ERR_CONFIG. */
 int nsm_ctrl_config_check(const nsm_ctrl_config *cfg);
+/** The K_i schedule's factor on sigma's rate now, ki_early .. 1 (1 without the schedule), dimensionless. */
+nsm_real nsm_ctrl_ki_factor(const nsm_ctrl *c);
 /** Whether cfg's encoder is coarse: 0 < enc_cpr <= coarse_cpr (the schedule of nsm_ctrl_init applies). */
 int nsm_ctrl_encoder_is_coarse(const nsm_ctrl_config *cfg);
 /** Initialise the controller with a copy of cfg (with the encoder-resolution schedule applied to the copy: alpha,

@@ -44,9 +44,9 @@ typedef enum {
     NSM_FAULT_HEARTBEAT_TIMEOUT = 17,      /**< a drive's heartbeat missing for too long while enabled */
     NSM_FAULT_OVERSPEED = 18,              /**< a joint faster than the configured speed limit (a runaway) */
     NSM_FAULT_TRACKING_ERROR = 19,         /**< the end effector too far from the reference for too long */
-    NSM_FAULT_TORQUE_SATURATION = 20,      /**< tracking with a torque at its limit too much of the time */
-    NSM_FAULT_OSCILLATION = 21,            /**< tracking with too much torque power in the high band (a limit cycle) */
-    NSM_FAULT_TRACKING_DIVERGED = 22,      /**< the tracking error grew far above the error it had converged to */
+    NSM_FAULT_TORQUE_SATURATION = 20,      /**< a closed-loop state with a torque at its limit too much of the time */
+    NSM_FAULT_OSCILLATION = 21,            /**< too much torque power in the high band (a limit cycle), any closed-loop state */
+    NSM_FAULT_TRACKING_DIVERGED = 22,      /**< the error (tracking or end hold) grew far above the one it had converged to */
     NSM_FAULT_SAFE_STATE_UNCONFIRMED = 23, /**< in FAULT, a drive still reports a state other than IDLE after
                                                NSM_SAFE_TRIES_MAX Set_Axis_State(IDLE) (nsm_safe.h) */
     NSM_FAULT_HSE_NOT_READY = 24,          /**< the port's crystal (HSE) did not start: the board stays off the CAN

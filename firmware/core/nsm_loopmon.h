@@ -1,6 +1,7 @@
 /**
  * @file nsm_loopmon.h
- * Loop-health monitor of the tracking phase: catches a loop that stays inside every static limit
+ * Loop-health monitor of the closed-loop states (nsm_app.c monitor_step: the approach's move, HOLD, TRACKING,
+ * STOPPED, with the thresholds of each; docs/design.md): catches a loop that stays inside every static limit
  * but no longer tracks as it should, within about half a second:
  *
  * - torque saturation duty: the share of ticks with a joint torque within 2 % of its limit,

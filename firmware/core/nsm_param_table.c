@@ -152,6 +152,15 @@ static const nsm_param_def defs[] = {
          0, 1, 1, 1),
     REAL("coarse_vel_lpf", "rad/s", "encoder schedule: vel_lpf with a coarse encoder (0 = vel_lpf unchanged)",
          ctrl.coarse_vel_lpf_rad_s, 0, 500, 0, 1),
+    REAL("coarse_pll_min", "rad/s",
+         "encoder schedule: its velocity filter only with a drive estimate (vel_bw) of at least this (0 = always)",
+         ctrl.coarse_pll_min_rad_s, 0, 1e6, 0, 1),
+    REAL("ki_early", "1", "K_i schedule: factor on sigma's rate early in learning (1 = off)", ctrl.ki_early, 0, 1, 1,
+         1),
+    REAL("ki_share", "1", "K_i schedule: learned torque share (both joints) from which K_i ramps to full",
+         ctrl.ki_share, 0, 1, 0, 1),
+    REAL("ki_ramp_s", "s", "K_i schedule: duration of the ramp from ki_early to full K_i", ctrl.ki_ramp_s, 0, 3600,
+         1, 1),
 };
 _Static_assert(sizeof(int) == sizeof(int32_t), "NSM_PARAM_INT fields of int32_t (path_dir)");
 

@@ -44,7 +44,7 @@ typedef struct {
 } nsm_param_def;
 
 /** Number of parameters (ids 0 .. NSM_PARAM_COUNT - 1). */
-#define NSM_PARAM_COUNT 93
+#define NSM_PARAM_COUNT 97
 
 /** Result of a board-side check or write (the board protocol's result codes map onto these). */
 typedef enum {

@@ -481,6 +481,69 @@ static void test_app_a_loop_held_at_its_torque_limit_latches_torque_saturation(v
     TEST_ASSERT_EQUAL_STRING("TRACKING_DIVERGED", nsm_app_fault_name(NSM_FAULT_TRACKING_DIVERGED));
 }
 
+static void test_app_a_hold_at_its_torque_limit_latches_torque_saturation(void)
+{
+    /* The loop monitor runs in HOLD too, armed at once (no divergence check there): a hold against drives that
+     * do not move saturates and faults within ~60 saturated ticks of the filtered duty (0.25), in HOLD. Before
+     * issue #12's change the monitor ran in TRACKING only and this hold ran at the limit silently. */
+    nsm_app_config def;
+    unsigned n;
+    nsm_app_default_config(&def);
+    cfg.mon = def.mon;
+    cfg.mon.settle_ticks = 100000u; /* TRACKING would arm only after 100 s: the fault is the hold's */
+    cfg.hold_us = 2000000u;
+    reinit();
+    run_until(NSM_APP_HOLD, 100);
+    n = run_until(NSM_APP_FAULT, 2000);
+    assert_fault(NSM_FAULT_TORQUE_SATURATION);
+    assert_zero_torque_both();
+    /* saturated from the approach's second step: the duty (1 - 0.99^(N/2), a filter update every other tick with
+     * dt / tau = 2 ms / 0.2 s) crosses 0.25 after N = 58 ticks, 20 of them in the approach: ~39 ticks into HOLD
+     * (a filter time constant off by 30x, as the fixed build's was, faults in the approach) */
+    TEST_ASSERT_TRUE(n >= 30u && n <= 50u);
+}
+
+static void test_app_the_hold_after_the_path_latches_torque_saturation(void)
+{
+    /* After the laps (STOPPED: the end point held) the monitor restarts and arms mon.settle_ticks later, with every
+     * check: the drives do not move, the torque sits at its limit, TORQUE_SATURATION. The tracking phase is shorter
+     * than settle_ticks, so it never arms there. */
+    nsm_app_config def;
+    unsigned n;
+    nsm_app_default_config(&def);
+    cfg.mon = def.mon;
+    cfg.mon.settle_ticks = 3000u;
+    cfg.laps = 1;
+    cfg.hold_us = 0u;
+    reinit();
+    run_until(NSM_APP_TRACKING, 100);
+    TEST_ASSERT_EQUAL_UINT(2500, run_until(NSM_APP_STOPPED, 3000));
+    TEST_ASSERT_EQUAL_INT(NSM_FAULT_NONE, nsm_app_get_fault(&app));
+    n = run_until(NSM_APP_FAULT, 5000);
+    assert_fault(NSM_FAULT_TORQUE_SATURATION);
+    assert_zero_torque_both();
+    TEST_ASSERT_TRUE(n > 3000u && n < 3000u + 500u); /* armed after settle_ticks, then within half a second */
+}
+
+static void test_app_gives_the_controller_its_drives_velocity_bandwidth(void)
+{
+    /* The encoder schedule's velocity filter depends on the drives' velocity estimate (vel_bw): a 2^16-count encoder
+     * behind a 1000 rad/s PLL gets the 60 rad/s filter, behind a 300 rad/s PLL none (the gains are halved in both). */
+    nsm_ctrl_preset(NSM_PRESET_ENVELOPE, &cfg.ctrl);
+    cfg.ctrl.enc_cpr = 65536u;
+    cfg.vel_est_bw_rad_s = tu_r(1000.0);
+    reinit();
+    TEST_ASSERT_DOUBLE_WITHIN(1e-3, 60.0, tu_d(app.ctrl.cfg.vel_lpf_rad_s));
+    TEST_ASSERT_DOUBLE_WITHIN(1e-3, 25.6, tu_d(app.ctrl.cfg.alpha[0]));
+    cfg.vel_est_bw_rad_s = tu_r(300.0);
+    reinit();
+    TEST_ASSERT_DOUBLE_WITHIN(1e-3, 0.0, tu_d(app.ctrl.cfg.vel_lpf_rad_s));
+    TEST_ASSERT_DOUBLE_WITHIN(1e-3, 25.6, tu_d(app.ctrl.cfg.alpha[0]));
+    cfg.vel_est_bw_rad_s = tu_r(1000.0);
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_app_reconfigure(&app, &cfg));
+    TEST_ASSERT_DOUBLE_WITHIN(1e-3, 60.0, tu_d(app.ctrl.cfg.vel_lpf_rad_s));
+}
+
 static void test_app_stops_after_the_laps_and_holds_the_end_point(void)
 {
     cfg.laps = 1;
@@ -568,7 +631,7 @@ static void test_app_tracks_the_circle_on_the_arm_model(void)
     sim_tick();
     TEST_ASSERT_EQUAL_INT_MESSAGE(NSM_APP_STOPPED, nsm_app_get_state(&app), nsm_app_state_name(nsm_app_get_state(&app)));
     TEST_ASSERT_EQUAL_INT(NSM_FAULT_NONE, nsm_app_get_fault(&app));
-    run(1000);
+    run(2000); /* the loop monitor arms 1 s into STOPPED: a healthy hold does not trip it */
     TEST_ASSERT_EQUAL_INT(NSM_FAULT_NONE, nsm_app_get_fault(&app));
     TEST_ASSERT_EQUAL_INT(NSM_APP_STOPPED, nsm_app_get_state(&app));
     TEST_ASSERT_EQUAL_HEX32(0, drv[0].error | drv[1].error);
@@ -1407,6 +1470,9 @@ int main(void)
     RUN_TEST(test_app_enabling_feeds_the_drive_watchdog_every_tick);
     RUN_TEST(test_app_runs_approach_hold_tracking_with_one_step_per_tick);
     RUN_TEST(test_app_approach_ends_at_the_path_start_plus_offset);
+    RUN_TEST(test_app_a_hold_at_its_torque_limit_latches_torque_saturation);
+    RUN_TEST(test_app_the_hold_after_the_path_latches_torque_saturation);
+    RUN_TEST(test_app_gives_the_controller_its_drives_velocity_bandwidth);
     RUN_TEST(test_app_stops_after_the_laps_and_holds_the_end_point);
     RUN_TEST(test_app_a_loop_held_at_its_torque_limit_latches_torque_saturation);
     RUN_TEST(test_app_each_step_uses_the_reference_of_its_own_time);

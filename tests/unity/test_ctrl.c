@@ -622,6 +622,7 @@ static void test_ctrl_coarse_encoder_schedule_halves_the_velocity_gains(void)
     for (int i = 0; i < 4; i++) {
         nsm_ctrl_preset(NSM_PRESET_ENVELOPE, &cfg);
         cfg.enc_cpr = cprs[i];
+        cfg.drive_vel_bw_rad_s = tu_r(1000.0); /* the drives' PLL: the velocity filter applies from 600 rad/s */
         TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_init(&c, &cfg));
         TEST_ASSERT_EQUAL_INT(coarse[i], nsm_ctrl_encoder_is_coarse(&cfg));
         double f = coarse[i] ? 0.5 : 1.0;
@@ -631,6 +632,17 @@ static void test_ctrl_coarse_encoder_schedule_halves_the_velocity_gains(void)
         TEST_ASSERT_DOUBLE_WITHIN(1e-3, coarse[i] ? 60.0 : 0.0, tu_d(c.cfg.vel_lpf_rad_s));
         TEST_ASSERT_DOUBLE_WITHIN(1e-3, 18.4, tu_d(c.cfg.kd[0]));  /* K_d is not scheduled */
         TEST_ASSERT_DOUBLE_WITHIN(1e-3, 51.2, tu_d(cfg.alpha[0])); /* the caller's copy is untouched */
+    }
+    /* a drive estimate slower than coarse_pll_min (a 300 rad/s PLL) or unknown: the gains halved, no filter on top
+     * (two lags: the 2^16 + PLL 300 corner oscillated at k = 0.1 with it) */
+    const double bws[3] = {300.0, 599.0, 0.0};
+    for (int i = 0; i < 3; i++) {
+        nsm_ctrl_preset(NSM_PRESET_ENVELOPE, &cfg);
+        cfg.enc_cpr = 65536u;
+        cfg.drive_vel_bw_rad_s = tu_r(bws[i]);
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_init(&c, &cfg));
+        TEST_ASSERT_DOUBLE_WITHIN(1e-3, 25.6, tu_d(c.cfg.alpha[0]));
+        TEST_ASSERT_DOUBLE_WITHIN(1e-3, 0.0, tu_d(c.cfg.vel_lpf_rad_s));
     }
     nsm_ctrl_preset(NSM_PRESET_ENVELOPE, &cfg);
     cfg.enc_cpr = 0u;
@@ -657,6 +669,124 @@ static void test_ctrl_coarse_encoder_schedule_halves_the_velocity_gains(void)
     TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_ctrl_config_check(&cfg));
 }
 
+/* The smaller of the two joints' learned torque shares of the last output, |nn| / (|nn| + |K_d S_q| + 0.01 N m)
+ * (an independent computation of what nsmc_ki_schedule compares with ki_share). */
+static double learned_share(const nsm_ctrl_config *cfg, const nsm_ctrl_out *o)
+{
+    double share = 1.0;
+    for (int i = 0; i < 2; i++) {
+        double nn = fabs(tu_d(o->nn_Nm.v[i])), kdsq = fabs(tu_d(cfg->kd[i]) * tu_d(o->sq_rad_s.v[i]));
+        share = fmin(share, nn / (nn + kdsq + 0.01));
+    }
+    return share;
+}
+
+/* A constant state with the weights w1 (joint 1's qdot weight) and w2 (joint 2's): S_d = 0, K_i = 0 and Gamma = 0
+ * so that every step is the same; n steps of 1 ms. */
+static void run_constant_share(double w1, double w2, int n, nsm_ctrl_out *o)
+{
+    nsm_meas m;
+    nsm_traj_sample r;
+    double x[2] = {0.5 + 0.35 * cos(0.9), 0.35 * sin(0.9)}, v[2] = {0, 0}, a[2] = {0, 0};
+    ref(&r, x, v, a); /* at the arm's position, at rest: qr_dot = 0, S_q = qdot */
+    meas(&m, 0.0, 0.9, 0.1, -0.1);
+    c.w[0][1] = nsm_acc_from_double(w1);
+    c.w[1][1] = nsm_acc_from_double(w2);
+    for (int k = 0; k < n; k++) {
+        c.started = 1;
+        c.sd[0] = c.sd[1] = 0;
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_step(&c, &m, &r, 1000u, o));
+        TEST_ASSERT_EQUAL_UINT(0u, o->flags);
+    }
+}
+
+static void test_ctrl_ki_schedule_follows_the_learned_torque_share_and_never_falls(void)
+{
+    /* The envelope preset starts at K_i x ki_early (0.33). With the ADALINE carrying 30 % of joint 1's torque (below
+     * ki_share, 0.4) the factor stays; at 60 % / 80 % it ramps to 1 over ki_ramp_s (2 s: (1 - 0.33) / 2000 per 1 ms
+     * step) once the filtered shares pass 0.4; a ramp begun goes on when the share falls, and nsm_ctrl_reset starts
+     * it again. Every other preset: 1. */
+    nsm_ctrl_config cfg;
+    nsm_ctrl_out o;
+    for (int p = 0; p < NSM_PRESET_COUNT; p++) {
+        nsm_ctrl_preset((nsm_preset)p, &cfg);
+        TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_init(&c, &cfg));
+        TEST_ASSERT_DOUBLE_WITHIN(1e-4, p == NSM_PRESET_ENVELOPE ? 0.33 : 1.0, tu_d(nsm_ctrl_ki_factor(&c)));
+    }
+    nsm_ctrl_preset(NSM_PRESET_ENVELOPE, &cfg);
+    cfg.ki[0] = cfg.ki[1] = 0;
+    cfg.gamma = 0;
+    cfg.kappa = 0;
+    cfg.khat_rate = 0;
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_init(&c, &cfg));
+    /* |K_d S_q| = 1.84 / 0.182 N m (qdot 0.1 / -0.1 rad/s); nn = 0.793 / 0.288 N m: shares 0.30 / 0.60 */
+    run_constant_share(7.93, -2.88, 8000, &o);
+    TEST_ASSERT_DOUBLE_WITHIN(0.01, 0.30, learned_share(&cfg, &o)); /* the construction */
+    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.33, tu_d(nsm_ctrl_ki_factor(&c)));
+    /* shares 0.60 / 0.80: joint 1's filtered |nn| climbs from 0.79 to the 1.23 N m of a 0.4 share in 0.25 s (its 1 s
+     * filter: 1 - exp(-t) = 0.224), then 1050 steps of the ramp */
+    run_constant_share(27.6, -7.68, 1300, &o);
+    TEST_ASSERT_DOUBLE_WITHIN(0.01, 0.60, learned_share(&cfg, &o));
+    double f = tu_d(nsm_ctrl_ki_factor(&c)), step = (1.0 - 0.33) / 2000.0;
+    TEST_ASSERT_TRUE(f > 0.33 + 900 * step && f < 0.33 + 1100 * step);
+    /* the share falls to 0 (no weights): the ramp goes on, to 1 exactly, and stays */
+    run_constant_share(0.0, 0.0, 1200, &o);
+    TEST_ASSERT_DOUBLE_WITHIN(2 * step + TU_TOL(1e-6, 2e-4), fmin(1.0, f + 1200 * step), tu_d(nsm_ctrl_ki_factor(&c)));
+    run_constant_share(0.0, 0.0, 2000, &o);
+    TEST_ASSERT_EQUAL_INT(NSM_ONE, nsm_ctrl_ki_factor(&c));
+    /* reset (W = 0): back to ki_early; a share of 0 keeps it there */
+    nsm_ctrl_reset(&c);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.33, tu_d(nsm_ctrl_ki_factor(&c)));
+    run_constant_share(0.0, 0.0, 3000, &o);
+    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.33, tu_d(nsm_ctrl_ki_factor(&c)));
+    /* the configuration check */
+    nsm_ctrl_preset(NSM_PRESET_ENVELOPE, &cfg);
+    cfg.ki_early = 0;
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_ctrl_config_check(&cfg));
+    cfg.ki_early = tu_r(1.5);
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_ctrl_config_check(&cfg));
+    nsm_ctrl_preset(NSM_PRESET_ENVELOPE, &cfg);
+    cfg.ki_share = NSM_ONE;
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_ctrl_config_check(&cfg));
+    nsm_ctrl_preset(NSM_PRESET_ENVELOPE, &cfg);
+    cfg.ki_ramp_s = 0;
+    TEST_ASSERT_EQUAL_INT(NSM_ERR_CONFIG, nsm_ctrl_config_check(&cfg));
+}
+
+static void test_ctrl_ki_schedule_scales_the_rate_of_sigma(void)
+{
+    /* Two envelope controllers, ki_early 0.5 and 1 (off), the same steps with S_e > 0 and W = 0 (share 0): sigma
+     * integrates at half the rate in the first; K_i sigma's derivative in qdd_cont follows (the x part of
+     * qdd_cont differs by K_i (1 - 0.5) tanh(lambda S_e) in Cartesian space, seen through Jh^-1). */
+    nsm_ctrl_config cfg;
+    nsm_ctrl c2;
+    nsm_meas m;
+    nsm_traj_sample r;
+    nsm_ctrl_out o, o2;
+    nsm_ctrl_preset(NSM_PRESET_ENVELOPE, &cfg);
+    cfg.ki_early = tu_r(0.5);
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_init(&c, &cfg));
+    cfg.ki_early = NSM_ONE;
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_init(&c2, &cfg));
+    double x[2] = {0.5 + 0.35 * cos(0.9), 0.35 * sin(0.9)}, v[2] = {0, 0}, a[2] = {0, 0};
+    ref(&r, x, v, a);
+    meas(&m, 0.0, 0.9, 0.0, 0.0);
+    nsm_ctrl_step(&c, &m, &r, 1000u, &o);
+    nsm_ctrl_step(&c2, &m, &r, 1000u, &o2);
+    meas(&m, 0.0, 0.9, 0.05, 0.0); /* moving: S_e != 0 */
+    for (int k = 0; k < 20; k++) {
+        nsm_ctrl_step(&c, &m, &r, 1000u, &o);
+        nsm_ctrl_step(&c2, &m, &r, 1000u, &o2);
+        TEST_ASSERT_EQUAL_UINT(0u, o.flags | o2.flags);
+    }
+    TEST_ASSERT_DOUBLE_WITHIN(1e-4, 0.5, tu_d(nsm_ctrl_ki_factor(&c)));
+    double s1 = nsm_acc_to_double(c.sigma[1]), s2 = nsm_acc_to_double(c2.sigma[1]);
+    TU_ASSERT_ABOVE(fabs(s2), 1e-3);
+    TEST_ASSERT_DOUBLE_WITHIN(fabs(s2) * TU_TOL(1e-5, 1e-2), 0.5 * s2, s1);
+    TEST_ASSERT_DOUBLE_WITHIN(fabs(nsm_acc_to_double(c2.sigma[0])) * TU_TOL(1e-5, 1e-2) + 1e-7,
+                              0.5 * nsm_acc_to_double(c2.sigma[0]), nsm_acc_to_double(c.sigma[0]));
+}
+
 int main(void)
 {
     UNITY_BEGIN();
@@ -676,5 +806,7 @@ int main(void)
     RUN_TEST(test_ctrl_velocity_filter_follows_an_acceleration_and_attenuates_noise);
     RUN_TEST(test_ctrl_coarse_encoder_schedule_halves_the_velocity_gains);
     RUN_TEST(test_ctrl_joint_step_is_the_settle_pd_on_the_joint_reference_and_brings_the_arm_there);
+    RUN_TEST(test_ctrl_ki_schedule_follows_the_learned_torque_share_and_never_falls);
+    RUN_TEST(test_ctrl_ki_schedule_scales_the_rate_of_sigma);
     return UNITY_END();
 }

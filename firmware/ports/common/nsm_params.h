@@ -35,7 +35,7 @@ typedef enum {
 } nsm_params_err;
 
 /** Number of keys (nsm_params_name(0 .. NSM_PARAMS_COUNT - 1)). */
-#define NSM_PARAMS_COUNT 93
+#define NSM_PARAMS_COUNT 97
 /** Longest error message, including the terminating NUL. */
 #define NSM_PARAMS_ERR_LEN 256
 
