@@ -122,6 +122,10 @@ def envelope_section(root: Path) -> tuple[list[str], dict[str, Any]]:
     return out, counts
 
 
+#: the outcome of a correct refusal before moving (not a false fault): GRAVITY_LIMIT after the gravity settle
+REFUSAL = "fault:GRAVITY_LIMIT"
+
+
 def montecarlo_section(root: Path) -> tuple[list[str], dict[str, Any]]:
     path = root / "sweeps" / "montecarlo" / "summary.json"
     out = ["## Monte Carlo over the envelope (`make montecarlo`)", ""]
@@ -132,7 +136,8 @@ def montecarlo_section(root: Path) -> tuple[list[str], dict[str, Any]]:
     out += [
         f"{n} runs of 60 s with the envelope preset (float), each a random Jacobian scale k in [0.1, 1.9], a "
         "random case of the envelope (payload 1 / 2 kg, viscous + Coulomb friction 0.5, vertical plane, 2^16 "
-        "counts, 300 rad/s velocity estimate, or none) and a random start within 15 cm of the path's start "
+        "counts, 300 rad/s velocity estimate, the corners vertical + Coulomb 0.5, 2^16 + 300 rad/s and vertical + "
+        "2 kg, or none) and a random start within 15 cm of the path's start "
         "(sweeps/montecarlo.toml"
         + (f"; the file asks for {SPEC_SAMPLES}: `make montecarlo` runs the rest, the first {n} from the cache"
            if n < SPEC_SAMPLES else "") + "). Outcomes:",
@@ -141,8 +146,11 @@ def montecarlo_section(root: Path) -> tuple[list[str], dict[str, Any]]:
         "|---|---:|---:|",
     ]
     out += [f"| {k} | {v} | {100.0 * v / n:.1f} % |" for k, v in s["outcomes"].items()]
+    refused = int(s["outcomes"].get(REFUSAL, 0))
     out += ["", f"Every target met in {s['meets_targets']} of {n} runs ({100.0 * s['meets_targets'] / n:.1f} %); "
-            f"limit cycles without a fault: {s['limit_cycles']}; faults: {s['faults']} "
+            f"limit cycles without a fault: {s['limit_cycles']}; faults: {s['faults']}"
+            + (f", {refused} of them {REFUSAL[6:]} (refused before moving: an arm the motors cannot carry along the "
+               "path, the vertical + 2 kg case)" if refused else "") + " "
             f"({'complete' if s.get('complete') else 'INCOMPLETE: resume with the same command'}).", "",
             "Worst runs (faults first, then the largest last-10-s RMS):", "", "| outcome | RMS last 10 s | replay |",
             "|---|---:|---|"]
@@ -151,7 +159,7 @@ def montecarlo_section(root: Path) -> tuple[list[str], dict[str, Any]]:
         out.append(f"| {w['outcome']} | {f'{rms:.3f} mm' if rms is not None else '-'} | `{w['replay']}` |")
     out.append("")
     return out, {"cells": n, "met": s["meets_targets"], "faults": s["faults"], "limit_cycles": s["limit_cycles"],
-                 "outcomes": s["outcomes"]}
+                 "outcomes": s["outcomes"], "refused": refused}
 
 
 COMPARE_TITLES = {
@@ -771,7 +779,9 @@ def readme_block(env: dict[str, Any], mc: dict[str, Any], mp: dict[str, Any] | N
                          f"{e['faults']} end in a fault, {e['silent']} limit cycles without a fault.")
     if mc:
         lines.append(f"- Monte Carlo, envelope preset: {mc['met']} of {mc['cells']} runs meet every target; "
-                     f"{mc['limit_cycles']} silent limit cycles, {mc['faults']} faults.")
+                     f"{mc['limit_cycles']} silent limit cycles, {mc['faults']} faults"
+                     + (f" ({mc['refused']} of them GRAVITY_LIMIT refusals before moving)" if mc.get("refused") else "")
+                     + ".")
     if mp:
         lines.append(f"- Map (k 0.1-1.9 x payload 0-2 kg): under {MAP_MM} mm in "
                      + ", ".join(f"{h['under']} of {h['cells']} cells for {_LAW_LABELS.get(law, law)}"

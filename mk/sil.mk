@@ -70,7 +70,7 @@ map: $(STAMP_SETUP) ## The map: k 0.1-1.9 x payload 0-2 kg, tuned NSMC vs PD vs 
 bench-trace: $(STAMP_SETUP) ports-sil ## nsm-analyze / nsm-plot on a 200 MB candump trace (made in /tmp): wall time, peak memory -> out/bench/
 	$(Q)nice -n 10 $(PY) -m host.bench_trace $(BENCH_TRACE_ARGS)
 
-envelope: $(STAMP_SETUP) ## The envelope, cell by cell: k x 12 cases (2 corners) x both builds x {envelope, tuned} presets, 60 s (sweeps/envelope.toml)
+envelope: $(STAMP_SETUP) ## The envelope, cell by cell: k x 13 cases (3 corners) x both builds x {envelope, tuned} presets, 60 s (sweeps/envelope.toml)
 	@$(MAKE) BRIEF=1 ports-sil
 	$(call say,SWEEP,envelope: preset envelope vs tuned)
 	$(Q)$(PY) -m host.sweep --spec sweeps/envelope.toml --grid firmware.preset=envelope,tuned --jobs $(JOBS) \

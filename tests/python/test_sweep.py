@@ -234,7 +234,7 @@ def test_the_same_cells_on_a_two_worker_dask_cluster(tmp_path: Path) -> None:
 def test_the_envelope_files_give_their_cells() -> None:
     sp = W.load_spec(REPO / "sweeps" / "envelope.toml")
     cells = W.make_cells(sp.scenario, sp.axes, sp.variants, sp.sets, sp.random, sp.samples, sp.seed, sp.last_s)
-    assert len(cells) == 3 * 12 * 2 and len(set(cells)) == 72  # k x cases (10 one at a time, 2 corners) x builds
+    assert len(cells) == 3 * 13 * 2 and len(set(cells)) == 78  # k x cases (10 one at a time, 3 corners) x builds
     c = next(c for c in cells if dict(c.labels) == {"k": "1.9", "case": "vertical"} and c.variant == "fixed")
     assert c.sets == ("run.duration_s=60", "jacobian.uncertainty_pct=90", "jacobian.direction=plus",
                       "arm.gravity=true")
@@ -246,6 +246,8 @@ def test_the_envelope_files_give_their_cells() -> None:
     starts = [json.loads(dict(c.labels)["arm.start_m"]) for c in cells]
     assert all(math.hypot(*s) <= 0.15 + 1e-9 for s in starts) and max(math.hypot(*s) for s in starts) > 0.14
     assert {dict(c.labels)["case"] for c in cells} == set(mc.random[2].cases)
+    # the envelope's corners are in the Monte Carlo's case list too
+    assert {"vertical + coulomb 0.5", "2^16 + PLL 300", "vertical + 2 kg"} <= set(mc.random[2].cases)
     ks = [float(dict(c.labels)["firmware.est_scale"]) for c in cells]
     assert 0.1 <= min(ks) < 0.2 and 1.8 < max(ks) <= 1.9
 
