@@ -346,7 +346,7 @@ class Scenario:
         fw.pop("est_scale", None)
         out.append(("est_scale", self.est_scale))  # before l1_est / l2_est, which refine it
         if "enc_cpr" not in fw:  # the board is configured with the encoder its drives have
-            out.append(("enc_cpr", float(self.values["drive"]["cpr"])))
+            out.append(("enc_cpr", float(self.values["drive"]["cpr"] or 2**31 - 1)))  # 0: the ideal encoder
         if "vel_bw" not in fw:  # ... and with its drives' velocity-estimate bandwidth (0: the true velocity)
             out.append(("vel_bw", float(self.values["drive"]["pll_bandwidth_rad_s"]) or 1e6))
         out.extend((k, float(v)) for k, v in fw.items())

@@ -202,7 +202,8 @@ void nsm_ctrl_reset_gravity(nsm_ctrl *c) { c->theta_g[0] = c->theta_g[1] = 0; }
 
 int nsm_ctrl_encoder_is_coarse(const nsm_ctrl_config *cfg)
 {
-    return cfg != NULL && cfg->enc_cpr > 0u && cfg->enc_cpr <= cfg->coarse_cpr;
+    /* an unknown encoder (0) is taken as coarse: the safe gains until the board is told its cpr */
+    return cfg != NULL && cfg->coarse_cpr > 0u && cfg->enc_cpr <= cfg->coarse_cpr;
 }
 
 int nsm_ctrl_init(nsm_ctrl *c, const nsm_ctrl_config *cfg)

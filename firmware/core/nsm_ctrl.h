@@ -91,7 +91,8 @@ typedef struct {
     /* The encoder-resolution schedule (docs/design.md, "Encoder resolution and the velocity estimate"): a coarse
      * encoder's quantisation reaches the torque through the velocity loop; with enc_cpr at most coarse_cpr the
      * controller runs alpha and lambda scaled by coarse_scale and vel_lpf = coarse_vel_lpf_rad_s. */
-    uint32_t enc_cpr;              /**< the drives' encoder counts per turn (ODrive cpr), counts/turn (0: unknown) */
+    uint32_t enc_cpr;              /**< the drives' encoder counts per turn (ODrive cpr), counts/turn (0: unknown, taken
+                                        as coarse) */
     uint32_t coarse_cpr;           /**< at most this many counts per turn is coarse, counts/turn (0: no schedule) */
     nsm_real coarse_scale;         /**< factor on alpha and lambda with a coarse encoder, dimensionless, in (0, 1] */
     nsm_real coarse_vel_lpf_rad_s; /**< vel_lpf with a coarse encoder, rad/s (0: vel_lpf unchanged) */
@@ -186,7 +187,8 @@ const char *nsm_ctrl_preset_name(nsm_preset p);
 int nsm_ctrl_config_check(const nsm_ctrl_config *cfg);
 /** The K_i schedule's factor on sigma's rate now, ki_early .. 1 (1 without the schedule), dimensionless. */
 nsm_real nsm_ctrl_ki_factor(const nsm_ctrl *c);
-/** Whether cfg's encoder is coarse: 0 < enc_cpr <= coarse_cpr (the schedule of nsm_ctrl_init applies). */
+/** Whether cfg's encoder is coarse: enc_cpr <= coarse_cpr with the schedule on (coarse_cpr > 0); an unknown encoder
+ *  (enc_cpr 0) counts as coarse, the safe gains (the schedule of nsm_ctrl_init applies). */
 int nsm_ctrl_encoder_is_coarse(const nsm_ctrl_config *cfg);
 /** Initialise the controller with a copy of cfg (with the encoder-resolution schedule applied to the copy: alpha,
  *  lambda, vel_lpf) and reset it; NSM_ERR_CONFIG if cfg is rejected. */

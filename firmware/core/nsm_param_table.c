@@ -144,7 +144,7 @@ static const nsm_param_def defs[] = {
     REAL("path_a_max", "m/s^2", "path: line / p2p acceleration limit", user_path.a_max_m_s2, 0, 100, 0, 0),
     {"autostart", "1", "1: run as soon as both drives are ready, 0: wait for a start request (board protocol)",
      NSM_PARAM_INT, OFF(autostart), 1.0, 0, 1, 0, 1, 0, 1u},
-    U32("enc_cpr", "1", "the drives' encoder counts per turn (0 = unknown): at most coarse_cpr, the coarse gains",
+    U32("enc_cpr", "1", "the drives' encoder counts per turn (0 = unknown: the coarse gains, as at most coarse_cpr)",
         ctrl.enc_cpr, 1.0, 0, 2147483647.0, 0, 1),
     {"coarse_cpr", "1", "encoder schedule: at most this many counts per turn is a coarse encoder (0 = no schedule)",
      NSM_PARAM_U32, OFF(ctrl.coarse_cpr), 1.0, 0, 2147483647.0, 0, 1, 1, 1u},

@@ -94,7 +94,10 @@ int cl_run(const cl_scenario *s, cl_result *r)
     static nsm_ctrl c; /* static: keeps the test's stack small; not re-entrant */
     nsm_traj circle;
     nsm_traj_paper_circle(&circle);
-    if (nsm_ctrl_init(&c, &s->cfg) != NSM_OK) return -1;
+    nsm_ctrl_config cc = s->cfg;
+    /* the board is told its encoder (enc_cpr 0 = unknown gets the coarse gains): the model's, or the ideal one */
+    if (cc.enc_cpr == 0u) cc.enc_cpr = s->cpr > 0 ? (uint32_t)s->cpr : 0x7FFFFFFFu;
+    if (nsm_ctrl_init(&c, &cc) != NSM_OK) return -1;
     ref_cfg rc = cl_ref_cfg(&s->cfg);
     ref_state rs = {0};
 

@@ -656,6 +656,7 @@ static nsm_app_state settle_vertical(double mp_kg, unsigned *fault_tick)
     plant_state.q[1] = drv[1].q_rad = q0[1];
     use_plant = 1;
     TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_preset(NSM_PRESET_ENVELOPE, &cfg.ctrl));
+    cfg.ctrl.enc_cpr = 1048576u; /* the fine encoder's gains (0, unknown, would get the coarse ones) */
     cfg.approach_us = 1000000u;
     cfg.hold_us = 200000u;
     reinit();

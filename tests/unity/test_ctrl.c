@@ -615,7 +615,7 @@ static void test_ctrl_velocity_filter_follows_an_acceleration_and_attenuates_noi
 static void test_ctrl_coarse_encoder_schedule_halves_the_velocity_gains(void)
 {
     /* The envelope preset with enc_cpr <= coarse_cpr (2^17) runs alpha, lambda x 0.5 and vel_lpf 60 rad/s;
-     * a 2^20 or unknown (0) encoder and every paper / tuned preset keep their gains. */
+     * a 2^20 encoder and every paper / tuned preset keep their gains; an unknown one (0) is taken as coarse. */
     nsm_ctrl_config cfg;
     const uint32_t cprs[4] = {65536u, 131072u, 131073u, 1048576u};
     const int coarse[4] = {1, 1, 0, 0};
@@ -644,9 +644,15 @@ static void test_ctrl_coarse_encoder_schedule_halves_the_velocity_gains(void)
         TEST_ASSERT_DOUBLE_WITHIN(1e-3, 25.6, tu_d(c.cfg.alpha[0]));
         TEST_ASSERT_DOUBLE_WITHIN(1e-3, 0.0, tu_d(c.cfg.vel_lpf_rad_s));
     }
+    /* an unknown encoder (enc_cpr 0, the board's default) gets the coarse gains: the safe side */
     nsm_ctrl_preset(NSM_PRESET_ENVELOPE, &cfg);
     cfg.enc_cpr = 0u;
-    TEST_ASSERT_EQUAL_INT(0, nsm_ctrl_encoder_is_coarse(&cfg));
+    TEST_ASSERT_EQUAL_INT(1, nsm_ctrl_encoder_is_coarse(&cfg));
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_ctrl_init(&c, &cfg));
+    TEST_ASSERT_DOUBLE_WITHIN(1e-3, 25.6, tu_d(c.cfg.alpha[0]));
+    nsm_ctrl_preset(NSM_PRESET_TUNED, &cfg);
+    cfg.enc_cpr = 0u;
+    TEST_ASSERT_EQUAL_INT(0, nsm_ctrl_encoder_is_coarse(&cfg)); /* no schedule in the paper's law's presets */
     for (int p = 0; p < NSM_PRESET_COUNT; p++) {
         if (p == NSM_PRESET_ENVELOPE) continue;
         nsm_ctrl_preset((nsm_preset)p, &cfg);
