@@ -1,4 +1,4 @@
-"""The reduced envelope CI holds (sweeps/envelope-ci.toml): the worst cells of `make envelope` in 12 s runs.
+"""The reduced envelope CI holds (sweeps/envelope-ci.toml): the worst cells of `make envelope` in 20 s runs.
 
 - The envelope preset meets every target of the envelope in every cell: last-window RMS <= 0.5 mm (measured
   0.06 - 0.22 mm), no torque saturation, torque TV <= 20x the perfect tracker's, no fault; in the vertical
@@ -16,7 +16,12 @@ from pathlib import Path
 
 import pytest
 
+import numpy as np
+
+from host import lockstep as L
+from host import scenario as S
 from host import sweep as W
+from host.vocab import STATE_FAULT, STATE_STOPPED
 
 REPO = Path(__file__).resolve().parents[2]
 SPEC = REPO / "sweeps" / "envelope-ci.toml"
@@ -29,7 +34,7 @@ def _run(tmp_path: Path, preset: str) -> dict[tuple[str, str], dict[str, object]
     cells = W.make_cells(sp.scenario, sp.axes, sp.variants, [*sp.sets, f"firmware.preset={preset}"], sp.random,
                          sp.samples, sp.seed, sp.last_s)
     res = W.sweep(cells, tmp_path / preset, [a for a, _ in sp.axes], jobs=2, progress=False)
-    assert res.complete and len(res.rows) == 12
+    assert res.complete and len(res.rows) == 14
     return {(str(r["axes"]["k"]), str(r["axes"]["case"])): r for r in res.rows}  # type: ignore[index]
 
 
@@ -58,3 +63,22 @@ def test_the_papers_law_never_fails_silently(tmp_path: Path) -> None:
     assert rows[("0.1", "PLL 300 rad/s")]["outcome"] in MONITOR_FAULTS  # the 32 Hz mode at the clamp
     assert rows[("1.9", "baseline")]["outcome"] == "tracking"
     assert rows[("0.1", "vertical")]["outcome"] in SUPERVISOR_FAULTS  # the paper's law cannot hold gravity
+
+
+@pytest.mark.usefixtures("sil_libraries")
+def test_a_hold_after_the_path_that_oscillates_faults_within_half_a_second_of_arming() -> None:
+    """The loop monitor covers STOPPED (the end point held after the laps), not only TRACKING.
+
+    The tuned preset at k = 0.1 after 4 laps (10 s of learning): the stop, a step in the reference's velocity,
+    excites the lightly damped 72 Hz joint-2 mode of the learned weights. On main before this check the hold ran
+    silently at 52 / 40 N m peak to peak (joint 2 at its 20 N m clamp), 16 N m RMS above 20 Hz, ending STOPPED
+    with no fault; the monitor now arms mon_settle_ticks (1 s) after the stop and latches OSCILLATION at once.
+    """
+    res = L.run_lockstep(S.load("tuned-90-minus", ["path.laps=4", "run.duration_s=12.5"]), "float")
+    assert res.final_fault == "OSCILLATION", (res.final_state, res.final_fault)
+    stop = int(np.argmax(res.state == STATE_STOPPED))
+    fault = int(np.argmax(res.state == STATE_FAULT))
+    assert res.state[stop] == STATE_STOPPED and fault > stop
+    dt = float(res.t_s[fault] - res.t_s[stop])
+    assert 1.0 <= dt <= 1.5, dt  # armed 1 s after the stop, then within half a second
+
