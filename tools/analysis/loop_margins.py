@@ -596,6 +596,12 @@ def load_learned(path: Path) -> None:
             LEARNED_META[(e["preset"], float(e["k"]))] = e
 
 
+def ki_schedule_factor(share: float, early: float = 0.33, threshold: float = 0.4) -> float:
+    """nsm_ctrl.c's K_i schedule (envelope preset) as the model sees it: K_i x ki_early below a learned torque share of
+    ki_share (0.4), full K_i from there (the firmware ramps over ki_ramp_s, 2 s: full K_i is the ramp's worst case)."""
+    return early if share < threshold else 1.0
+
+
 def fmt_m(x: dict) -> str:
     def v(y: float) -> str:
         return "  inf" if math.isinf(y) else f"{y:5.1f}"
@@ -641,6 +647,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--critical", action="store_true", help="stable interval of W_a (qdd_cont weight) per joint and k")
     ap.add_argument("--noise", action="store_true", help="torque RMS / TV from encoder quantisation")
     ap.add_argument("--cpr", type=int, default=2**20)
+    ap.add_argument("--fractions", default="",
+                    help="comma list of learning fractions f: weight sets f W* (e.g. 0.2,0.3,0.4,0.5,1)")
+    ap.add_argument("--ki-schedule", action="store_true",
+                    help="the envelope preset's K_i schedule: K_i x ki_early (0.33) below a learned torque share of 0.4, "
+                         "full K_i from 0.4, with the share taken as the weights' fraction f of W* (the slower joint's)")
     ap.add_argument("--json", type=Path, help="write every row as JSON")
     a = ap.parse_args(argv)
     load_learned(a.learned_json)
@@ -674,6 +685,8 @@ def main(argv: list[str] | None = None) -> int:
                     key = ((pn + "+khat") if a.khat == "converged" else pn, k)
                     if key in LEARNED:
                         wsets.append(("SIL", LEARNED[key]))
+            for fs in filter(None, a.fractions.split(",")):
+                wsets.append((f"{float(fs):g} W*", float(fs) * Wstar))
             if a.w1 is not None or a.w2 is not None:
                 W = Wstar.copy()
                 if a.w1 is not None:
@@ -682,7 +695,12 @@ def main(argv: list[str] | None = None) -> int:
                     W[1] = a.w2
                 wsets = [("given", W)]
             for wn, W in wsets:
-                r = analyse(g, kl, W, gl, a.pll, delay_ticks=a.delay, arm=arm)
+                gk = g
+                if a.ki_schedule:
+                    f = float(np.min(W[:, 3] / Wstar[:, 3]))  # the slower joint's fraction (the share is the min)
+                    gk = replace(g, ki=tuple(x * ki_schedule_factor(f) for x in g.ki))  # type: ignore[arg-type]
+                r = analyse(gk, kl, W, gl, a.pll, delay_ticks=a.delay, arm=arm)
+                r["ki"] = list(gk.ki)
                 r.update({"preset": pn, "k": k, "k_loop": kl, "weights": wn, "W": W.tolist(), "g_L": list(gl),
                           "gains": {kk: vv for kk, vv in g.__dict__.items()}, "pll_rad_s": a.pll,
                           "payload_kg": a.payload, "khat": a.khat})
@@ -696,8 +714,9 @@ def main(argv: list[str] | None = None) -> int:
                     r["noise"] = noise_gain(g, kl, W, a.cpr, a.pll)
                 md = r["mode"]
                 mds = (f"{md['f_Hz']:6.1f} Hz {md['zeta']:+.3f}" if md else "   -") + ("" if r["stable"] else f" (|z|max {r['rho_max']:.4f})")
+                kis = f"  K_i {gk.ki[0]:.2f}" if a.ki_schedule else ""
                 print(f"  {k:4.2f}  {wn:9s}  {'yes' if r['stable'] else 'NO ':3s}     {fmt_m(r['j1'])}   "
-                      f"{fmt_m(r['j2'])}   {mds}{cs}")
+                      f"{fmt_m(r['j2'])}   {mds}{cs}{kis}")
                 if a.noise:
                     n = r["noise"]
                     print(f"        quantisation ({a.cpr} cpr): tau RMS {n['tau_rms_Nm'][0]:.4f} / {n['tau_rms_Nm'][1]:.4f} N m,"
