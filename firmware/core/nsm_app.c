@@ -421,13 +421,14 @@ static int supervise_drives(nsm_app *app, int controlled)
  * check against the smallest error since then, armed mon.settle_ticks after it); the approach's move and HOLD
  * (one run of the monitor, restarted when the approach starts) with the saturation and oscillation checks armed at
  * once and no divergence check (the approach is the reaching transient; TRACKING_ERROR bounds it). Not during the
- * gravity settle: a too heavy arm there is GRAVITY_LIMIT's. */
+ * approach's joint-space phases, a recovery's return and the gravity settle (a too heavy arm there is
+ * GRAVITY_LIMIT's). */
 static nsm_fault monitor_step(nsm_app *app, const nsm_ctrl_out *out)
 {
     nsm_loopmon_config mc;
     if (app->state == NSM_APP_TRACKING || app->state == NSM_APP_STOPPED)
         return nsm_loopmon_step(&app->mon, &app->cfg.mon, &out->tau_Nm, &out->dx_m);
-    if (app->state == NSM_APP_APPROACH && app->seg_ticks < app->settle_ticks) return NSM_FAULT_NONE;
+    if (app->state == NSM_APP_APPROACH && app->seg_ticks < app->return_ticks + app->settle_ticks) return NSM_FAULT_NONE;
     mc = app->cfg.mon;
     mc.settle_ticks = 0u;
     mc.div_ratio = 0;
