@@ -70,7 +70,9 @@ EDGES: dict[str, tuple[str, list[str], list[str], str, float, float, float | Non
     ),
     "circle-envelope-k0.1": (
         "tuned-90-minus",
-        [*CIRCLE, "firmware.preset=envelope", "path.period_s=2.0", "run.duration_s=10"],
+        # 14 s: the envelope preset's K_i schedule converges about 3 s later than the full K_i (docs/design.md, "The
+        # early-learning margin"); last 4 s 0.059 / 0.055 mm RMS, 0.096 / 0.090 mm max (float / fixed)
+        [*CIRCLE, "firmware.preset=envelope", "path.period_s=2.0", "run.duration_s=14"],
         [*CIRCLE, "firmware.preset=envelope", "path.period_s=1.93"],
         "ENVELOPE",
         4.0,
