@@ -196,12 +196,12 @@ class NonBlockingSlcanBus(slcan.slcanBus):
     """python-can's ``slcan`` bus for a real-time loop: :meth:`recv` with timeout 0 and :meth:`send` never wait.
 
     python-can's bus reads one byte per serial read (a ``select`` and a ``read`` per byte: the plant's
-    traffic made that 130 system calls a millisecond, 41% of a CPU at SCHED_FIFO) and its writes block when
+    thread was on a CPU 38% of the time at SCHED_FIFO, scripts/sched_sample.py) and its writes block when
     the peer's buffer is full. On a pty both wait for the kernel: a ``select`` or ``read`` that finds the
     line discipline empty waits for the tty's flip-buffer worker (a normal-priority kworker), and a write
-    into a full buffer waits for the peer and that worker. On a loaded machine the worker waited in the run
-    queue for 25 - 60% of the time, and single plant steps were held 50 ms - 6.8 s in exactly these two
-    calls (issue #15: sim.stall_probe's stacks, all of it blocked, none of it on a CPU or runnable).
+    into a full buffer waits for the peer and that worker. On a loaded machine that worker waited in the
+    run queue, and single plant steps were held from 50 ms to seconds in exactly these two calls (issue
+    #15: sim.stall_probe's stacks; 98% of the time blocked, neither on a CPU nor runnable).
 
     Here a read takes only what the line discipline (pty: ``TIOCINQ``) or the socket already holds, in one
     call, and never asks the kernel to wait for its worker; what is not there yet comes with a later

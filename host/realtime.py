@@ -272,7 +272,7 @@ def run_realtime(
     try:
         if transport.startswith("slcan"):
             # reads and writes that never wait for the kernel's tty worker or a full peer (NonBlockingSlcanBus:
-            # a blocked pty call held single plant steps for 50 ms - 6.8 s on a loaded machine, issue #15)
+            # a blocked pty call held single plant steps from 50 ms to seconds on a loaded machine, issue #15)
             sbus = NonBlockingSlcanBus(channel=channel, bitrate=1_000_000, sleep_after_open=0, timeout=0)
             bus = sbus
         else:

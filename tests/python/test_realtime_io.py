@@ -1,6 +1,6 @@
 """The real-time plant's I/O never waits (host.bus.NonBlockingSlcanBus), and long steps are explained (sim.stall_probe).
 
-Issue #15: single plant steps of the real-time soak blocked for 50 ms - 6.8 s in a pty write and in a ``select``
+Issue #15: single plant steps of the real-time soak blocked for 50 ms to seconds in a pty write and in a ``select``
 that waited for the kernel's tty worker. These tests use no wall-clock threshold: a pty whose other end never
 reads (the write side), frames written in one burst (the read side), and a step that blocks until the probe has
 seen it. ``signal.alarm`` only guards against a hang (a blocking call would otherwise never return).
