@@ -497,11 +497,12 @@ def realtime_section(root: Path) -> list[str]:
                 "Plant steps > 20 ms: the plant's steps that took longer (sim.stall_probe; `-`: a run without "
                 "the probe), the share of their time the thread was blocked (neither on a CPU nor runnable) and "
                 "the call they were in; plant CPU: the share of the loop its thread was on a CPU; output dropped: "
-                "SLCAN frames the plant's non-blocking writer dropped for a full buffer (host.bus).", "",
+                "SLCAN frames the plant's non-blocking writer dropped for a full buffer (host.bus), and the most it "
+                "held for a peer that did not take it (B).", "",
                 "| run (scenario) | transport | when | s | load: busy / load average | "
                 "jitter p50 / p99 / p99.9 / max (us) | missed ticks (tolerated) | loop work max | "
-                "plant late ticks / resyncs | plant steps > 20 ms "
-                "(worst; blocked; in) | plant CPU | output dropped | tracked | fault | worst window RMS | result |",
+                "plant late ticks / resyncs | plant steps > 20 ms (worst; blocked; in) | plant CPU | "
+                "output dropped (backlog) | tracked | fault | worst window RMS | result |",
                 "|---|---|---|---:|---|---|---|---:|---|---|---:|---:|---|---|---:|---|"]
         for p, d in soaks:
             fw, pl, tr = d["fw"], d["plant"], d["tracking"]
@@ -517,7 +518,8 @@ def realtime_section(root: Path) -> list[str]:
                 f"{_f(j['p50'])} / {_f(j['p99'])} / {_f(j['p99_9'])} / {_f(j['max'])} | "
                 f"{fw['missed_ticks']} of {fw['wakeups']:,} ({d['overruns_tolerated']}) | {_f(fw['work_max_us'])} us | "
                 f"{pl['late_ticks']} / {pl['resyncs']} | {_stalls_cell(pl.get('stalls'))} | "
-                f"{_f(_num((pl.get('stalls') or {}).get('loop_cpu_share')), 2)} | {io.get('tx_overflow', '-')} | "
+                f"{_f(_num((pl.get('stalls') or {}).get('loop_cpu_share')), 2)} | {io.get('tx_overflow', '-')}"
+                f"{'' if not io else ' (' + format(int(io.get('tx_backlog_max_bytes', 0)), ',') + ' B)'} | "
                 f"{_f(tr.get('tracked_s'), 1)} s"
                 f"{f' of {need:.1f} s' if need is not None else ''} | {tr.get('fault_before_stop')} | "
                 f"{_f(worst, 3)} mm | {'PASS' if d['passed'] else 'FAIL'} |")

@@ -157,7 +157,7 @@ def test_the_soak_and_the_flood_figures_are_on_the_results_page(tmp_path: Path) 
                "wakeups": 630000, "work_max_us": 21.5},
         "transport": "slcan-pty", "loadavg": {"start_1min": 9.25, "end_1min": 12.5, "end_15min": 10.0},
         "plant": {"late_ticks": 12, "resyncs": 2, "skipped_ticks": 61, "p99_lateness_us": 412.0,
-                  "max_lateness_us": 19000.0, "gc_off": True, "io": {"tx_overflow": 7},
+                  "max_lateness_us": 19000.0, "gc_off": True, "io": {"tx_overflow": 7, "tx_backlog_max_bytes": 65530},
                   "stalls": {"stalls": 3, "worst_ms": 250.4, "loop_cpu_share": 0.2312, "kept": [
                       {"wall_ms": 250.4, "blocked_ms": 240.0, "stack": ["a.py:1 f", "serialposix.py:640 write"]},
                       {"wall_ms": 30.0, "blocked_ms": 20.0, "stack": ["serialposix.py:640 write"]},
@@ -180,7 +180,7 @@ def test_the_soak_and_the_flood_figures_are_on_the_results_page(tmp_path: Path) 
     text = page.read_text()
     # blocked share: (240 + 20 + 2) / (250.4 + 30 + 21.6) of the kept stalls; the commonest call
     assert ("| slcan-pty | 2026-12-20 00:00 UTC | 600 | 2 / 9.2 -> 12.5 | 9.0 / 31.0 / 140.0 / 870.5 | "
-            "0 of 630,000 (0) | 21.5 us | 12 / 2 | 3 (250 ms; 87%; `serialposix.py:640`) | 0.23 | 7 | "
+            "0 of 630,000 (0) | 21.5 us | 12 / 2 | 3 (250 ms; 87%; `serialposix.py:640`) | 0.23 | 7 (65,530 B) | "
             "599.4 s of 599.3 s | NONE | 1.234 mm | PASS |") in text
     assert "| 0 - 30 s | 98% | 1.500 mm | 4.25 mm | 1.250 mm | 12 ms | 0 |" in text
     assert ("Whole run: true RMS 1.750 mm, controller's 1.625 mm; drift: the board's clock ended -20 ms behind the "
