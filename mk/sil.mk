@@ -11,7 +11,9 @@
 #            seconds), LOAD=2 (busy processes at nice 19 beside it), SOAK_TOLERATE=5000 (missed ticks
 #            nsm_linux counts but does not report to the firmware: this shared VM's vCPU stalls miss
 #            400 - 520 ticks in 600 s, see docs/results.md "Real time"; 0: each one latches TICK_OVERRUN,
-#            the board's rule), SOAK_ARGS= (more host.soak_realtime options),
+#            the board's rule), SOAK_TRANSPORT=slcan-tcp|slcan-pty (default slcan-tcp: a pty's bytes wait for
+#            the kernel's normal-priority tty worker, which this shared VM's load starves past the board's
+#            feedback timeout; docs/sil.md "Real time"), SOAK_ARGS= (more host.soak_realtime options),
 #            BENCH_TRACE_ARGS=... (host/bench_trace.py, e.g. --src /tmp/before --label before: time another
 #            checkout's tools), BENCH_SIL_ARGS=... (host/bench_sil.py, e.g. --instructions: the instructions
 #            per tick under callgrind, the figure a busy machine does not change; --repeat 9).
@@ -25,6 +27,7 @@ SIL_RT_TOLERATE ?= $(SOAK_TOLERATE)
 SOAK_S ?= 600
 LOAD ?= 2
 SOAK_TOLERATE ?= 5000
+SOAK_TRANSPORT ?= slcan-tcp
 SOAK_ARGS ?=
 BENCH_TRACE_ARGS ?=
 BENCH_SIL_ARGS ?=
@@ -51,10 +54,10 @@ sil-realtime: $(STAMP_SETUP) ## Two-process real-time SIL (nsm_linux + plant ove
 	$(call say,SIL,realtime $(SIL_RT_SCENARIO) --transport $(SIL_RT_TRANSPORT) --duration $(SIL_RT_DURATION) --overruns-tolerated $(SIL_RT_TOLERATE))
 	$(Q)$(PY) -m host.sil realtime $(SIL_RT_SCENARIO) --transport $(SIL_RT_TRANSPORT) --duration $(SIL_RT_DURATION) --overruns-tolerated $(SIL_RT_TOLERATE)
 
-soak-realtime: $(STAMP_SETUP) ## Real-time soak, not CI: SOAK_S (600) s of nsm_linux + plant beside LOAD (2) niced busy processes: jitter, missed ticks, error over time (out/soak-realtime/soak.json)
+soak-realtime: $(STAMP_SETUP) ## Real-time soak, not CI: SOAK_S (600) s of nsm_linux + plant over SOAK_TRANSPORT (slcan-tcp) beside LOAD (2) niced busy processes: jitter, missed ticks, error over time (out/soak-realtime/soak.json)
 	@$(MAKE) BRIEF=1 ports-linux
-	$(call say,SOAK,realtime $(SOAK_S) s beside $(LOAD) busy processes)
-	$(Q)$(PY) -m host.soak_realtime --duration $(SOAK_S) --load $(LOAD) --overruns-tolerated $(SOAK_TOLERATE) $(SOAK_ARGS)
+	$(call say,SOAK,realtime $(SOAK_S) s over $(SOAK_TRANSPORT) beside $(LOAD) busy processes)
+	$(Q)$(PY) -m host.soak_realtime --duration $(SOAK_S) --load $(LOAD) --overruns-tolerated $(SOAK_TOLERATE) --transport $(SOAK_TRANSPORT) $(SOAK_ARGS)
 
 bench-sil: $(STAMP_SETUP) ports-sil ## Lockstep SIL speed: ratio to 40x real time (wall and CPU time), cost per tick split, load (out/bench-sil/bench.json; BENCH_SIL_ARGS=--instructions)
 	$(Q)nice -n 10 $(PY) -m host.bench_sil --json out/bench-sil/bench.json $(BENCH_SIL_ARGS)
