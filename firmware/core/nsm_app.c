@@ -217,7 +217,8 @@ static void prepare_reference(nsm_app *app)
     uint64_t t_us;
     app->ref_next_valid = 0;
     if (!(app->state == NSM_APP_APPROACH || app->state == NSM_APP_HOLD || app->state == NSM_APP_TRACKING ||
-          app->state == NSM_APP_STOPPED) || !step_time_us(app, &t_us))
+          app->state == NSM_APP_STOPPED) ||
+        !step_time_us(app, &t_us))
         return;
     nsm_traj_eval(&app->seg, t_us, &app->ref_next);
     app->ref_next_t_us = t_us;
@@ -484,8 +485,10 @@ static void controlled_step(nsm_app *app)
         uint64_t t_us = 0u;
         (void)step_time_us(app, &t_us); /* 1 here: past the settle */
         /* the housekeeping's sample if it is this one (the same function of the same segment and time) */
-        if (app->ref_next_valid && app->ref_next_t_us == t_us) app->ref = app->ref_next;
-        else nsm_traj_eval(&app->seg, t_us, &app->ref);
+        if (app->ref_next_valid && app->ref_next_t_us == t_us)
+            app->ref = app->ref_next;
+        else
+            nsm_traj_eval(&app->seg, t_us, &app->ref);
         app->ref_next_valid = 0;
         rc = nsm_ctrl_step(&app->ctrl, &m, &app->ref, app->ticks_since_step * app->cfg.tick_us, &app->out);
     }

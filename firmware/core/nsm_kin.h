@@ -30,7 +30,7 @@ typedef struct {
     nsm_real s1, c1;   /**< sin(q1), cos(q1) */
     nsm_real s12, c12; /**< sin(q1+q2), cos(q1+q2) */
     nsm_unit s1u, c1u, s12u, c12u; /**< the same as computed (fixed: Q2.30), for products with a length */
-    nsm_acc s1w, c1w, s12w, c12w; /**< the same in the accumulator format */
+    nsm_acc s1w, c1w, s12w, c12w;  /**< the same in the accumulator format */
     nsm_acc s2w;       /**< sin(q2), accumulator format (determinant of J / (l1 l2)) */
 } nsm_trig;
 

@@ -104,7 +104,7 @@ static inline nsm_real nsm_mul(nsm_real a, nsm_real b)
     int64_t ab = (int64_t)a * (int64_t)b;
     uint32_t lo = (uint32_t)ab + (UINT32_C(1) << (NSM_Q - 1));
     int32_t hi = (int32_t)(ab >> 32) + (lo < (UINT32_C(1) << (NSM_Q - 1))); /* + the carry; |hi| <= 2^30 */
-    uint32_t r = ((uint32_t)hi << 16) | (lo >> 16); /* p >> 16, modulo 2^32 */
+    uint32_t r = ((uint32_t)hi << 16) | (lo >> 16);                         /* p >> 16, modulo 2^32 */
     /* p >> 16 fits int32 iff -2^15 <= hi < 2^15 (the top 17 bits of p are equal); INT32_MIN is outside the symmetric range */
     if ((uint32_t)hi + 32768u >= 65536u || r == 0x80000000u) return hi < 0 ? NSM_REAL_MIN : NSM_REAL_MAX;
     return (nsm_real)r;

@@ -38,7 +38,7 @@ static volatile uint32_t s_tick_last_us;
 static volatile int s_in_tick;
 static volatile int s_housekeeping_due; /* 1 from a control part's end until its housekeeping has run */
 static volatile int s_tick_deferred;    /* a tick came while the housekeeping ran: run it after (late) */
-static volatile uint32_t s_hk_max_us;    /* longest housekeeping, us */
+static volatile uint32_t s_hk_max_us;   /* longest housekeeping, us */
 static uint32_t s_cycles_per_us;
 static int s_tick_from_systick; /* 1: fallback, SysTick pends TIM2's interrupt */
 static uint32_t s_tim2_check_updates;
