@@ -25,14 +25,18 @@ BENCH = REPO / "tools" / "stm32" / "bench_tick.py"
 #: Worst tick allowed, instructions: the issue's targets at 1 cycle/instruction (float: 2 % of 1 ms at
 #: 168 MHz; fixed point on the Cortex-M3: 10 % at 72 MHz); the M4 fixed build has no target of its own.
 #: Instruction counts are deterministic: a regression past the target fails here, whatever the machine.
-#: Worst-case instructions allowed: a regression guard ~5 % above this tree's figures (`make stm32-bench-all`, 5 s
-#: and 2000 worst-case inputs: float 3 227, fixed 6 807, fixed-m3 6 790), no longer the target (the targets are
-#: judged on the cycle estimate since tools/stm32/cycles.py: MAX_CYCLES, docs/results.md).
-MAX_INSNS = {"float": 3_400, "fixed": 7_150, "fixed-m3": 7_150}
-#: Worst-case cycle estimate allowed: a regression guard ~10 % above this tree's figures (float 5 787, fixed
-#: 11 439, fixed-m3 12 195), not the targets (2 % of 1 ms at 168 MHz = 3 360 cycles, 10 % at 72 MHz = 7 200), which
+#: Worst-case instructions allowed, of the tick's control part (nsm_app_tick_control, the TIM2 interrupt; the
+#: housekeeping is counted apart): a regression guard ~15 % above the figures of e158cab (`make stm32-bench-all`,
+#: 5 s and 2000 worst-case inputs: float 2 436, fixed 5 431, fixed-m3 5 508), not the target (the targets are judged
+#: on the cycle estimate since tools/stm32/cycles.py: MAX_CYCLES, docs/results.md).
+MAX_INSNS = {"float": 2_800, "fixed": 6_200, "fixed-m3": 6_300}
+#: Worst-case cycle estimate allowed: a regression guard ~15 % above e158cab's figures (float 4 476, fixed
+#: 8 843, fixed-m3 9 434), not the targets (2 % of 1 ms at 168 MHz = 3 360 cycles, 10 % at 72 MHz = 7 200), which
 #: the estimate misses.
-MAX_CYCLES = {"float": 6_400, "fixed": 12_600, "fixed-m3": 13_400}
+MAX_CYCLES = {"float": 5_200, "fixed": 10_200, "fixed-m3": 10_900}
+#: The housekeeping after each control part (PendSV on the board), cycles: ~30 % above e158cab's (float 1 246,
+#: fixed 1 490, fixed-m3 1 566).
+MAX_HOUSEKEEPING_CYCLES = {"float": 1_650, "fixed": 1_950, "fixed-m3": 2_050}
 
 pytestmark = pytest.mark.skipif(
     shutil.which("arm-none-eabi-gcc") is None or importlib.util.find_spec("unicorn") is None
@@ -103,6 +107,12 @@ def test_tick_cost_reaches_tracking_within_budget(variant: str, tmp_path: Path) 
         doc["tracking_cycles_median"], rel=0.05)
     if variant == "float":  # the M4 times its long multiplies in one cycle: only divides are operand-timed
         assert parts["operands"] < 100
+    # the housekeeping, counted on its own: it ran (status, telemetry, the reference) and stays within its guard
+    hk = doc["housekeeping"]
+    assert 100 < hk["cycles_max"] < MAX_HOUSEKEEPING_CYCLES[variant]
+    worst_control = int(re.search(r"worst estimate (\d+) cycles", res.stdout).group(1))  # the largest control part
+    assert doc["tick_total_cycles_max"] > max(hk["cycles_max"], worst_control)
+    assert re.search(r"housekeeping after each control part.*max (\d+) cycles", res.stdout)
 
 
 def test_bench_reports_a_missing_or_broken_elf(tmp_path: Path) -> None:
