@@ -69,15 +69,27 @@ static int in_workspace(const nsm_traj *tr, const nsm_path_limits *lim)
     return lo >= lim->r_min_m && hi <= lim->r_max_m;
 }
 
-/* The angle of the unit vector (c, s) inside [lo, hi] (rad, lo < hi), by cross products (no atan2). */
-static int angle_in(nsm_real lo, nsm_real hi, nsm_real c, nsm_real s)
+/* A joint's limits [lo, hi] (rad, lo < hi) as unit vectors, computed once per check (not per point). */
+typedef struct {
+    nsm_real len, cl, sl, ch, sh;
+} path_arc;
+
+static void arc_of(nsm_real lo, nsm_real hi, path_arc *a)
 {
-    nsm_real len = nsm_sub(hi, lo);
-    nsm_real cl = nsm_cos(lo), sl = nsm_sin(lo), ch = nsm_cos(hi), sh = nsm_sin(hi);
-    nsm_real lo_x = nsm_sub(nsm_mul(cl, s), nsm_mul(sl, c)); /* cross(lo, theta) */
-    nsm_real x_hi = nsm_sub(nsm_mul(c, sh), nsm_mul(s, ch)); /* cross(theta, hi) */
-    if (len >= PATH_TWO_PI) return 1;
-    if (len <= PATH_PI) return lo_x >= nsm_neg(PATH_EPS) && x_hi >= nsm_neg(PATH_EPS);
+    a->len = nsm_sub(hi, lo);
+    a->cl = nsm_cos(lo);
+    a->sl = nsm_sin(lo);
+    a->ch = nsm_cos(hi);
+    a->sh = nsm_sin(hi);
+}
+
+/* The angle of the unit vector (c, s) inside the arc, by cross products (no atan2). */
+static int angle_in(const path_arc *a, nsm_real c, nsm_real s)
+{
+    nsm_real lo_x = nsm_sub(nsm_mul(a->cl, s), nsm_mul(a->sl, c)); /* cross(lo, theta) */
+    nsm_real x_hi = nsm_sub(nsm_mul(c, a->sh), nsm_mul(s, a->ch)); /* cross(theta, hi) */
+    if (a->len >= PATH_TWO_PI) return 1;
+    if (a->len <= PATH_PI) return lo_x >= nsm_neg(PATH_EPS) && x_hi >= nsm_neg(PATH_EPS);
     /* a long arc: outside only strictly inside the short complement from hi to lo */
     return !(nsm_neg(x_hi) > PATH_EPS && nsm_neg(lo_x) > PATH_EPS);
 }
@@ -210,16 +222,16 @@ static nsm_real inertia_error(const nsm_traj *tr, const nsm_path_limits *lim, ns
 
 /* One point on one elbow branch: 0 outside the joint limits, else 1, and *fast = 1 if a joint speed exceeds half
  * the speed limit or the torque bound half a torque limit. */
-static int point_ok(const nsm_path_limits *lim, const nsm_traj_sample *smp, int branch, const nsm_vec2 *u, int *fast,
-                    nsm_real *gain_s)
+static int point_ok(const nsm_path_limits *lim, const path_arc arc[2], const nsm_traj_sample *smp, int branch,
+                    const nsm_vec2 *u, int *fast, nsm_real *gain_s)
 {
     nsm_real l1 = lim->geom.l1_m, l2 = lim->geom.l2_m;
     path_pose p;
     nsm_real det, lim2, qd1, qd2;
     nsm_vec2 tau;
     if (!pose_of(lim, smp, branch, &p)) return 0;
-    if (!angle_in(lim->q_min_rad[1], lim->q_max_rad[1], p.c2, p.s2)) return 0;
-    if (!angle_in(lim->q_min_rad[0], lim->q_max_rad[0], p.c1, p.s1)) return 0;
+    if (!angle_in(&arc[1], p.c2, p.s2)) return 0;
+    if (!angle_in(&arc[0], p.c1, p.s1)) return 0;
     if (nsm_abs(p.s2) < PATH_SIN_Q2_MIN) {
         *fast = 1;
         return 1;
@@ -291,6 +303,7 @@ nsm_path_reason nsm_path_check(const nsm_traj *tr, const nsm_path_limits *lim)
     unsigned k, n;
     nsm_vec2 acc, u;
     nsm_real a_norm;
+    path_arc arc[2];
     int straight;
     if (tr == NULL || lim == NULL) return NSM_PATH_BAD_ARG;
     if (!in_workspace(tr, lim)) return NSM_PATH_WORKSPACE;
@@ -305,13 +318,15 @@ nsm_path_reason nsm_path_check(const nsm_traj *tr, const nsm_path_limits *lim)
     } else {
         straight = 0;
     }
+    arc_of(lim->q_min_rad[0], lim->q_max_rad[0], &arc[0]);
+    arc_of(lim->q_min_rad[1], lim->q_max_rad[1], &arc[1]);
     n = path_points(tr);
     for (k = 0; k < n; k++) {
         nsm_traj_sample smp;
         int b;
         nsm_traj_eval(tr, point_time_us(tr, k), &smp);
         for (b = 0; b < 2; b++) {
-            if (ok[b] && !point_ok(lim, &smp, b, straight ? &u : NULL, &fast[b], &gain_s[b])) ok[b] = 0;
+            if (ok[b] && !point_ok(lim, arc, &smp, b, straight ? &u : NULL, &fast[b], &gain_s[b])) ok[b] = 0;
         }
         if (!ok[0] && !ok[1]) return NSM_PATH_JOINT_LIMIT;
     }

@@ -683,6 +683,19 @@ def main(argv: list[str] | None = None) -> int:
         incl_rows = inclusive(incl_ticks, f"the same {profiled} ticks' control part", 40)
     if hk_incl_ticks:
         hk_rows = inclusive(hk_incl_ticks, "their housekeeping", 12)
+    # the SET_PARAM path check (bench_main.c bench_path_*): nsm_app_reconfigure of an app at rest with a user path,
+    # and a refusal's reason after it: what the board runs in the tick that receives the write
+    path_rows = []
+    for kind, name in ((1, "circle"), (2, "line"), (3, "p2p"), (4, "line-refused")):
+        t.call("bench_path_setup", kind)
+        _, n = t.call("bench_path_reconfigure")
+        c = t.cycles
+        rc, why = t.i32("bench_path_rc"), t.i32("bench_path_why")
+        path_rows.append({"case": name, "insns": n, "cycles": c, "pct": pct_cycles(c, var.clock_hz), "rc": rc,
+                          "reason": why})
+    print("  SET_PARAM path check (nsm_app_reconfigure at rest, + nsm_app_config_path_refusal if refused): "
+          + ", ".join(f"{r['case']} {r['insns']} instructions, {r['cycles']} cycles = {r['pct']:.1f} % of 1 ms"
+                      + (f" (refused, reason {r['reason']})" if r["rc"] != 0 else "") for r in path_rows))
     if err_m:
         last = err_m[len(err_m) // 2 :]
         print(
@@ -702,7 +715,8 @@ def main(argv: list[str] | None = None) -> int:
                                 "cycles_median": statistics.median(c for _, c in hk_all)},
                "tick_total_cycles_max": total_cyc,
                "profile": prof_rows, "profile_inclusive": incl_rows,
-               "profile_housekeeping": hk_rows, "final_state": final_state, "fault": fault,
+               "profile_housekeeping": hk_rows, "path_check": path_rows, "final_state": final_state,
+               "fault": fault,
                "ok": ok_run,
                "elf": str(elf.relative_to(REPO) if elf.is_relative_to(REPO) else elf)}
         args.json.parent.mkdir(parents=True, exist_ok=True)

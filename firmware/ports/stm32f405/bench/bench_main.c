@@ -90,6 +90,43 @@ void bench_ctrl_copy(int from_app)
 /** One nsm_ctrl_step of the copy at dt = 1 ms (the harness counts this call alone). */
 void bench_ctrl_step(void) { bench_step_rc = nsm_ctrl_step(&s_ctrl, &bench_meas, &bench_ref, 1000u, &bench_out); }
 
+/* ---- the SET_PARAM path check: nsm_app_reconfigure on a second app at rest (what the board runs in the tick that
+ * receives a write), and for a refused path nsm_app_config_path_refusal (the reply's reason) after it */
+static nsm_app s_app2;
+static nsm_app_config s_pcfg;
+volatile int bench_path_rc;  /**< nsm_app_reconfigure's return code */
+volatile int bench_path_why; /**< nsm_path_reason of a refusal (0: accepted) */
+
+/** Prepare case kind (not counted): 1 the paper's circle as a user circle, 2 a line (0.55, -0.05) -> (0.45, 0.08) m at
+ * 0.2 m/s, 0.08 m/s^2 (accepted at k = 1), 3 the same p2p at 1 m/s, 0.4 m/s^2, 4 the line at 0.7 m/s^2 (refused:
+ * ENVELOPE, after every point). */
+void bench_path_setup(uint32_t kind)
+{
+    s_pcfg = s_cfg;
+    s_pcfg.autostart = 0;
+    (void)nsm_app_init(&s_app2, &s_pcfg);
+    s_pcfg.user_path.type = kind == 1u ? (uint32_t)NSM_PATH_CIRCLE
+                                       : (kind == 3u ? (uint32_t)NSM_PATH_P2P : (uint32_t)NSM_PATH_LINE);
+    s_pcfg.user_path.a_m.v[0] = kind == 1u ? NSM_R(0.5) : NSM_R(0.55);
+    s_pcfg.user_path.a_m.v[1] = kind == 1u ? 0 : NSM_R(-0.05);
+    s_pcfg.user_path.b_m.v[0] = NSM_R(0.45);
+    s_pcfg.user_path.b_m.v[1] = NSM_R(0.08);
+    s_pcfg.user_path.radius_m = NSM_R(0.1);
+    s_pcfg.user_path.period_us = 2500000u;
+    s_pcfg.user_path.phase0_rad = 0;
+    s_pcfg.user_path.dir = 1;
+    s_pcfg.user_path.v_max_m_s = kind == 3u ? NSM_ONE : NSM_R(0.2);
+    s_pcfg.user_path.a_max_m_s2 = kind == 3u ? NSM_R(0.4) : (kind == 4u ? NSM_R(0.7) : NSM_R(0.08));
+    (void)nsm_app_path_reason(&s_pcfg, &s_pcfg.path);
+}
+
+/** The counted part: the reconfiguration, and the refusal's reason if it was refused. */
+void bench_path_reconfigure(void)
+{
+    bench_path_rc = nsm_app_reconfigure(&s_app2, &s_pcfg);
+    bench_path_why = bench_path_rc == NSM_OK ? 0 : (int)nsm_app_config_path_refusal(&s_pcfg);
+}
+
 /** Current state (DBC Ctrl_State value) and fault. */
 int bench_state(void) { return (int)nsm_app_get_state(&bench_app); }
 int bench_fault(void) { return (int)nsm_app_get_fault(&bench_app); }
