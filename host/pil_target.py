@@ -63,8 +63,9 @@ QEMU = os.environ.get("QEMU", "qemu-system-arm")
 #: QEMU's options: instruction-counted virtual time (1 ns per instruction), no sleeping when idle.
 QEMU_ICOUNT = "shift=0,sleep=off"
 #: Ticks a :class:`TargetBus` runs after a request without finding its reply (the board answers in
-#: the request's tick; a busy TX budget defers a reply by a tick or two): then the client times out.
-LINK_IDLE_TICKS = 20
+#: the request's tick, a write that brings a user path after its check, 34 ticks later (NSM_BOARD_SCAN_POINTS);
+#: a busy TX budget defers a reply by a tick or two): then the client times out.
+LINK_IDLE_TICKS = 60
 #: Parameters without a field of their own (they rewrite others): a GET or SET reply carries 0.
 NO_FIELD_PARAMS = ("preset", "est_scale")
 #: Parameters sent after the others: the path type switches on the check of the path_* values.

@@ -113,6 +113,7 @@ $(BUILD)/stm32-$(1)/bench/nsmc-bench.elf: $(BUILD)/stm32-$(1)/obj/$(STM32_DIR)/b
 	$(call say,LD,$$@)
 	$(Q)$(ARM_CC) $$(STM32_CPU_$(1)) $$(STM32_LDFLAGS) -Wl,-u,bench_tick -Wl,-u,bench_housekeeping -Wl,-u,bench_state -Wl,-u,bench_fault \
 	  -Wl,-u,bench_ctrl_copy -Wl,-u,bench_ctrl_step -Wl,-u,bench_path_setup -Wl,-u,bench_path_reconfigure \
+	  -Wl,-u,bench_path_scan_setup -Wl,-u,bench_path_scan_step -Wl,-u,bench_path_apply_scanned \
 	  $$(filter %.o,$$^) -lm -o $$@
 
 stm32-bench-elf-$(1): $(BUILD)/stm32-$(1)/bench/nsmc-bench.elf

@@ -766,21 +766,45 @@ void nsm_app_tick_housekeeping(nsm_app *app)
     tick_end(app, app->tick_t0_us);
 }
 
+static int at_rest(const nsm_app *app)
+{
+    return app->state == NSM_APP_BOOT || app->state == NSM_APP_FAULT ||
+           (app->state == NSM_APP_WAIT_DRIVES && !app->run);
+}
+
 int nsm_app_reconfigure(nsm_app *app, const nsm_app_config *cfg)
+{
+    nsm_traj tr;
+    nsm_path_limits plim;
+    nsm_path_reason why;
+    if (app == NULL || cfg == NULL) return NSM_ERR_ARG;
+    if (!at_rest(app)) return NSM_ERR_STATE;
+    if (nsm_app_config_check_unscanned(cfg, &tr, &plim, &why) != NSM_OK) return NSM_ERR_CONFIG;
+    if (cfg->user_path.type == NSM_PATH_DEFAULT) return nsm_app_reconfigure_scanned(app, cfg, NULL);
+    if (nsm_path_check(&tr, &plim) != NSM_PATH_OK) return NSM_ERR_CONFIG;
+    return nsm_app_reconfigure_scanned(app, cfg, &tr);
+}
+
+int nsm_app_reconfigure_scanned(nsm_app *app, const nsm_app_config *cfg, const nsm_traj *path)
 {
     nsm_ctrl ctrl;
     nsm_ctrl_config cc;
     nsm_link_limits lim;
+    nsm_traj tr;
+    nsm_path_limits plim;
+    nsm_path_reason why;
     if (app == NULL || cfg == NULL) return NSM_ERR_ARG;
-    if (!(app->state == NSM_APP_BOOT || app->state == NSM_APP_FAULT ||
-          (app->state == NSM_APP_WAIT_DRIVES && !app->run)))
-        return NSM_ERR_STATE;
+    if (!at_rest(app)) return NSM_ERR_STATE;
     cc = cfg->ctrl;
     cc.drive_vel_bw_rad_s = cfg->vel_est_bw_rad_s;
-    if (nsm_app_config_check(cfg) != NSM_OK || nsm_ctrl_init(&ctrl, &cc) != NSM_OK || cfg->tick_us == 0u)
+    if (nsm_app_config_check_unscanned(cfg, &tr, &plim, &why) != NSM_OK || nsm_ctrl_init(&ctrl, &cc) != NSM_OK ||
+        cfg->tick_us == 0u || (cfg->user_path.type != NSM_PATH_DEFAULT && path == NULL))
         return NSM_ERR_CONFIG;
     app->cfg = *cfg;
     app->cfg.ctrl = cc;
+    /* a user path replaces the configured one (as at nsm_app_init) */
+    if (path != NULL && cfg->user_path.type != NSM_PATH_DEFAULT) app->cfg.path = *path;
+    cfg = &app->cfg;
     app->ctrl = ctrl;
     link_limits(cfg, &lim);
     app->link.lim = lim;

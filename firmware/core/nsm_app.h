@@ -160,9 +160,15 @@ void nsm_app_clear_faults(nsm_app *app);
 
 /** Replace the configuration (the board protocol's writes) without a re-init: the link data, counters,
  *  state and latched fault stay. Only at rest (BOOT, FAULT, WAIT_DRIVES without a run requested):
- *  NSM_ERR_STATE otherwise; NSM_ERR_CONFIG (nothing changes) if cfg fails the checks of nsm_app_init.
- *  A valid configuration makes a CONFIG_INVALID fault clearable. Call from the tick's context. */
+ *  NSM_ERR_STATE otherwise; NSM_ERR_CONFIG (nothing changes) if cfg fails the checks of nsm_app_init. A user
+ *  path becomes the tracked path, as at nsm_app_init (its whole check runs here: 67 points, several ms on the board;
+ *  the board protocol spreads it over ticks, nsm_app_reconfigure_scanned). A valid configuration makes a
+ *  CONFIG_INVALID fault clearable. Call from the tick's context. */
 int nsm_app_reconfigure(nsm_app *app, const nsm_app_config *cfg);
+/** nsm_app_reconfigure for a cfg whose user path the caller has checked (nsm_app_config_check_unscanned, then
+ *  nsm_path_scan to NSM_PATH_OK): the same but the path's scan; path (the scanned segment; NULL for a DEFAULT user
+ *  path: cfg->path) becomes the tracked path. */
+int nsm_app_reconfigure_scanned(nsm_app *app, const nsm_app_config *cfg, const nsm_traj *path);
 /** Request a run: from WAIT_DRIVES the board enables the drives once both are ready. NSM_ERR_STATE in FAULT
  *  (clear first) or while already running. Call from the tick's context. */
 int nsm_app_start(nsm_app *app);

@@ -105,6 +105,22 @@ int nsm_app_config_check(const nsm_app_config *cfg)
     return nsm_app_path_reason(cfg, NULL) == NSM_PATH_OK ? NSM_OK : NSM_ERR_CONFIG;
 }
 
+int nsm_app_config_check_unscanned(const nsm_app_config *cfg, nsm_traj *tr, nsm_path_limits *lim, nsm_path_reason *why)
+{
+    nsm_path_reason r;
+    if (cfg == NULL || tr == NULL || lim == NULL || why == NULL) return NSM_ERR_ARG;
+    *why = NSM_PATH_OK;
+    if (!(timing_valid(cfg) && thresholds_valid(cfg) && path_and_limits_valid(cfg))) return NSM_ERR_CONFIG;
+    if (cfg->user_path.type == NSM_PATH_DEFAULT) return NSM_OK;
+    r = nsm_path_build(&cfg->user_path, tr);
+    if (r != NSM_PATH_OK) {
+        *why = r;
+        return NSM_ERR_CONFIG;
+    }
+    nsm_app_path_limits(cfg, lim);
+    return NSM_OK;
+}
+
 nsm_path_reason nsm_app_config_path_refusal(const nsm_app_config *cfg)
 {
     if (cfg == NULL || !(timing_valid(cfg) && thresholds_valid(cfg) && path_and_limits_valid(cfg))) return NSM_PATH_OK;

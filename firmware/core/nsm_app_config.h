@@ -79,6 +79,10 @@ int nsm_app_config_check(const nsm_app_config *cfg);
 void nsm_app_path_limits(const nsm_app_config *cfg, nsm_path_limits *lim);
 /** Build and check cfg->user_path (NSM_PATH_OK for DEFAULT); *tr gets its segment when non-NULL and OK. */
 nsm_path_reason nsm_app_path_reason(const nsm_app_config *cfg, nsm_traj *tr);
+/** nsm_app_config_check but the user path's point scan, for a caller that scans it itself (nsm_path_scan: the board,
+ *  over ticks): NSM_OK with the user path's segment in *tr and its limits in *lim (a DEFAULT path: *tr unchanged),
+ *  else NSM_ERR_CONFIG (NSM_ERR_ARG: NULL) with *why the path's reason if the path's values are what it refuses. */
+int nsm_app_config_check_unscanned(const nsm_app_config *cfg, nsm_traj *tr, nsm_path_limits *lim, nsm_path_reason *why);
 /** Why nsm_app_config_check refuses cfg if the user path is what it refuses (the rest valid), else NSM_PATH_OK. */
 nsm_path_reason nsm_app_config_path_refusal(const nsm_app_config *cfg);
 

@@ -113,16 +113,43 @@ static int at_rest(const nsm_app *app)
     return s == NSM_APP_BOOT || s == NSM_APP_FAULT || (s == NSM_APP_WAIT_DRIVES && !app->run);
 }
 
-/* Apply cfg (a modified copy of the app's) if the state and the configuration check allow it. */
+/* Not a Board_Reply result: the request's user path is checked over the next ticks (its reply then). */
+#define BOARD_PENDING 0xFFu
+
+static uint8_t path_result(nsm_path_reason why)
+{
+    return why != NSM_PATH_OK && why <= NSM_PATH_ENVELOPE ? (uint8_t)(NSM_BOARD_NO_STORE + (int)why)
+                                                          : (uint8_t)NSM_BOARD_OUT_OF_RANGE;
+}
+
+/* Apply cfg (a modified copy of the app's) if the state and the configuration check allow it; a user path is checked
+ * NSM_BOARD_SCAN_POINTS points per tick first (BOARD_PENDING; nothing changes until it passes). */
 static uint8_t apply(nsm_app *app, const nsm_app_config *cfg)
 {
+    nsm_board *b = &app->board;
+    nsm_path_reason why;
     if (!at_rest(app)) return NSM_BOARD_REFUSED_STATE;
-    if (nsm_app_reconfigure(app, cfg) != NSM_OK) {
-        nsm_path_reason why = nsm_app_config_path_refusal(cfg); /* the path's reason if the path is what the check refused */
-        return why != NSM_PATH_OK && why <= NSM_PATH_ENVELOPE ? (uint8_t)(NSM_BOARD_NO_STORE + (int)why)
-                                                              : (uint8_t)NSM_BOARD_OUT_OF_RANGE;
+    if (nsm_app_config_check_unscanned(cfg, &b->pend_tr, &b->pend_lim, &why) != NSM_OK) return path_result(why);
+    if (cfg->user_path.type == NSM_PATH_DEFAULT) {
+        if (nsm_app_reconfigure_scanned(app, cfg, NULL) != NSM_OK) return NSM_BOARD_OUT_OF_RANGE;
+        b->changes++;
+        return NSM_BOARD_ACCEPTED;
     }
-    app->board.changes++;
+    nsm_path_scan_begin(&b->pend_scan, &b->pend_tr, &b->pend_lim);
+    if (b->pend_scan.done) return path_result(b->pend_scan.reason); /* the workspace, at once */
+    b->pend_cfg = *cfg;
+    b->pending = 1;
+    return BOARD_PENDING;
+}
+
+/* The scan has passed or failed: apply the pending configuration if it passed and the arm is still at rest. */
+static uint8_t apply_scanned(nsm_app *app)
+{
+    nsm_board *b = &app->board;
+    if (b->pend_scan.reason != NSM_PATH_OK) return path_result(b->pend_scan.reason);
+    if (!at_rest(app)) return NSM_BOARD_REFUSED_STATE;
+    if (nsm_app_reconfigure_scanned(app, &b->pend_cfg, &b->pend_tr) != NSM_OK) return NSM_BOARD_OUT_OF_RANGE;
+    b->changes++;
     return NSM_BOARD_ACCEPTED;
 }
 
@@ -161,6 +188,14 @@ static uint8_t save(nsm_app *app, uint32_t *value)
     return NSM_BOARD_ACCEPTED;
 }
 
+static uint8_t load_done(nsm_app *app, const nsm_cfgstore_info *info, uint32_t *value)
+{
+    app->board.store = *info;
+    app->cfg_lost = 0u;
+    *value = u24_to_f32(info->seq);
+    return NSM_BOARD_ACCEPTED;
+}
+
 static uint8_t load(nsm_app *app, uint32_t *value)
 {
     nsm_app_config cfg = app->cfg;
@@ -171,11 +206,9 @@ static uint8_t load(nsm_app *app, uint32_t *value)
     if (info.status == (uint8_t)NSM_CFG_NO_STORE) return NSM_BOARD_NO_STORE;
     if (info.status != (uint8_t)NSM_CFG_LOADED) return NSM_BOARD_NO_RECORD;
     r = apply(app, &cfg);
+    if (r == BOARD_PENDING) app->board.pend_info = info;
     if (r != NSM_BOARD_ACCEPTED) return r;
-    app->board.store = info;
-    app->cfg_lost = 0u;
-    *value = u24_to_f32(info.seq);
-    return NSM_BOARD_ACCEPTED;
+    return load_done(app, &info, value);
 }
 
 int nsm_board_boot(struct nsm_app_s *app, nsm_app_config *cfg)
@@ -230,17 +263,62 @@ static uint8_t start(nsm_app *app, const nsm_board_request *rq)
     return nsm_app_start(app) == NSM_OK ? (uint8_t)NSM_BOARD_ACCEPTED : (uint8_t)NSM_BOARD_REFUSED_STATE;
 }
 
+static void reply(nsm_board *b, const nsm_board_request *rq, uint8_t res, uint32_t value)
+{
+    nsm_board_reply rp;
+    nsm_can_frame out;
+    rp.op = rq->op;
+    rp.seq = rq->seq;
+    rp.result = res;
+    rp.changes = (uint8_t)b->changes;
+    rp.value_bits = value;
+    (void)nsm_board_encode_reply(&rp, &out);
+    queue(b, &out);
+}
+
+/* One more step of a pending request's path check; at its end, apply and answer it (with room for the reply). */
+static void pending_step(nsm_app *app)
+{
+    nsm_board *b = &app->board;
+    uint32_t value = 0u;
+    uint8_t res;
+    if (!b->pending || b->txq_n + 1u > NSM_BOARD_TXQ) return;
+    if (!nsm_path_scan_step(&b->pend_scan, &b->pend_tr, &b->pend_lim, NSM_BOARD_SCAN_POINTS)) return;
+    b->pending = 0;
+    res = apply_scanned(app);
+    if (res == NSM_BOARD_ACCEPTED) {
+        if (b->pend_rq.op == NSM_BOARD_OP_SET_PARAM) {
+            (void)nsm_param_read_f32(&app->cfg, (int)b->pend_rq.param_id, &value);
+        } else if (b->pend_rq.op == NSM_BOARD_OP_LOAD) {
+            res = load_done(app, &b->pend_info, &value);
+        } else if (b->pend_rq.op == NSM_BOARD_OP_START) {
+            res = nsm_app_start(app) == NSM_OK ? (uint8_t)NSM_BOARD_ACCEPTED : (uint8_t)NSM_BOARD_REFUSED_STATE;
+        }
+    }
+    reply(b, &b->pend_rq, res, value);
+}
+
+/* While a path check is pending only what leaves the configuration alone is served. */
+static int served_while_pending(uint8_t op)
+{
+    return op == NSM_BOARD_OP_GET_PARAM || op == NSM_BOARD_OP_VERSION || op == NSM_BOARD_OP_STOP ||
+           op == NSM_BOARD_OP_ESTOP || op == NSM_BOARD_OP_CLEAR_FAULTS;
+}
+
 static void handle_one(nsm_app *app, const nsm_can_frame *f)
 {
     nsm_board *b = &app->board;
     nsm_board_request rq;
-    nsm_board_reply rp;
     nsm_can_frame out;
     uint8_t res = NSM_BOARD_ACCEPTED;
     uint32_t value = 0u;
     if (nsm_board_decode_request(f, &rq) != NSM_OK) return;
     if (b->txq_n + 2u > NSM_BOARD_TXQ) { /* room for a reply and a version frame */
         app->cnt.rx_board_dropped++;
+        return;
+    }
+    if (b->pending && !served_while_pending(rq.op)) {
+        reply(b, &rq, NSM_BOARD_REFUSED_STATE, 0u);
         return;
     }
     switch (rq.op) {
@@ -264,13 +342,11 @@ static void handle_one(nsm_app *app, const nsm_can_frame *f)
     case NSM_BOARD_OP_VERSION: break;
     default: res = NSM_BOARD_UNKNOWN_OP; break;
     }
-    rp.op = rq.op;
-    rp.seq = rq.seq;
-    rp.result = res;
-    rp.changes = (uint8_t)b->changes;
-    rp.value_bits = value;
-    (void)nsm_board_encode_reply(&rp, &out);
-    queue(b, &out);
+    if (res == BOARD_PENDING) {
+        b->pend_rq = rq; /* answered when its path check ends (pending_step) */
+        return;
+    }
+    reply(b, &rq, res, value);
     if (rq.op == NSM_BOARD_OP_VERSION) {
         nsm_board_version v;
         v.protocol_version = (uint8_t)NSM_BOARD_PROTOCOL_VERSION;
@@ -293,6 +369,7 @@ void nsm_board_handle(struct nsm_app_s *app)
     uint32_t i, sent = 0u;
     if (app == NULL) return;
     b = &app->board;
+    pending_step(app);
     for (i = 0; i < app->link.board_req_n && i < NSM_LINK_BOARD_REQ_MAX; i++) handle_one(app, &app->link.board_req[i]);
     app->link.board_req_n = 0u;
     while (sent < b->txq_n && nsm_tx_send(&app->tx, &app->cnt, &b->txq[sent]) == NSM_OK) sent++;

@@ -91,12 +91,25 @@ typedef struct {
     uint32_t build_id;
 } nsm_board_version;
 
+/** Points of a user path's check per tick (nsm_path_scan): a write that brings a user path (SET_PARAM, LOAD, START
+ *  with a preset) is answered once its 65 - 67 points are checked, 34 ticks later (the whole check in one tick took
+ *  up to 2 - 21 ms of the 1 ms tick, tools/stm32/bench_tick.py); until then the configuration is unchanged and every
+ *  request but GET_PARAM, VERSION, STOP, ESTOP and CLEAR_FAULTS is REFUSED_STATE (no START before the check passed). */
+#define NSM_BOARD_SCAN_POINTS 2u
+
 /** State of the protocol handler (a part of nsm_app). */
 typedef struct {
     nsm_can_frame txq[NSM_BOARD_TXQ]; /**< replies and version frames not sent yet, oldest first */
     uint32_t txq_n;
     uint32_t changes; /**< accepted changes since init */
     nsm_cfgstore_info store; /**< the store at boot (nsm_board_boot), then after each SAVE / LOAD */
+    int pending;             /**< 1 while a request's user path is checked over ticks (NSM_BOARD_SCAN_POINTS) */
+    nsm_board_request pend_rq;   /**< that request (its reply is sent when the check ends) */
+    nsm_cfgstore_info pend_info; /**< LOAD: the record's info */
+    nsm_app_config pend_cfg;     /**< the configuration it would apply */
+    nsm_traj pend_tr;            /**< its user path's segment */
+    nsm_path_limits pend_lim;    /**< and the limits it is checked against */
+    nsm_path_scan pend_scan;     /**< the check's progress */
 } nsm_board;
 
 /** Decode a Board_Request. NSM_ERR_FRAME on a wrong id or DLC. */

@@ -2,6 +2,7 @@
 #include "nsm_path.h"
 
 #include <stddef.h>
+#include <string.h>
 
 #include "nsm_err.h"
 
@@ -70,9 +71,7 @@ static int in_workspace(const nsm_traj *tr, const nsm_path_limits *lim)
 }
 
 /* A joint's limits [lo, hi] (rad, lo < hi) as unit vectors, computed once per check (not per point). */
-typedef struct {
-    nsm_real len, cl, sl, ch, sh;
-} path_arc;
+typedef nsm_path_arc path_arc;
 
 static void arc_of(nsm_real lo, nsm_real hi, path_arc *a)
 {
@@ -296,61 +295,94 @@ int nsm_path_torque_peak(const nsm_traj *tr, const nsm_path_limits *lim, int bra
     return 1;
 }
 
-nsm_path_reason nsm_path_check(const nsm_traj *tr, const nsm_path_limits *lim)
+void nsm_path_scan_begin(nsm_path_scan *s, const nsm_traj *tr, const nsm_path_limits *lim)
 {
-    int ok[2] = {1, 1}, fast[2] = {0, 0};
-    nsm_real gain_s[2] = {0, 0};
-    unsigned k, n;
-    nsm_vec2 acc, u;
-    nsm_real a_norm;
-    path_arc arc[2];
-    int straight;
-    if (tr == NULL || lim == NULL) return NSM_PATH_BAD_ARG;
-    if (!in_workspace(tr, lim)) return NSM_PATH_WORKSPACE;
-    straight = tr->kind == NSM_TRAJ_LINE || tr->kind == NSM_TRAJ_MOVE;
+    nsm_real len;
+    memset(s, 0, sizeof *s);
+    s->ok[0] = s->ok[1] = 1;
+    s->done = 1;
+    s->reason = NSM_PATH_BAD_ARG;
+    if (tr == NULL || lim == NULL) return;
+    s->reason = NSM_PATH_WORKSPACE;
+    if (!in_workspace(tr, lim)) return;
+    s->reason = NSM_PATH_OK;
+    s->done = 0;
+    s->straight = tr->kind == NSM_TRAJ_LINE || tr->kind == NSM_TRAJ_MOVE;
     /* a straight move's direction u (the sign does not change |J K_d^-1 H J^-1 u|) */
-    u.v[0] = nsm_sub(tr->p1_m.v[0], tr->p0_m.v[0]);
-    u.v[1] = nsm_sub(tr->p1_m.v[1], tr->p0_m.v[1]);
-    a_norm = norm2(u.v[0], u.v[1]);
-    if (straight && a_norm > 0) {
-        u.v[0] = nsm_div(u.v[0], a_norm);
-        u.v[1] = nsm_div(u.v[1], a_norm);
+    s->u.v[0] = nsm_sub(tr->p1_m.v[0], tr->p0_m.v[0]);
+    s->u.v[1] = nsm_sub(tr->p1_m.v[1], tr->p0_m.v[1]);
+    len = norm2(s->u.v[0], s->u.v[1]);
+    if (s->straight && len > 0) {
+        s->u.v[0] = nsm_div(s->u.v[0], len);
+        s->u.v[1] = nsm_div(s->u.v[1], len);
     } else {
-        straight = 0;
+        s->straight = 0;
     }
-    arc_of(lim->q_min_rad[0], lim->q_max_rad[0], &arc[0]);
-    arc_of(lim->q_min_rad[1], lim->q_max_rad[1], &arc[1]);
-    n = path_points(tr);
-    for (k = 0; k < n; k++) {
-        nsm_traj_sample smp;
-        int b;
-        nsm_traj_eval(tr, point_time_us(tr, k), &smp);
-        for (b = 0; b < 2; b++) {
-            if (ok[b] && !point_ok(lim, arc, &smp, b, straight ? &u : NULL, &fast[b], &gain_s[b])) ok[b] = 0;
-        }
-        if (!ok[0] && !ok[1]) return NSM_PATH_JOINT_LIMIT;
+    arc_of(lim->q_min_rad[0], lim->q_max_rad[0], &s->arc[0]);
+    arc_of(lim->q_min_rad[1], lim->q_max_rad[1], &s->arc[1]);
+    s->n = path_points(tr);
+}
+
+/* After the last point: TOO_FAST, then ENVELOPE. */
+static nsm_path_reason scan_finish(const nsm_path_scan *s, const nsm_traj *tr, const nsm_path_limits *lim)
+{
+    nsm_vec2 acc;
+    nsm_real a_norm;
+    if (!((s->ok[0] && !s->fast[0]) || (s->ok[1] && !s->fast[1]))) return NSM_PATH_TOO_FAST;
+    if (!lim->envelope) return NSM_PATH_OK;
+    nsm_traj_peak_accel(tr, &acc);
+    a_norm = norm2(acc.v[0], acc.v[1]);
+    if (s->straight) {
+        /* the un-learned inertia torque's error on a branch that passed (the larger if both did: the check does
+         * not know which one the arm is on) */
+        int b = (s->ok[0] && !s->fast[0]) ? 0 : 1;
+        nsm_real g = (s->ok[0] && !s->fast[0] && s->ok[1] && !s->fast[1]) ? nsm_max(s->gain_s[0], s->gain_s[1])
+                                                                          : s->gain_s[b];
+        if (inertia_error(tr, lim, g) >= NSM_R(NSM_PATH_E_MAX_M)) return NSM_PATH_ENVELOPE;
     }
-    if (!((ok[0] && !fast[0]) || (ok[1] && !fast[1]))) return NSM_PATH_TOO_FAST;
-    if (lim->envelope) {
-        nsm_traj_peak_accel(tr, &acc);
-        a_norm = norm2(acc.v[0], acc.v[1]);
-        if (straight) {
-            /* the un-learned inertia torque's error on a branch that passed (the larger if both did: the check does
-             * not know which one the arm is on) */
-            int b = (ok[0] && !fast[0]) ? 0 : 1;
-            nsm_real g = (ok[0] && !fast[0] && ok[1] && !fast[1]) ? nsm_max(gain_s[0], gain_s[1]) : gain_s[b];
-            if (inertia_error(tr, lim, g) >= NSM_R(NSM_PATH_E_MAX_M)) return NSM_PATH_ENVELOPE;
-        }
-        for (unsigned i = 0; i < 2u; i++) {
-            nsm_real need = nsm_mul(lim->k_dev, acc.v[i]), avail = lim->ki_m_s2[i];
-            /* a straight move: both axes peak together along u = acc / |acc| (a circle's axes peak a quarter lap
-             * apart, and the per-axis bound is already the norm's: tanh(x u) / u >= tanh(x) for u <= 1) */
-            if (straight && a_norm > 0 && lim->e_max_gain[i] > 0)
-                avail = nsm_mul(lim->ki_full_m_s2[i], nsm_tanh(nsm_mul(lim->e_max_gain[i], nsm_div(acc.v[i], a_norm))));
-            if (need > 0 && need >= avail) return NSM_PATH_ENVELOPE;
-        }
+    for (unsigned i = 0; i < 2u; i++) {
+        nsm_real need = nsm_mul(lim->k_dev, acc.v[i]), avail = lim->ki_m_s2[i];
+        /* a straight move: both axes peak together along u = acc / |acc| (a circle's axes peak a quarter lap
+         * apart, and the per-axis bound is already the norm's: tanh(x u) / u >= tanh(x) for u <= 1) */
+        if (s->straight && a_norm > 0 && lim->e_max_gain[i] > 0)
+            avail = nsm_mul(lim->ki_full_m_s2[i], nsm_tanh(nsm_mul(lim->e_max_gain[i], nsm_div(acc.v[i], a_norm))));
+        if (need > 0 && need >= avail) return NSM_PATH_ENVELOPE;
     }
     return NSM_PATH_OK;
+}
+
+int nsm_path_scan_step(nsm_path_scan *s, const nsm_traj *tr, const nsm_path_limits *lim, unsigned points)
+{
+    unsigned done_now = 0u;
+    if (s->done) return 1;
+    while (s->k < s->n && done_now < points) {
+        nsm_traj_sample smp;
+        int b;
+        nsm_traj_eval(tr, point_time_us(tr, s->k), &smp);
+        for (b = 0; b < 2; b++) {
+            if (s->ok[b] && !point_ok(lim, s->arc, &smp, b, s->straight ? &s->u : NULL, &s->fast[b], &s->gain_s[b]))
+                s->ok[b] = 0;
+        }
+        s->k++;
+        done_now++;
+        if (!s->ok[0] && !s->ok[1]) {
+            s->reason = NSM_PATH_JOINT_LIMIT;
+            s->done = 1;
+            return 1;
+        }
+    }
+    if (s->k < s->n) return 0;
+    s->reason = scan_finish(s, tr, lim);
+    s->done = 1;
+    return 1;
+}
+
+nsm_path_reason nsm_path_check(const nsm_traj *tr, const nsm_path_limits *lim)
+{
+    nsm_path_scan s;
+    nsm_path_scan_begin(&s, tr, lim);
+    (void)nsm_path_scan_step(&s, tr, lim, s.n);
+    return s.reason;
 }
 
 const char *nsm_path_reason_name(nsm_path_reason r)

@@ -111,10 +111,31 @@ typedef struct {
     int envelope;          /**< 1: check the K_i condition (the NSMC law) */
 } nsm_path_limits;
 
+/** A joint's limits as unit vectors (nsm_path_scan: computed once per check). */
+typedef struct {
+    nsm_real len, cl, sl, ch, sh;
+} nsm_path_arc;
+
+/** nsm_path_check a few points at a time (the board spreads a SET_PARAM's check over ticks, nsm_board.c):
+ * nsm_path_scan_begin, then nsm_path_scan_step until it returns 1, then reason. */
+typedef struct {
+    nsm_path_arc arc[2];
+    nsm_vec2 u;         /**< a straight move's unit vector */
+    nsm_real gain_s[2]; /**< max |J K_d^-1 H J^-1 u| so far per elbow branch, s */
+    int ok[2], fast[2], straight;
+    unsigned k, n; /**< next point, number of points */
+    int done;
+    nsm_path_reason reason; /**< the result once done (NSM_PATH_OK: passed) */
+} nsm_path_scan;
+
 /** The trajectory segment of p (DEFAULT: leaves *tr unchanged). NSM_PATH_OK or NSM_PATH_BAD_ARG. */
 nsm_path_reason nsm_path_build(const nsm_path *p, nsm_traj *tr);
 /** Check a segment against lim (see the file comment). NSM_PATH_OK or the first reason found. */
 nsm_path_reason nsm_path_check(const nsm_traj *tr, const nsm_path_limits *lim);
+/** Start an incremental nsm_path_check of tr against lim (the workspace is checked here: done at once if it fails). */
+void nsm_path_scan_begin(nsm_path_scan *s, const nsm_traj *tr, const nsm_path_limits *lim);
+/** Check up to `points` more points (the same tr, lim); 1 once the scan is done (s->reason), else 0. */
+int nsm_path_scan_step(nsm_path_scan *s, const nsm_traj *tr, const nsm_path_limits *lim, unsigned points);
 /** Peak |tau_i| of the nominal inverse dynamics over the check's points, N*m, on one elbow branch (1: sin q2 < 0):
  * tau = H qdd + C(q, qdot) qdot + Y_g g_Nm with qdd = J^-1 (Xddot_d - Jdot qdot), H of inertia_kgm2, g_Nm the
  * gravity amplitudes (g1, g2), N*m (NULL: none). 0 if a point is out of reach or near the singularity, else 1. */

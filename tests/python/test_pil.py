@@ -77,8 +77,10 @@ def test_link_configuration_holds_the_scenarios_parameters(variant: str) -> None
         assert sil.link is not None
         assert sil.link.requests[1:3] == ["stop: accepted", "defaults: accepted"]
         assert sil.link.requests[-1] == "start: accepted"
-        # version, stop, defaults, the parameters, 2 periods read, start; padded to whole status periods
-        assert sil.link.ticks == 10 * -(-(len(scn.firmware_params()) + 6) // 10)
+        # version, stop, defaults, the parameters, 2 periods read, start; padded to whole status periods; the
+        # line's path_type write is answered after its check, 67 points at 2 per tick (NSM_BOARD_SCAN_POINTS)
+        scan = -(-67 // 2) - 1 if name == "tuned-90-line" else 0
+        assert sil.link.ticks == 10 * -(-(len(scn.firmware_params()) + 6 + scan) // 10)
         ref = SilLib(variant)
         ref.params_reset()
         for k, v in scn.firmware_params():

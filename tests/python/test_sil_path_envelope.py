@@ -177,10 +177,10 @@ def test_a_path_just_outside_the_envelope_is_refused_with_its_reason(name: str, 
 def _board_reply(
     lib: SilLib, db: cantools.database.can.Database, t_ms: int, op: int, param_id: int, value: float
 ) -> tuple[str, float]:
-    """Send one Board_Request at t_ms; (Result name, Value) of its Board_Reply within 5 ticks."""
+    """Send one Board_Request at t_ms; (Result name, Value) of its Board_Reply within 100 ticks."""
     req, rep = db.get_message_by_name("Board_Request"), db.get_message_by_name("Board_Reply")
     lib.rx_push(req.frame_id, 8, req.encode({"Op": op, "Seq": t_ms & 0xFF, "Param_Id": param_id, "Value": value}))
-    for t in range(t_ms, t_ms + 5):
+    for t in range(t_ms, t_ms + 100):  # a user path is checked over 34 ticks (NSM_BOARD_SCAN_POINTS)
         lib.set_time_us(t * 1000)
         lib.tick()
         for fid, data in lib.pop_all():
@@ -212,7 +212,7 @@ def test_the_board_reply_over_can_says_why_a_path_is_refused(name: str, variant:
     lib.param_set("autostart", 0)
     lib.init()
     assert _board_reply(lib, db, 1, 2, ids["path_type"], path_type)[0] == f"PATH_{reason}"  # SET_PARAM
-    assert _board_reply(lib, db, 10, 1, ids["path_type"], 0.0) == ("ACCEPTED", 0.0)  # GET_PARAM: unchanged
+    assert _board_reply(lib, db, 200, 1, ids["path_type"], 0.0) == ("ACCEPTED", 0.0)  # GET_PARAM: unchanged
 
 
 @pytest.mark.parametrize("variant", ["float", "fixed"])

@@ -39,7 +39,7 @@ static nsm_board_reply request(uint8_t op, uint16_t param_id, float value)
     TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_board_encode_request(&rq, &f));
     TEST_ASSERT_EQUAL_INT(0, fake_hal_push_rx(&f));
     fake_hal_tx_clear();
-    for (int t = 0; t < 5 && n == 0; t++) {
+    for (int t = 0; t < 100 && n == 0; t++) { /* a user path's check takes 34 ticks (NSM_BOARD_SCAN_POINTS) */
         nsm_app_tick(&app);
         for (size_t i = 0; i < fake_hal_tx_count(); i++) {
             if (nsm_board_decode_reply(fake_hal_tx(i), &rp) == NSM_OK) n++;
@@ -214,6 +214,61 @@ static nsm_board_reply set(const char *name, float value)
     return request(NSM_BOARD_OP_SET_PARAM, (uint16_t)nsm_param_find(name), value);
 }
 
+/* Push one request; the ticks until its reply (0 if none within max_ticks), the reply in *rp. */
+static int ticks_to_reply(uint8_t op, const char *name, float value, int max_ticks, nsm_board_reply *rp)
+{
+    nsm_board_request rq = {op, ++seq, (uint16_t)nsm_param_find(name), tu_f32_bits(value)};
+    nsm_can_frame f;
+    TEST_ASSERT_EQUAL_INT(NSM_OK, nsm_board_encode_request(&rq, &f));
+    TEST_ASSERT_EQUAL_INT(0, fake_hal_push_rx(&f));
+    for (int t = 1; t <= max_ticks; t++) {
+        fake_hal_tx_clear();
+        nsm_app_tick(&app);
+        for (size_t i = 0; i < fake_hal_tx_count(); i++) {
+            if (nsm_board_decode_reply(fake_hal_tx(i), rp) == NSM_OK && rp->seq == seq) return t;
+        }
+    }
+    return 0;
+}
+
+static void test_board_checks_a_user_path_over_ticks_and_then_tracks_it(void)
+{
+    /* the check of a user path is spread over ticks (NSM_BOARD_SCAN_POINTS per tick): the write is answered after
+     * about 67 / 2 ticks; meanwhile a write is refused, a read served, nothing changed; then the path is the one the
+     * app tracks (before, a user path set over the protocol replaced the tracked path only at the next init) */
+    nsm_board_reply r, r2;
+    TEST_ASSERT_EQUAL_UINT8(NSM_BOARD_ACCEPTED, set("path_ax", 0.55f).result);
+    TEST_ASSERT_EQUAL_UINT8(NSM_BOARD_ACCEPTED, set("path_ay", -0.05f).result);
+    TEST_ASSERT_EQUAL_UINT8(NSM_BOARD_ACCEPTED, set("path_bx", 0.45f).result);
+    TEST_ASSERT_EQUAL_UINT8(NSM_BOARD_ACCEPTED, set("path_by", 0.08f).result);
+    TEST_ASSERT_EQUAL_UINT8(NSM_BOARD_ACCEPTED, set("path_v_max", 0.2f).result);
+    TEST_ASSERT_EQUAL_UINT8(NSM_BOARD_ACCEPTED, set("path_a_max", 0.05f).result);
+    TEST_ASSERT_EQUAL_INT(NSM_TRAJ_CIRCLE, app.cfg.path.kind); /* path_type 0: the paper's circle */
+    TEST_ASSERT_EQUAL_INT(0, ticks_to_reply(NSM_BOARD_OP_SET_PARAM, "path_type", 2.0f, 10, &r)); /* pending */
+    TEST_ASSERT_EQUAL_INT(1, ticks_to_reply(NSM_BOARD_OP_SET_PARAM, "kd1", 12.0f, 1, &r2));
+    TEST_ASSERT_EQUAL_UINT8(NSM_BOARD_REFUSED_STATE, r2.result);
+    TEST_ASSERT_EQUAL_INT(1, ticks_to_reply(NSM_BOARD_OP_GET_PARAM, "path_type", 0.0f, 1, &r2));
+    TEST_ASSERT_EQUAL_FLOAT(0.0f, tu_bits_f32(r2.value_bits));
+    TEST_ASSERT_EQUAL_INT(NSM_TRAJ_CIRCLE, app.cfg.path.kind);
+    seq--; /* wait for the path_type write's reply */
+    {
+        int t = 12;
+        int got = 0;
+        for (; t < 60 && !got; t++) {
+            fake_hal_tx_clear();
+            nsm_app_tick(&app);
+            for (size_t i = 0; i < fake_hal_tx_count(); i++) {
+                if (nsm_board_decode_reply(fake_hal_tx(i), &r) == NSM_OK && r.op == NSM_BOARD_OP_SET_PARAM) got = 1;
+            }
+        }
+        TEST_ASSERT_TRUE(got);
+        TEST_ASSERT_TRUE(t >= 30 && t <= 40); /* 67 points, 2 per tick */
+    }
+    TEST_ASSERT_EQUAL_UINT8(NSM_BOARD_ACCEPTED, r.result);
+    TEST_ASSERT_EQUAL_INT(NSM_TRAJ_LINE, app.cfg.path.kind);
+    TEST_ASSERT_EQUAL_UINT8(NSM_BOARD_ACCEPTED, set("path_type", 0.0f).result);
+}
+
 static void test_board_says_why_it_refuses_a_path(void)
 {
     /* a circle at the paper's place is accepted; each change that makes it refused answers the path's reason
@@ -325,6 +380,7 @@ int main(void)
     RUN_TEST(test_board_get_and_set_a_gain_by_table_id);
     RUN_TEST(test_board_refuses_out_of_range_unknown_ids_and_bad_combinations);
     RUN_TEST(test_board_says_why_it_refuses_a_path);
+    RUN_TEST(test_board_checks_a_user_path_over_ticks_and_then_tracks_it);
     RUN_TEST(test_board_start_stop_and_writes_refused_while_running);
     RUN_TEST(test_board_estop_latches_clear_leaves_and_start_is_refused_in_fault);
     RUN_TEST(test_board_version_reply_then_version_frame);

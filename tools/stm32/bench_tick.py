@@ -691,11 +691,27 @@ def main(argv: list[str] | None = None) -> int:
         _, n = t.call("bench_path_reconfigure")
         c = t.cycles
         rc, why = t.i32("bench_path_rc"), t.i32("bench_path_why")
+        # the board's split check (nsm_board.c, NSM_BOARD_SCAN_POINTS per tick): its largest tick
+        t.call("bench_path_setup", kind)
+        t.call("bench_path_scan_setup")
+        step_max, steps = 0, 0
+        while True:
+            done, _ = t.call("bench_path_scan_step")
+            step_max, steps = max(step_max, t.cycles), steps + 1
+            if done or steps > 200:
+                break
+        if rc == 0:
+            t.call("bench_path_apply_scanned")
+            step_max = max(step_max, t.cycles)
         path_rows.append({"case": name, "insns": n, "cycles": c, "pct": pct_cycles(c, var.clock_hz), "rc": rc,
-                          "reason": why})
-    print("  SET_PARAM path check (nsm_app_reconfigure at rest, + nsm_app_config_path_refusal if refused): "
+                          "reason": why, "split_ticks": steps, "split_max_cycles": step_max,
+                          "split_max_pct": pct_cycles(step_max, var.clock_hz)})
+    print("  path check in one call (nsm_app_reconfigure at rest, + nsm_app_config_path_refusal if refused): "
           + ", ".join(f"{r['case']} {r['insns']} instructions, {r['cycles']} cycles = {r['pct']:.1f} % of 1 ms"
                       + (f" (refused, reason {r['reason']})" if r["rc"] != 0 else "") for r in path_rows))
+    print("  SET_PARAM path check as the board runs it (nsm_path_scan_step per tick, then the reconfiguration): "
+          + ", ".join(f"{r['case']} {r['split_ticks']} ticks, largest {r['split_max_cycles']} cycles = "
+                      f"{r['split_max_pct']:.2f} % of 1 ms" for r in path_rows))
     if err_m:
         last = err_m[len(err_m) // 2 :]
         print(

@@ -120,6 +120,25 @@ void bench_path_setup(uint32_t kind)
     (void)nsm_app_path_reason(&s_pcfg, &s_pcfg.path);
 }
 
+static nsm_traj s_ptr;
+static nsm_path_limits s_plim;
+static nsm_path_scan s_scan;
+
+/** Prepare the split check of case kind (bench_path_setup first; not counted): what the board's SET_PARAM does in
+ * the request's tick (nsm_app_config_check_unscanned, nsm_path_scan_begin). */
+void bench_path_scan_setup(void)
+{
+    nsm_path_reason why;
+    (void)nsm_app_config_check_unscanned(&s_pcfg, &s_ptr, &s_plim, &why);
+    nsm_path_scan_begin(&s_scan, &s_ptr, &s_plim);
+}
+
+/** One tick's share of the split check (NSM_BOARD_SCAN_POINTS points; the last one also finishes it): 1 when done. */
+int bench_path_scan_step(void) { return nsm_path_scan_step(&s_scan, &s_ptr, &s_plim, NSM_BOARD_SCAN_POINTS); }
+
+/** The board's last tick of an accepted check: the configuration applied (nsm_app_reconfigure_scanned). */
+void bench_path_apply_scanned(void) { bench_path_rc = nsm_app_reconfigure_scanned(&s_app2, &s_pcfg, &s_ptr); }
+
 /** The counted part: the reconfiguration, and the refusal's reason if it was refused. */
 void bench_path_reconfigure(void)
 {
