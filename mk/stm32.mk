@@ -27,7 +27,7 @@
 #   ARM_CC=arm-none-eabi-gcc  cross compiler (size/objcopy/objdump from the same prefix)
 #   STM32_VARIANT=float    variant for stm32-flash / stm32-qemu / stm32-bench (stm32-bench also: fixed-m3)
 #   STM32_DEFS=            extra -D options (board_config.h macros, e.g. -DNSM_STM32_CAN_PINS=1)
-#   STM32_OPT=-O3          optimisation level
+#   STM32_OPT=-O2          optimisation level
 #   BENCH_ARGS=            extra bench_tick.py options for stm32-bench (e.g. --profile 100)
 #   FLASH_TOOL=openocd     openocd | pyocd | st-flash
 #   OPENOCD_CFG=-f interface/stlink.cfg -f target/stm32f4x.cfg
@@ -49,9 +49,9 @@ PY ?= $(BUILD)/venv/bin/python
 QEMU ?= qemu-system-arm
 STM32_VARIANT ?= float
 STM32_DEFS ?=
-# -O3: ~4 % fewer cycles per tick than -O2 in the cycle estimate (more inlining: fewer calls and taken
-# branches; docs/ports.md, "Cycles per tick") for ~15 % more flash; no -ffast-math: the same results
-STM32_OPT ?= -O3
+# -O2: at -O3 the benchmark image's nsm_app_init returned NSM_ERR_CONFIG on 7fea6d5's tree (to be found out;
+# docs/ports.md, "Checking the model")
+STM32_OPT ?= -O2
 FLASH_TOOL ?= openocd
 OPENOCD_CFG ?= -f interface/stlink.cfg -f target/stm32f4x.cfg
 PYOCD_TARGET ?= stm32f405rgtx
