@@ -200,7 +200,7 @@ static nsm_real inertia_gain(const nsm_path_limits *lim, const path_pose *p, con
  * over its points. */
 static nsm_real inertia_error(const nsm_traj *tr, const nsm_path_limits *lim, nsm_real gain_s)
 {
-    nsm_real sab = lim->sqrt_ab_1_s, g_step, d;
+    nsm_real sab = lim->sqrt_ab_1_s, g_step;
     if (!(sab > 0)) return 0;
     g_step = nsm_div(NSM_R(0.36787944117144233), sab); /* 1 / (e sqrt(alpha beta)), s */
     if (tr->kind == NSM_TRAJ_LINE) {
@@ -214,7 +214,7 @@ static nsm_real inertia_error(const nsm_traj *tr, const nsm_path_limits *lim, ns
         nsm_real t_s = nsm_div(nsm_from_int((int32_t)(tr->duration_us / 1000u)), NSM_R(1000));
         nsm_real a_pk = nsm_div(nsm_mul(NSM_R(5.773502691896258), dist), nsm_mul(t_s, t_s));
         nsm_real j_pk = nsm_div(nsm_mul(NSM_R(10.392304845413264), a_pk), t_s); /* 60 / 5.7735 = 10.39 */
-        d = nsm_mul(nsm_mul(lim->k_max, gain_s), a_pk);
+        nsm_real d = nsm_mul(nsm_mul(lim->k_max, gain_s), a_pk);
         return nsm_min(nsm_mul(g_step, d), nsm_div(nsm_div(nsm_mul(nsm_mul(lim->k_max, gain_s), j_pk), sab), sab));
     }
 }
